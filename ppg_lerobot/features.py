@@ -1,0 +1,87 @@
+"""The observation and action layout shared by every ppg robot (simulated or real) and the datasets.
+
+A LeRobot frame is one push: its observation is the scene before the push, its action the push.
+- Scalars (all named ``*.pos``, since ``lerobot-rollout`` only carries such keys):
+  ``tool_{x,y,z}.pos``: the tool tip in the workspace frame (m);
+  ``scene_plant.pos``: index of the plant in ``ppg_lerobot.plants.PLANTS``;
+  ``scene_variant.pos``: index of the simulated variant (0 on a real robot);
+  ``scene_seed.pos``: seed of the simulated plant (the trial counter on a real robot);
+  ``push_index.pos``: pushes executed on this plant since it was (re)set.
+- Images: ``camera_rgb`` / ``camera_depth`` (raw RGB-D, depth in metres) and ``map_rgb`` / ``map_depth``
+  (the workspace map; ``map_depth`` is the height published as depth below a virtual plane, and 0
+  marks invalid pixels: no reading, or occluded by the robot).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from .actions import ACTION_NAMES
+from .geometry import WorkspaceMap, WorkspaceMaps
+
+TOOL_KEYS = ("tool_x.pos", "tool_y.pos", "tool_z.pos")
+SCENE_KEYS = ("scene_plant.pos", "scene_variant.pos", "scene_seed.pos", "push_index.pos")
+STATE_KEYS = TOOL_KEYS + SCENE_KEYS
+CAMERA_RGB, CAMERA_DEPTH, MAP_RGB, MAP_DEPTH = "camera_rgb", "camera_depth", "map_rgb", "map_depth"
+
+
+@dataclass
+class SceneState:
+    """The scalar part of an observation."""
+
+    tool_position: np.ndarray
+    plant_index: int
+    variant_index: int
+    scene_seed: int
+    push_index: int
+
+    def to_dict(self) -> dict[str, float]:
+        values = (*np.asarray(self.tool_position, dtype=float), self.plant_index, self.variant_index, self.scene_seed, self.push_index)
+        return dict(zip(STATE_KEYS, (float(v) for v in values), strict=True))
+
+
+def observation_features(wmap: WorkspaceMap, camera_height: int, camera_width: int, with_camera: bool = True) -> dict:
+    features: dict = dict.fromkeys(STATE_KEYS, float)
+    if with_camera:
+        features[CAMERA_RGB] = (camera_height, camera_width, 3)
+        features[CAMERA_DEPTH] = (camera_height, camera_width, 1)
+    features[MAP_RGB] = (wmap.rows, wmap.cols, 3)
+    features[MAP_DEPTH] = (wmap.rows, wmap.cols, 1)
+    return features
+
+
+def action_features() -> dict:
+    return dict.fromkeys(ACTION_NAMES, float)
+
+
+def to_observation(
+    maps: WorkspaceMaps,
+    wmap: WorkspaceMap,
+    state: SceneState,
+    camera_rgb: np.ndarray | None = None,
+    camera_depth: np.ndarray | None = None,
+) -> dict:
+    obs = state.to_dict()
+    if camera_rgb is not None:
+        obs[CAMERA_RGB] = camera_rgb
+        obs[CAMERA_DEPTH] = np.asarray(camera_depth, dtype=np.float32)[..., None]
+    obs[MAP_RGB] = maps.rgb
+    obs[MAP_DEPTH] = wmap.height_to_depth(maps.height, maps.valid)[..., None]
+    return obs
+
+
+def maps_from_observation(obs: Mapping, wmap: WorkspaceMap) -> WorkspaceMaps:
+    """The workspace maps of an observation dict, naming what is missing or malformed."""
+    missing = [k for k in (MAP_RGB, MAP_DEPTH) if k not in obs]
+    if missing:
+        raise ValueError(f"Observation lacks the workspace map streams {missing}")
+    rgb = np.asarray(obs[MAP_RGB])
+    if rgb.shape != (*wmap.shape, 3):
+        raise ValueError(f"{MAP_RGB} must be {(*wmap.shape, 3)} for this plant's map, got {rgb.shape}")
+    height, valid = wmap.depth_to_height(obs[MAP_DEPTH])
+    if height.shape != wmap.shape:
+        raise ValueError(f"{MAP_DEPTH} must be {wmap.shape} for this plant's map, got {height.shape}")
+    return WorkspaceMaps(rgb=rgb.astype(np.uint8), height=height, valid=valid)

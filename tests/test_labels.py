@@ -1,0 +1,48 @@
+import numpy as np
+import pytest
+
+from ppg_lerobot.geometry import WorkspaceMaps
+from ppg_lerobot.labels import BLUE_BOARD, reveal, revealed_board, revealed_height_drop
+
+
+def maps(rgb, height=None, valid=None):
+    shape = rgb.shape[:2]
+    return WorkspaceMaps(
+        rgb=rgb,
+        height=np.zeros(shape, np.float32) if height is None else height,
+        valid=np.ones(shape, bool) if valid is None else valid,
+    )
+
+
+BLUE = (40, 80, 200)
+GREEN = (40, 160, 50)
+
+
+def test_board_colour_is_read_as_rgb():
+    rgb = np.array([[BLUE, GREEN, BLUE[::-1]]], dtype=np.uint8)
+    # blue is board, green is not, and the same pixel read as BGR (a reddish orange) is not either
+    assert BLUE_BOARD.mask(rgb).tolist() == [[True, False, False]]
+
+
+def test_vines_all_reveals_board_that_appears_and_skips_invalid_pixels():
+    before = maps(np.array([[GREEN, GREEN, BLUE, GREEN]], np.uint8))
+    after = maps(np.array([[BLUE, GREEN, BLUE, BLUE]], np.uint8), valid=np.array([[True, True, True, False]]))
+    revealed, valid = revealed_board(before, after)
+    assert revealed.tolist() == [[True, False, False, False]]
+    assert valid.tolist() == [[True, True, True, False]]
+
+
+def test_vines_5cm_is_a_height_drop_above_threshold():
+    rgb = np.zeros((1, 3, 3), np.uint8)
+    before = maps(rgb, height=np.array([[0.10, 0.10, 0.10]], np.float32))
+    after = maps(rgb, height=np.array([[0.04, 0.06, 0.20]], np.float32))
+    revealed, _ = revealed_height_drop(before, after)
+    assert revealed.tolist() == [[True, False, False]]
+
+
+def test_unknown_rule_and_mismatched_maps_are_named():
+    a = maps(np.zeros((2, 2, 3), np.uint8))
+    with pytest.raises(ValueError, match="Unknown label rule 'vines_1cm'"):
+        reveal("vines_1cm", a, a)
+    with pytest.raises(ValueError, match="Map shapes differ"):
+        revealed_board(a, maps(np.zeros((3, 2, 3), np.uint8)))
