@@ -1,0 +1,405 @@
+"""The simulated plant test-bed: MuJoCo physics, a kinematic grabber, RGB-D rendering and ground truth.
+
+``PlantSim`` executes the paper's 4-waypoint push primitive (approach, insert, push, retract), lets the
+plant settle, and renders what an RGB-D camera sees, resampled onto the plant's workspace map exactly as
+a real robot's frames are. Ground truth (board / plant / robot segmentation, the plant's rigid pose) is
+available through ``ground_truth()`` for validation only; it is never part of an observation.
+
+Speed comes from MuJoCo 4's island sleeping: every scene is settled once with sleep off and heavy
+damping, then put to sleep; a push wakes only what it touches, and everything falls asleep again before
+the after-image, so untouched vines cannot drift.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+from dataclasses import dataclass, field
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must be set before mujoco is imported
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..actions import Push, push_waypoints  # noqa: E402
+from ..geometry import (  # noqa: E402
+    CameraModel,
+    MapLookup,
+    WorkspaceMaps,
+    board_lookup,
+    capsule_footprint,
+    make_workspace_maps,
+)
+from ..plants import PlantSetup, plant_setup  # noqa: E402
+from .dracaena import dracaena_params, build_dracaena_scene  # noqa: E402
+from .scene import (  # noqa: E402
+    CLASS_OTHER,
+    CLASS_PLANT,
+    CLASS_ROBOT,
+    CLASS_SURFACE,
+    PLANT_BASE_BODY,
+    PLANT_PREFIX,
+    TOOL_BODY,
+    SceneModel,
+    quat_from_matrix,
+    rotation_zyx,
+)
+from .vines import build_vines_scene, vines_params  # noqa: E402
+
+SLEEP_FLAG = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+
+
+def _headless_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
+    """A renderer that works without a display, even if mujoco was imported before MUJOCO_GL was set
+    (it then picked GLFW, which needs an X server)."""
+    from mujoco.rendering.classic import gl_context
+
+    chosen = getattr(gl_context, "GLContext", None)
+    if chosen is not None and chosen.__module__.startswith("mujoco.glfw") and not os.environ.get("DISPLAY"):
+        from mujoco.egl import GLContext as EGLContext
+
+        gl_context.GLContext = EGLContext
+    try:
+        return mujoco.Renderer(model, height, width)
+    except mujoco.FatalError as err:
+        raise RuntimeError(
+            "MuJoCo could not create an OpenGL context for rendering. Headless machines need EGL "
+            "(Debian: libegl1 libegl-mesa0 libgl1-mesa-dri) and MUJOCO_GL=egl set before mujoco is imported."
+        ) from err
+
+
+@dataclass
+class PushTimeline:
+    """Durations of the push primitive's phases (simulated seconds)."""
+
+    insert_s: float = 0.4
+    push_speed: float = 0.15  # m/s along the board or ground
+    retract_s: float = 0.3
+    settle_s: float = 1.0  # everything the tool touched stays awake this long after the retract
+    max_sleep_wait_s: float = 1.5  # then until every island sleeps
+
+
+@dataclass
+class SimConfig:
+    plant: str = "vines"
+    variant: str = "base"
+    seed: int = 0
+    camera_width: int = 480
+    camera_height: int = 480
+    timeline: PushTimeline = field(default_factory=PushTimeline)
+    # Size overrides of the variant, for quick tests: vines in the curtain, leaves on the Dracaena.
+    n_vines: int | None = None
+    n_leaves: int | None = None
+    # Island sleeping: what makes pushes fast and keeps untouched foliage still. Off only to compare.
+    sleep: bool = True
+
+
+def build_scene(config: SimConfig, seed: int) -> tuple[SceneModel, PlantSetup]:
+    setup = plant_setup(config.plant)
+    if config.plant == "vines":
+        overrides = {} if config.n_vines is None else {"n_vines": config.n_vines}
+        return build_vines_scene(vines_params(config.variant, **overrides), seed), setup
+    overrides = {} if config.n_leaves is None else {"n_leaves": config.n_leaves}
+    return build_dracaena_scene(dracaena_params(config.variant, **overrides), seed), setup
+
+
+def check_sim_config(config: SimConfig) -> None:
+    """Fail early, naming the problem, on an unknown plant or variant."""
+    build_params = {"vines": vines_params, "dracaena": dracaena_params}
+    if config.plant not in build_params:
+        raise ValueError(f"Unknown plant {config.plant!r}; choose one of {sorted(build_params)}")
+    build_params[config.plant](config.variant)
+    if config.camera_width < 16 or config.camera_height < 16:
+        raise ValueError("Camera images must be at least 16 x 16 pixels")
+
+
+@dataclass
+class SceneObservation:
+    camera_rgb: np.ndarray  # (H, W, 3) uint8
+    camera_depth: np.ndarray  # (H, W) float32 metres along the optical axis, 0 = no reading
+    camera: CameraModel
+    maps: WorkspaceMaps
+    tool_position: np.ndarray  # (3,) tool tip, workspace frame
+
+
+@dataclass
+class GroundTruth:
+    camera_classes: np.ndarray  # (H, W) uint8: CLASS_OTHER / SURFACE / PLANT / ROBOT
+    map_classes: np.ndarray  # (rows, cols) uint8, resampled like the observation's maps
+    plant_pose: np.ndarray | None  # workspace_from_plant 4x4 for plants that wobble
+
+
+@dataclass
+class PushResult:
+    executed: Push
+    physics_steps: int
+    awake_trees: int  # kinematic trees still awake when the after-image is taken (0 = at rest)
+    tool_min: np.ndarray  # bounding box of every tool position commanded during the push (workspace)
+    tool_max: np.ndarray
+
+
+class PlantSim:
+    def __init__(self, config: SimConfig | None = None):
+        self.config = config or SimConfig()
+        check_sim_config(self.config)
+        self.setup = plant_setup(self.config.plant)
+        self._renderer: mujoco.Renderer | None = None
+        self.seed: int | None = None
+        self.reset(self.config.seed)
+
+    # ---- scene life cycle --------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        """Put the plant of ``seed`` (default: the current one) in front of the camera, at rest.
+
+        A new seed builds and settles a new scene; the current seed restores its settled state exactly.
+        """
+        seed = self.seed if seed is None else int(seed)
+        if seed != self.seed:
+            self._build(seed)
+        mujoco.mj_copyData(self.data, self.model, self._settled)
+        self._wobble_rng = np.random.default_rng([seed, 1])
+        self._wobble = np.zeros(5)  # yaw, tilt about x, tilt about y, shift x, shift y
+        self.tool_position = self._workspace_of(self.data.mocap_pos[self._tool_mocap])
+        mujoco.mj_forward(self.model, self.data)
+
+    def _build(self, seed: int) -> None:
+        self.close()
+        scene, _ = build_scene(self.config, seed)
+        self.scene = scene
+        self.model = mujoco.MjModel.from_xml_string(scene.xml)
+        self.data = mujoco.MjData(self.model)
+        self.seed = seed
+        self._base_damping = self.model.dof_damping.copy()
+        self._tool_body = self.model.body(TOOL_BODY).id
+        self._tool_mocap = self.model.body(TOOL_BODY).mocapid[0]
+        self._sleep_policy = self.model.tree_sleep_policy.copy()
+        self._plant_mocap = self.model.body(PLANT_BASE_BODY).mocapid[0] if scene.wobble is not None else None
+        self._camera_id = self.model.camera(scene.camera_name).id
+        self._geom_classes = self._classify_geoms()
+        self._presettle()
+        self._settled = copy.copy(self.data)
+        self._renderer = _headless_renderer(self.model, self.config.camera_height, self.config.camera_width)
+        mujoco.mj_forward(self.model, self.data)
+        self.camera = self._camera_model()
+        is_board = self.setup.workspace_map.projection == "board"
+        self._board = board_lookup(self.camera, self.setup.workspace_map) if is_board else None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
+    def _presettle(self) -> None:
+        m, d = self.model, self.data
+        m.opt.enableflags &= ~SLEEP_FLAG
+        m.dof_damping[:] = self._base_damping * self.scene.presettle_damping
+        self._step(int(self.scene.presettle_s / m.opt.timestep))
+        m.dof_damping[:] = self._base_damping
+        if self.config.sleep:
+            m.opt.enableflags |= SLEEP_FLAG
+            self._wait_for_sleep(3.0)
+
+    # ---- physics -----------------------------------------------------------------------------------
+    def _step(self, n: int) -> None:
+        for _ in range(n):
+            mujoco.mj_step(self.model, self.data)
+
+    def awake_trees(self) -> int:
+        return int(np.sum(self.data.tree_asleep < 0))
+
+    def _wait_for_sleep(self, max_s: float) -> int:
+        if not self.config.sleep:
+            return 0
+        steps = 0
+        while self.awake_trees() and steps * self.model.opt.timestep < max_s:
+            mujoco.mj_step(self.model, self.data)
+            steps += 1
+        return steps
+
+    def _world_of(self, p_ws: np.ndarray) -> np.ndarray:
+        t = self.scene.world_from_workspace
+        return t[:3, :3] @ p_ws + t[:3, 3]
+
+    def _workspace_of(self, p_world: np.ndarray) -> np.ndarray:
+        t = self.scene.world_from_workspace
+        return t[:3, :3].T @ (np.asarray(p_world) - t[:3, 3])
+
+    def _set_tool(self, p_ws: np.ndarray) -> None:
+        self.data.mocap_pos[self._tool_mocap] = self._world_of(p_ws)
+        self.tool_position = np.asarray(p_ws, dtype=np.float64).copy()
+
+    @staticmethod
+    def _plant_pose_world(wobble: np.ndarray) -> np.ndarray:
+        """world_from_plant for a wobble (yaw, tilt about x, tilt about y, shift x, shift y)."""
+        yaw, tilt_x, tilt_y, dx, dy = wobble
+        pose = np.eye(4)
+        pose[:3, :3] = rotation_zyx(yaw, tilt_y, tilt_x)
+        pose[:3, 3] = [dx, dy, 0.0]
+        return pose
+
+    def _next_wobble(self) -> np.ndarray:
+        w = self.scene.wobble
+        step = np.array(
+            [math.radians(w.max_yaw_deg), math.radians(w.max_tilt_deg), math.radians(w.max_tilt_deg), w.max_shift, w.max_shift]
+        )
+        return np.clip(self._wobble + self._wobble_rng.uniform(-step, step), -2 * step, 2 * step)
+
+    def push(self, push: Push) -> PushResult:
+        """Execute one push primitive, clipped to the workspace; return what was executed."""
+        executed = self.setup.action_space.clip(push)
+        waypoints = push_waypoints(executed, self.setup.clearance_z)
+        timeline = self.config.timeline
+        phases = [
+            (waypoints[0], waypoints[1], timeline.insert_s),
+            (waypoints[1], waypoints[2], executed.length / timeline.push_speed),
+            (waypoints[2], waypoints[3], timeline.retract_s),
+        ]
+        self._set_tool(waypoints[0])  # above the start: clear of the plant, so the move there is free
+        wobble_from = self._wobble
+        wobble_to = self._next_wobble() if self._plant_mocap is not None else wobble_from
+        steps_total = sum(max(1, round(duration / self.model.opt.timestep)) for *_, duration in phases)
+        steps = 0
+        held = set()
+        tool_min, tool_max = waypoints.min(axis=0), waypoints.max(axis=0)
+        for a, b, duration in phases:
+            n = max(1, round(duration / self.model.opt.timestep))
+            for i in range(n):
+                s = 0.5 - 0.5 * math.cos(math.pi * (i + 1) / n)  # smooth start and stop
+                self._set_tool(a + (b - a) * s)
+                tool_min, tool_max = np.minimum(tool_min, self.tool_position), np.maximum(tool_max, self.tool_position)
+                if self._plant_mocap is not None:
+                    self._move_plant(wobble_from + (wobble_to - wobble_from) * (steps + i + 1) / steps_total)
+                mujoco.mj_step(self.model, self.data)
+                held |= self._keep_touched_trees_awake()
+            steps += n
+        self._wobble = wobble_to
+        # Touched trees stay awake through the settle phase too, so they finish springing back
+        # instead of dozing off on the way.
+        steps += self._settle(held)
+        return PushResult(executed, steps, self.awake_trees(), tool_min, tool_max)
+
+    def _settle(self, held: set[int]) -> int:
+        n_settle = round(self.config.timeline.settle_s / self.model.opt.timestep)
+        self._step(n_settle)
+        self.model.tree_sleep_policy[list(held)] = self._sleep_policy[list(held)]
+        return n_settle + self._wait_for_sleep(self.config.timeline.max_sleep_wait_s)
+
+    def null_rollout(self, seconds: float) -> int:
+        """The push timeline with the tool kept clear and every tree awake: what the scene does when
+        nothing touches it. Sleep cannot hide drift here, so this measures the simulator's drift."""
+        self.data.qvel[:] = -0.0  # bytewise non-zero: wakes every island
+        every_tree = set(range(self.model.ntree))
+        self.model.tree_sleep_policy[:] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+        steps = round(seconds / self.model.opt.timestep)
+        self._step(steps)
+        return steps + self._settle(every_tree)
+
+    def _keep_touched_trees_awake(self) -> set[int]:
+        """Forbid sleep to every tree the tool touches until the primitive ends.
+
+        The mocap tool has no velocity for MuJoCo's sleep test, so a vine pinned against the slowing
+        tool would fall asleep bent around it and stay so after the tool leaves.
+        """
+        d, m = self.data, self.model
+        if d.ncon == 0:
+            return set()
+        g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
+        b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
+        touched = np.concatenate([b2[b1 == self._tool_body], b1[b2 == self._tool_body]])
+        trees = set(m.body_treeid[touched].tolist()) - {-1}
+        if trees:
+            m.tree_sleep_policy[list(trees)] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+        return trees
+
+    def _move_plant(self, wobble: np.ndarray) -> None:
+        pose = self._plant_pose_world(wobble)
+        self.data.mocap_pos[self._plant_mocap] = pose[:3, 3]
+        self.data.mocap_quat[self._plant_mocap] = quat_from_matrix(pose[:3, :3])
+        # Trees hanging from a moving mocap body keep zero joint velocity and would doze off in place;
+        # -0.0 is bytewise non-zero, which MuJoCo takes as a wake-up call, and is otherwise harmless.
+        self.data.qvel[self.data.qvel == 0] = -0.0
+
+    def park(self) -> None:
+        """Move the tool (at clearance height) to its parking pose, out of the camera's view."""
+        # After a push the tool is retracted to clearance height, so the way to the parking pose is free.
+        self._set_tool(self._workspace_of(self.model.body(TOOL_BODY).pos))
+        mujoco.mj_forward(self.model, self.data)
+
+    # ---- sensing -----------------------------------------------------------------------------------
+    def _camera_model(self) -> CameraModel:
+        w, h = self.config.camera_width, self.config.camera_height
+        fovy = math.radians(self.model.cam_fovy[self._camera_id])
+        f = (h / 2.0) / math.tan(fovy / 2.0)
+        world_from_cam = np.eye(4)
+        world_from_cam[:3, :3] = self.data.cam_xmat[self._camera_id].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])
+        world_from_cam[:3, 3] = self.data.cam_xpos[self._camera_id]
+        workspace_from_camera = np.linalg.inv(self.scene.world_from_workspace) @ world_from_cam
+        return CameraModel(w, h, f, f, (w - 1) / 2.0, (h - 1) / 2.0, workspace_from_camera)
+
+    def _render(self, mode: str) -> np.ndarray:
+        r = self._renderer
+        r.update_scene(self.data, camera=self._camera_id)
+        if mode == "depth":
+            r.enable_depth_rendering()
+        elif mode == "segmentation":
+            r.enable_segmentation_rendering()
+        try:
+            return r.render().copy()
+        finally:
+            r.disable_depth_rendering()
+            r.disable_segmentation_rendering()
+
+    def _tool_footprint(self) -> np.ndarray:
+        tip = self.tool_position
+        top = tip + np.array([0.0, 0.0, self.scene.tool_length])
+        return capsule_footprint(self.camera, tip, top, self.scene.tool_radius)
+
+    def _frames(self) -> tuple[np.ndarray, np.ndarray]:
+        mujoco.mj_forward(self.model, self.data)
+        rgb = self._render("rgb")
+        depth = self._render("depth").astype(np.float32)
+        depth[depth >= self.model.vis.map.zfar * self.model.stat.extent * 0.999] = 0.0  # nothing there
+        return rgb, depth
+
+    def observe(self) -> SceneObservation:
+        rgb, depth = self._frames()
+        maps, _ = self._maps(rgb, depth)
+        return SceneObservation(rgb, depth, self.camera, maps, self.tool_position.copy())
+
+    def _maps(self, rgb: np.ndarray, depth: np.ndarray) -> tuple[WorkspaceMaps, MapLookup]:
+        return make_workspace_maps(
+            rgb, depth, self.camera, self.setup.workspace_map, occluded=self._tool_footprint(), board=self._board
+        )
+
+    def ground_truth(self) -> GroundTruth:
+        """Exact segmentation of what the camera sees now, in camera and map pixels. Validation only."""
+        rgb, depth = self._frames()
+        _, lookup = self._maps(rgb, depth)
+        seg = self._render("segmentation")
+        ids, types = seg[..., 0], seg[..., 1]
+        classes = np.full(ids.shape, CLASS_OTHER, dtype=np.uint8)
+        is_geom = (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)
+        classes[is_geom] = self._geom_classes[ids[is_geom]]
+        pose = None
+        if self._plant_mocap is not None:
+            pose = np.linalg.inv(self.scene.world_from_workspace) @ self._plant_pose_world(self._wobble)
+        return GroundTruth(classes, lookup.resample(classes, fill=CLASS_OTHER), pose)
+
+    def _classify_geoms(self) -> np.ndarray:
+        classes = np.full(self.model.ngeom, CLASS_OTHER, dtype=np.uint8)
+        for g in range(self.model.ngeom):
+            body = self.model.body(self.model.geom_bodyid[g]).name
+            if self.model.geom(g).name in self.scene.surface_geoms:
+                classes[g] = CLASS_SURFACE
+            elif body == TOOL_BODY:
+                classes[g] = CLASS_ROBOT
+            elif body.startswith(PLANT_PREFIX):
+                classes[g] = CLASS_PLANT
+        return classes

@@ -1,0 +1,128 @@
+"""Measurements of the simulator itself: speed, drift and what random pushes reveal.
+
+They back the claims the test-bed must meet (a push in about a second, no drift, horizontal pushes
+revealing more than vertical ones) and are run by ``scripts/benchmark_sim.py`` and
+``scripts/sim_statistics.py``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from ..actions import Push, sample_grid_pushes
+from ..labels import reveal
+from .simulator import PlantSim, SceneObservation, SimConfig
+
+
+def revealed_cm2(sim: PlantSim, before: SceneObservation, after: SceneObservation) -> float:
+    revealed, _ = reveal(sim.setup.label_rule, before.maps, after.maps)
+    return sim.setup.area_cm2(revealed)
+
+
+@dataclass
+class PushTiming:
+    push_s: float  # physics of the whole primitive, settling included
+    observe_s: float  # rendering and resampling onto the workspace map
+
+    @property
+    def total_s(self) -> float:
+        return self.push_s + self.observe_s
+
+
+def time_pushes(config: SimConfig, n_pushes: int, seed: int = 0, progress: bool = True) -> list[PushTiming]:
+    """Wall time of random pushes on one scene (the scene is built and settled beforehand, untimed)."""
+    sim = PlantSim(config)
+    pushes = sample_grid_pushes(sim.setup.action_space, np.random.default_rng(seed), n_pushes)
+    timings = []
+    try:
+        for push in tqdm(pushes, desc=f"timing {config.plant}", unit="push", disable=not progress):
+            t0 = time.perf_counter()
+            sim.push(push)
+            t1 = time.perf_counter()
+            sim.observe()
+            timings.append(PushTiming(t1 - t0, time.perf_counter() - t1))
+    finally:
+        sim.close()
+    return timings
+
+
+@dataclass
+class DriftRecord:
+    scene_seed: int
+    null_cm2: float  # the push timeline with the tool kept clear and every tree awake
+    poke_cm2: float  # a zero-length push: insert and retract in place
+    push_cm2: float  # a full push from the same start
+    max_drift_mm: float  # largest body displacement during the null rollout
+
+
+def drift_study(config: SimConfig, n_scenes: int, seed: int = 0, progress: bool = True) -> list[DriftRecord]:
+    """Per scene: what nothing, a poke and a push reveal, each from the same settled start."""
+    rng = np.random.default_rng(seed)
+    sim = PlantSim(config)
+    timeline = config.timeline
+    null_seconds = timeline.insert_s + sim.setup.action_space.max_length / timeline.push_speed + timeline.retract_s
+    records = []
+    try:
+        for k in tqdm(range(n_scenes), desc="drift", unit="scene", disable=not progress):
+            scene_seed = config.seed + k
+            push = sample_grid_pushes(sim.setup.action_space, rng, 1)[0]
+            sim.reset(scene_seed)
+            before, positions = sim.observe(), sim.data.xpos.copy()
+            sim.null_rollout(null_seconds)
+            null = revealed_cm2(sim, before, sim.observe())
+            drift = float(np.linalg.norm(sim.data.xpos - positions, axis=1).max() * 1000.0)
+            sim.reset(scene_seed)
+            before = sim.observe()
+            sim.push(Push(push.x, push.y, push.z, push.theta, 0.0))
+            poke = revealed_cm2(sim, before, sim.observe())
+            sim.reset(scene_seed)
+            before = sim.observe()
+            sim.push(push)
+            records.append(DriftRecord(scene_seed, null, poke, revealed_cm2(sim, before, sim.observe()), drift))
+    finally:
+        sim.close()
+    return records
+
+
+@dataclass
+class PushRecord:
+    scene_seed: int
+    push: Push
+    revealed_cm2: float
+
+
+def random_push_study(
+    config: SimConfig, n_scenes: int, pushes_per_scene: int, seed: int = 0, progress: bool = True
+) -> list[PushRecord]:
+    """Uniformly random grid pushes, several per scene in sequence, as in self-supervised collection."""
+    rng = np.random.default_rng(seed)
+    sim = PlantSim(config)
+    records = []
+    try:
+        with tqdm(total=n_scenes * pushes_per_scene, desc="random pushes", unit="push", disable=not progress) as bar:
+            for k in range(n_scenes):
+                sim.reset(config.seed + k)
+                before = sim.observe()
+                for push in sample_grid_pushes(sim.setup.action_space, rng, pushes_per_scene):
+                    executed = sim.push(push).executed
+                    after = sim.observe()
+                    records.append(PushRecord(sim.seed, executed, revealed_cm2(sim, before, after)))
+                    before = after
+                    bar.update()
+    finally:
+        sim.close()
+    return records
+
+
+def mean_by_angle(records: list[PushRecord], angles: tuple[float, ...]) -> dict[float, list[float]]:
+    """Revealed areas grouped by push angle (degrees)."""
+    groups: dict[float, list[float]] = {round(math.degrees(a), 1): [] for a in angles}
+    for r in records:
+        nearest = min(angles, key=lambda a: abs(a - r.push.theta))
+        groups[round(math.degrees(nearest), 1)].append(r.revealed_cm2)
+    return groups

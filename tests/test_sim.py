@@ -1,0 +1,154 @@
+import hashlib
+import json
+import math
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from conftest import SMALL_DRACAENA, SMALL_VINES
+
+from ppg_lerobot.actions import Push
+from ppg_lerobot.labels import revealed_board
+from ppg_lerobot.sim import PlantSim, SimConfig
+from ppg_lerobot.sim.scene import CLASS_PLANT, CLASS_ROBOT, CLASS_SURFACE
+from ppg_lerobot.sim.studies import drift_study, time_pushes
+
+FINGERPRINT = """
+import hashlib, json, sys
+from ppg_lerobot.actions import Push
+from ppg_lerobot.sim import PlantSim, SimConfig
+sim = PlantSim(SimConfig(**json.loads(sys.argv[1])))
+digest = hashlib.sha256()
+for push in [Push(-0.05, 0.0, 0.012, 0.0, 0.15), Push(0.1, 0.1, 0.012, 2.0, 0.1)]:
+    sim.push(push)
+    seen = sim.observe()
+    for a in (seen.camera_rgb, seen.camera_depth, seen.maps.rgb, seen.maps.height, seen.maps.valid):
+        digest.update(a.tobytes())
+print(digest.hexdigest())
+"""
+
+
+def fingerprint(config: dict) -> str:
+    out = subprocess.run([sys.executable, "-c", FINGERPRINT, json.dumps(config)], capture_output=True, text=True, check=True)
+    return out.stdout.strip().splitlines()[-1]
+
+
+def test_same_seed_and_pushes_give_bit_identical_images_across_processes():
+    config = {"plant": "vines", "n_vines": 8, "camera_width": 96, "camera_height": 96, "seed": 5}
+    first, second = fingerprint(config), fingerprint(config)
+    assert first == second
+    assert fingerprint({**config, "seed": 6}) != first
+
+
+def test_observation_is_consistent_with_ground_truth(vines_sim):
+    seen = vines_sim.observe()
+    wmap = vines_sim.setup.workspace_map
+    assert seen.camera_rgb.shape == (128, 128, 3) and seen.camera_depth.dtype == np.float32
+    assert seen.maps.rgb.shape == (*wmap.shape, 3) and seen.maps.valid.mean() > 0.95
+    truth = vines_sim.ground_truth()
+    board = truth.map_classes == CLASS_SURFACE
+    assert {CLASS_SURFACE, CLASS_PLANT} <= set(np.unique(truth.map_classes))
+    # the board sits at height 0 and the vines in front of it
+    assert np.abs(seen.maps.height[board & seen.maps.valid]).max() < 0.005
+    assert np.median(seen.maps.height[(truth.map_classes == CLASS_PLANT) & seen.maps.valid]) > 0.01
+
+
+def test_a_push_reveals_board_along_its_path(vines_sim):
+    before = vines_sim.observe()
+    result = vines_sim.push(Push(0.0, 0.0, 0.012, 0.0, 0.15))
+    after = vines_sim.observe()
+    revealed, _ = revealed_board(before.maps, after.maps)
+    assert vines_sim.setup.area_cm2(revealed) > 20
+    assert result.awake_trees == 0  # everything came to rest before the after-image
+    truth = vines_sim.ground_truth()
+    assert (truth.camera_classes == CLASS_ROBOT).any()  # the retracted tool is in view ...
+    robot = truth.map_classes == CLASS_ROBOT
+    assert not after.maps.valid[robot].any()  # ... and masked out of the maps
+
+
+def test_pushes_are_clipped_and_the_tool_never_leaves_the_workspace(vines_sim):
+    space, clearance = vines_sim.setup.action_space, vines_sim.setup.clearance_z
+    for push in [Push(0.9, -0.9, 0.5, 5.0, 3.0), Push(-0.25, 0.19, -1.0, 0.0, 0.15), Push(0.0, 0.0, 0.012, 1.0, 0.0)]:
+        result = vines_sim.push(push)
+        assert space.is_feasible(result.executed)
+        region = space.region
+        assert region.x_min - 1e-9 <= result.tool_min[0] and result.tool_max[0] <= region.x_max + 1e-9
+        assert region.y_min - 1e-9 <= result.tool_min[1] and result.tool_max[1] <= region.y_max + 1e-9
+        assert space.z_levels[0] - 1e-9 <= result.tool_min[2] and result.tool_max[2] <= clearance + 1e-9
+
+
+def test_reset_restores_the_settled_plant_exactly(vines_sim):
+    first = vines_sim.observe().camera_rgb
+    vines_sim.push(Push(0.0, 0.0, 0.012, math.pi, 0.15))
+    assert not np.array_equal(vines_sim.observe().camera_rgb, first)
+    vines_sim.reset()
+    assert np.array_equal(vines_sim.observe().camera_rgb, first)
+
+
+def test_dracaena_wobbles_rigidly_within_bounds(dracaena_sim):
+    wobble = dracaena_sim.scene.wobble
+    plant_bodies = [b for b in range(dracaena_sim.model.nbody) if dracaena_sim.model.body(b).name.startswith("plant_leaf")]
+    yaws, shifts = [], []
+    for push in [Push(0.25, 0.0, 0.225, math.pi / 2, 0.15), Push(-0.2, 0.2, 0.275, 0.0, 0.15), Push(0.0, -0.25, 0.325, 0.0, 0.15)]:
+        pose_before = dracaena_sim.ground_truth().plant_pose
+        points_before = dracaena_sim.data.xpos[plant_bodies].copy()
+        dracaena_sim.push(push)
+        pose_after = dracaena_sim.ground_truth().plant_pose
+        relative = pose_after @ np.linalg.inv(pose_before)
+        yaw = math.degrees(math.atan2(relative[1, 0], relative[0, 0]))
+        tilt = math.degrees(math.acos(np.clip(relative[2, 2], -1, 1)))
+        assert abs(yaw) <= wobble.max_yaw_deg + 1e-6
+        assert tilt <= math.sqrt(2) * wobble.max_tilt_deg + 1e-6
+        assert np.all(np.abs(pose_after[:2, 3] - pose_before[:2, 3]) <= wobble.max_shift + 1e-9)
+        yaws.append(abs(yaw))
+        shifts.append(np.linalg.norm(pose_after[:2, 3] - pose_before[:2, 3]))
+        # leaves the probe did not touch moved with the plant: rigidly, up to their own small settling
+        points_after = dracaena_sim.data.xpos[plant_bodies]
+        predicted = points_before @ relative[:3, :3].T + relative[:3, 3]
+        residual = np.linalg.norm(points_after - predicted, axis=1)
+        moved = np.linalg.norm(points_after - points_before, axis=1)
+        assert np.median(residual) < 0.002 < np.median(moved)
+    assert max(yaws) > 0.2 * wobble.max_yaw_deg and max(shifts) > 0.1 * wobble.max_shift
+
+
+def test_dracaena_observation_is_a_top_down_height_map(dracaena_sim):
+    seen = dracaena_sim.observe()
+    truth = dracaena_sim.ground_truth()
+    ground = (truth.map_classes == CLASS_SURFACE) & seen.maps.valid
+    plant = (truth.map_classes == CLASS_PLANT) & seen.maps.valid
+    assert np.abs(seen.maps.height[ground]).max() < 0.005
+    assert 0.15 < np.percentile(seen.maps.height[plant], 90) < dracaena_sim.setup.clearance_z
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("plant", "fern", "Unknown plant 'fern'"),
+    ("variant", "dense", "Unknown vines variant 'dense'"),
+])
+def test_unknown_scenes_are_named(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        PlantSim(replace(SMALL_VINES, **{field: value}))
+
+
+def test_dracaena_variant_is_checked():
+    with pytest.raises(ValueError, match="Unknown dracaena variant 'sparse'"):
+        PlantSim(replace(SMALL_DRACAENA, variant="sparse"))
+
+
+def test_grown_dracaena_has_longer_leaves():
+    from ppg_lerobot.sim.dracaena import DRACAENA_VARIANTS
+
+    base, grown = DRACAENA_VARIANTS["base"], DRACAENA_VARIANTS["grown"]
+    assert min(grown.leaf_length) > min(base.leaf_length) and max(grown.leaf_length) > max(base.leaf_length)
+
+
+def test_null_rollout_barely_changes_the_scene():
+    (record,) = drift_study(SMALL_VINES, n_scenes=1, seed=0, progress=False)
+    assert record.null_cm2 <= 0.05 * record.push_cm2
+    assert record.max_drift_mm < 2.0
+
+
+def test_timing_study_reports_each_push():
+    timings = time_pushes(replace(SMALL_VINES, n_vines=6), n_pushes=2, progress=False)
+    assert len(timings) == 2 and all(t.push_s > 0 and t.observe_s > 0 for t in timings)
