@@ -1,0 +1,29 @@
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lerobot.teleoperators import TeleoperatorConfig
+
+from ppg_lerobot.plants import plant_setup
+
+
+@TeleoperatorConfig.register_subclass("ppg_random_push")
+@dataclass
+class RandomPushTeleopConfig(TeleoperatorConfig):
+    """Self-supervised data collection: uniformly random pushes from the plant's action grid.
+
+    Each trial is ``pushes_per_trial`` pushes followed by one end-of-trial action, so that the
+    recorded frame after the last push carries its after-image. Record with
+    ``--dataset.fps=F --dataset.episode_time_s=(pushes_per_trial + 1) / F --dataset.reset_time_s=0``
+    so that a LeRobot episode is exactly one trial.
+    """
+
+    plant: str = "vines"
+    seed: int = 0
+    pushes_per_trial: int = 10
+    angles_deg: list[float] | None = None  # restrict to some of the plant's angles, e.g. [0, 180]
+
+    def __post_init__(self):
+        plant_setup(self.plant)
+        if self.pushes_per_trial < 1:
+            raise ValueError(f"pushes_per_trial must be at least 1, got {self.pushes_per_trial}")

@@ -1,0 +1,104 @@
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+
+from lerobot.robots import Robot
+from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
+
+from ppg_lerobot.actions import ACTION_NAMES, Push
+from ppg_lerobot.features import STATE_KEYS, SceneState, action_features, observation_features, to_observation
+from ppg_lerobot.plants import plant_setup
+from ppg_lerobot.sim import VARIANTS, PlantSim
+
+from .config_ppg_sim import PPGSimRobotConfig
+from .devices import NothingToCalibrate
+
+logger = logging.getLogger(__name__)
+
+
+class PPGSimRobot(NothingToCalibrate, Robot):
+    """A kinematic grabber pushing a simulated plant, seen by a simulated RGB-D camera."""
+
+    config_class = PPGSimRobotConfig
+    name = "ppg_sim"
+
+    def __init__(self, config: PPGSimRobotConfig):
+        super().__init__(config)
+        self.config = config
+        self.cameras = {}
+        self.setup = plant_setup(config.plant)
+        self.sim: PlantSim | None = None
+        self.trial = 0
+        self.push_index = 0
+        self._new_plant_pending = False
+
+    @property
+    def observation_features(self) -> dict:
+        c = self.config
+        return observation_features(self.setup.workspace_map, c.camera_height, c.camera_width, c.publish_camera)
+
+    @property
+    def action_features(self) -> dict:
+        return action_features()
+
+    @property
+    def is_connected(self) -> bool:
+        return self.sim is not None
+
+    @check_if_already_connected
+    def connect(self, calibrate: bool = True) -> None:
+        self.sim = PlantSim(self.config.sim_config(self.config.seed))
+        self.trial, self.push_index = 0, 0
+        logger.info("Simulated %s (%s) ready, seed %d", self.config.plant, self.config.variant, self.sim.seed)
+
+    @property
+    def camera(self):
+        """Intrinsics and extrinsics (workspace frame) of the simulated camera."""
+        return self.sim.camera
+
+    def new_plant(self, seed: int | None = None) -> None:
+        """Replace the plant: by default the next trial's seed (or the same one for fixed-seed trials)."""
+        self.trial += 1
+        if seed is None:
+            seed = self.config.seed + self.trial if self.config.new_plant_each_trial else self.config.seed
+        self.sim.reset(seed)
+        self.push_index = 0
+        self._new_plant_pending = False
+
+    @check_if_not_connected
+    def get_observation(self) -> dict:
+        if self._new_plant_pending:
+            self.new_plant()
+        seen = self.sim.observe()
+        state = SceneState(
+            tool_position=seen.tool_position,
+            plant_index=self.setup.plant_index,
+            variant_index=VARIANTS[self.config.plant].index(self.config.variant),
+            scene_seed=self.sim.seed,
+            push_index=self.push_index,
+        )
+        raw = (seen.camera_rgb, seen.camera_depth) if self.config.publish_camera else (None, None)
+        return to_observation(seen.maps, self.setup.workspace_map, state, *raw)
+
+    @check_if_not_connected
+    def send_action(self, action: Mapping) -> dict:
+        if action and not any(k in action for k in ACTION_NAMES) and set(action) <= set(STATE_KEYS):
+            # lerobot-rollout's return-to-initial-position sends state dicts: park the tool
+            self.sim.park()
+            return dict(action)
+        push = Push.from_action(action)
+        if push.is_end_of_trial:
+            self.sim.park()
+            self._new_plant_pending = True
+            return push.to_action()
+        result = self.sim.push(push)
+        self.push_index += 1
+        if result.executed != push:
+            logger.info("Push clipped to the workspace: %s -> %s", push, result.executed)
+        return result.executed.to_action()
+
+    @check_if_not_connected
+    def disconnect(self) -> None:
+        self.sim.close()
+        self.sim = None

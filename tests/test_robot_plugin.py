@@ -1,0 +1,148 @@
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lerobot.robots.utils import make_robot_from_config
+from lerobot.teleoperators.utils import make_teleoperator_from_config
+from lerobot_robot_ppg import PPGSimRobot, PPGSimRobotConfig, RandomPushTeleop, RandomPushTeleopConfig
+
+from ppg_lerobot.actions import ACTION_NAMES, Push
+from ppg_lerobot.features import STATE_KEYS, maps_from_observation
+from ppg_lerobot.plants import VINES
+
+BIN = Path(sys.executable).parent
+TINY = dict(n_vines=6, camera_width=64, camera_height=64)
+
+
+@pytest.fixture
+def robot():
+    robot = make_robot_from_config(PPGSimRobotConfig(seed=2, **TINY))
+    robot.connect()
+    yield robot
+    robot.disconnect()
+
+
+def test_features_follow_the_shared_layout(robot):
+    assert isinstance(robot, PPGSimRobot)
+    obs = robot.get_observation()
+    features = robot.observation_features
+    assert set(obs) == set(features)
+    assert features["map_depth"] == (400, 400, 1) and features["camera_rgb"] == (64, 64, 3)
+    assert all(features[k] is float for k in STATE_KEYS)
+    assert list(robot.action_features) == list(ACTION_NAMES)
+    maps = maps_from_observation(obs, VINES.workspace_map)
+    assert maps.valid.mean() > 0.9 and obs["scene_seed.pos"] == 2.0
+
+
+def test_send_action_returns_the_executed_clipped_push(robot):
+    sent = robot.send_action(Push(0.35, 0.0, 0.4, -0.5, 0.15).to_action())
+    executed = Push.from_action(sent)
+    assert executed == Push(0.2, 0.0, 0.012, 0.0, 0.0)
+    assert robot.get_observation()["push_index.pos"] == 1.0
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        ({"push_x.pos": 0.0}, "missing keys"),
+        ({**Push(0, 0, 0.012, 0, 0.1).to_action(), "push_y.pos": float("nan")}, "not finite: push_y.pos"),
+        ({**Push(0, 0, 0.012, 0, 0.1).to_action(), "push_theta.pos": None}, "push_theta.pos.*not a number"),
+    ],
+)
+def test_bad_actions_are_refused_with_their_name(robot, action, message):
+    before = robot.sim.data.qpos.copy()
+    with pytest.raises(ValueError, match=message):
+        robot.send_action(action)
+    assert np.array_equal(robot.sim.data.qpos, before)  # nothing moved
+
+
+def test_end_of_trial_brings_a_new_plant(robot):
+    robot.send_action(Push(0.0, 0.0, 0.012, 0.0, 0.1).to_action())
+    robot.send_action(Push.end_of_trial().to_action())
+    obs = robot.get_observation()
+    assert obs["scene_seed.pos"] == 3.0 and obs["push_index.pos"] == 0.0
+
+
+def test_fixed_seed_trials_restart_the_same_plant():
+    robot = PPGSimRobot(PPGSimRobotConfig(seed=4, new_plant_each_trial=False, **TINY))
+    robot.connect()
+    first = robot.get_observation()["map_rgb"]
+    robot.send_action(Push(0.0, 0.0, 0.012, math.pi, 0.15).to_action())
+    robot.send_action(Push.end_of_trial().to_action())
+    again = robot.get_observation()
+    robot.disconnect()
+    assert again["scene_seed.pos"] == 4.0 and np.array_equal(again["map_rgb"], first)
+
+
+def test_rollout_style_state_dicts_park_the_tool(robot):
+    robot.send_action(Push(0.0, 0.0, 0.012, 0.0, 0.1).to_action())
+    state = {k: v for k, v in robot.get_observation().items() if k in STATE_KEYS}
+    assert robot.send_action(state) == state
+    assert robot.get_observation()["tool_x.pos"] == pytest.approx(0.7)
+
+
+def test_unknown_variant_fails_at_configuration():
+    with pytest.raises(ValueError, match="Unknown vines variant 'dense'"):
+        PPGSimRobotConfig(variant="dense")
+
+
+def test_random_push_teleop_ends_each_trial():
+    teleop = make_teleoperator_from_config(RandomPushTeleopConfig(pushes_per_trial=2, angles_deg=[0, 180], seed=1))
+    assert isinstance(teleop, RandomPushTeleop)
+    teleop.connect()
+    actions = [Push.from_action(teleop.get_action()) for _ in range(6)]
+    assert [a.is_end_of_trial for a in actions] == [False, False, True, False, False, True]
+    assert {round(a.theta, 6) for a in actions if not a.is_end_of_trial} <= {0.0, round(math.pi, 6)}
+    assert all(VINES.action_space.is_feasible(a) for a in actions if not a.is_end_of_trial)
+
+
+def record(tmp_path, *extra):
+    return subprocess.run(
+        [
+            str(BIN / "lerobot-record"),
+            "--robot.type=ppg_sim",
+            "--robot.n_vines=6",
+            "--robot.camera_width=64",
+            "--robot.camera_height=64",
+            "--teleop.type=ppg_random_push",
+            "--teleop.pushes_per_trial=2",
+            "--dataset.repo_id=local/ppg_sim_test",
+            f"--dataset.root={tmp_path / 'dataset'}",
+            "--dataset.num_episodes=1",
+            "--dataset.fps=1",
+            "--dataset.episode_time_s=3",
+            "--dataset.reset_time_s=0",
+            "--dataset.push_to_hub=false",
+            "--dataset.no_stamp=true",
+            "--dataset.single_task=reveal the board",
+            "--play_sounds=false",
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_stock_lerobot_record_discovers_the_plugins_and_records_pushes(tmp_path):
+    result = record(tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    from lerobot.datasets import LeRobotDataset
+
+    dataset = LeRobotDataset("local/ppg_sim_test", root=tmp_path / "dataset")
+    assert dataset.num_episodes == 1 and len(dataset) == 3
+    assert dataset.meta.features["observation.images.map_depth"]["info"]["is_depth_map"]
+    actions = [Push.from_array(dataset[i]["action"].numpy()) for i in range(3)]
+    assert [a.is_end_of_trial for a in actions] == [False, False, True]  # the last frame is the after-image
+    pushes = [dataset[i]["observation.state"][STATE_KEYS.index("push_index.pos")].item() for i in range(3)]
+    assert pushes == [0.0, 1.0, 2.0]
+    assert "Traceback" not in result.stderr
+
+
+def test_lerobot_record_names_a_bad_robot_option(tmp_path):
+    result = record(tmp_path, "--robot.variant=dense")
+    assert result.returncode != 0
+    assert "Unknown vines variant 'dense'" in result.stderr + result.stdout
