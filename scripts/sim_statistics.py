@@ -34,6 +34,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--variant", default="base")
     parser.add_argument("--drift-scenes", type=int, default=20)
+    parser.add_argument("--warmup-pushes", type=int, default=5, help="random pushes before the second drift study")
     parser.add_argument("--scenes", type=int, default=24)
     parser.add_argument("--pushes-per-scene", type=int, default=10)
     parser.add_argument("--n-vines", type=int, default=None)
@@ -43,8 +44,6 @@ def main(argv: list[str] | None = None) -> dict:
     config = SimConfig(plant="vines", variant=args.variant, seed=args.seed, n_vines=args.n_vines)
     setup = plant_setup("vines")
 
-    drift = drift_study(config, args.drift_scenes, seed=args.seed)
-    null, poke, push = (mean_ci([getattr(r, k) for r in drift]) for k in ("null_cm2", "poke_cm2", "push_cm2"))
     pushes = random_push_study(
         SimConfig(plant="vines", variant=args.variant, seed=args.seed + 10_000, n_vines=args.n_vines),
         args.scenes,
@@ -53,23 +52,35 @@ def main(argv: list[str] | None = None) -> dict:
     )
     by_angle = {angle: mean_ci(v) for angle, v in mean_by_angle(pushes, setup.action_space.angles).items() if v}
     random_mean = mean_ci([r.revealed_cm2 for r in pushes])
+    drift = {
+        w: drift_study(config, args.drift_scenes, warmup_pushes=w, seed=args.seed) for w in (0, args.warmup_pushes)
+    }
+    keys = ("null_cm2", "poke_cm2", "push_cm2")
+    cis = {w: {k: mean_ci([getattr(r, k) for r in rs]) for k in keys} for w, rs in drift.items()}
 
     lines = [
         f"# Simulated vines ({args.variant}): drift and revealed area",
         "",
-        f"Drift over {len(drift)} scenes (cm^2 revealed inside the region of interest, mean [95% CI]):",
+        f"Drift over {args.drift_scenes} scenes (cm^2 revealed inside the region of interest, mean [95% CI]), "
+        f"from a freshly settled scene and from the scene after {args.warmup_pushes} random pushes. The null "
+        "rollout wakes every vine, so sleeping cannot hide drift or strain left by earlier pushes.",
         "",
-        "| rollout | revealed cm^2 | share of a full push |",
-        "|---|---|---|",
-        f"| null: tool clear, every vine awake | {null} | {null.mean / push.mean:.1%} |",
-        f"| zero-length push (poke) | {poke} | {poke.mean / push.mean:.1%} |",
-        f"| full push from the same start | {push} | 100% |",
+        "| state | null: tool clear, all awake | zero-length push (poke) | full push, same start | null / random push | poke / random push |",
+        "|---|---|---|---|---|---|",
+    ]
+    for w, ci in cis.items():
+        lines.append(
+            f"| after {w} pushes | {ci['null_cm2']} | {ci['poke_cm2']} | {ci['push_cm2']} | "
+            f"{ci['null_cm2'].mean / random_mean.mean:.1%} | {ci['poke_cm2'].mean / random_mean.mean:.1%} |"
+        )
+    every = [r for rs in drift.values() for r in rs]
+    lines += [
         "",
-        f"Largest body displacement during a null rollout: median {np.median([r.max_drift_mm for r in drift]):.2f} mm, "
-        f"max {max(r.max_drift_mm for r in drift):.2f} mm.",
+        f"Largest body displacement during a null rollout: median {np.median([r.max_drift_mm for r in every]):.2f} mm, "
+        f"max {max(r.max_drift_mm for r in every):.2f} mm.",
         "",
-        f"Random pushes ({len(pushes)} over {args.scenes} scenes): mean revealed {random_mean} cm^2; "
-        f"null drift is {null.mean / random_mean.mean:.1%} of it, a poke {poke.mean / random_mean.mean:.1%}.",
+        f"Random pushes ({len(pushes)} over {args.scenes} scenes, {args.pushes_per_scene} in a row per scene): "
+        f"mean revealed {random_mean} cm^2.",
         "",
         "| push angle (deg) | pushes | mean revealed cm^2 [95% CI] |",
         "|---|---|---|",
@@ -78,9 +89,9 @@ def main(argv: list[str] | None = None) -> dict:
     args.output.mkdir(parents=True, exist_ok=True)
     (args.output / "statistics.md").write_text("\n".join(lines) + "\n")
     summary = {
-        "drift": [asdict(r) for r in drift],
-        "null_share_of_random_push": null.mean / random_mean.mean,
-        "poke_share_of_random_push": poke.mean / random_mean.mean,
+        "drift": [asdict(r) for r in every],
+        "null_share_of_random_push": {w: ci["null_cm2"].mean / random_mean.mean for w, ci in cis.items()},
+        "poke_share_of_random_push": {w: ci["poke_cm2"].mean / random_mean.mean for w, ci in cis.items()},
         "by_angle": {str(a): asdict(ci) for a, ci in by_angle.items()},
         "random_push_mean_cm2": random_mean.mean,
     }

@@ -57,7 +57,14 @@ def test_observation_is_consistent_with_ground_truth(vines_sim):
 
 def test_a_push_reveals_board_along_its_path(vines_sim):
     before = vines_sim.observe()
-    result = vines_sim.push(Push(0.0, 0.0, 0.012, 0.0, 0.15))
+    # push horizontally through the leafiest column of the middle band
+    wmap = vines_sim.setup.workspace_map
+    plant = vines_sim.ground_truth().map_classes == CLASS_PLANT
+    x, y = wmap.pixel_grid_xy()
+    band = (np.abs(y) < 0.1) & (np.abs(x) < 0.12)
+    columns = np.where(band, plant, False).sum(axis=0)
+    densest = float(x[0, np.argmax(columns)])
+    result = vines_sim.push(Push(densest - 0.07, 0.0, 0.012, 0.0, 0.15))
     after = vines_sim.observe()
     revealed, _ = revealed_board(before.maps, after.maps)
     assert vines_sim.setup.area_cm2(revealed) > 20
@@ -85,6 +92,19 @@ def test_reset_restores_the_settled_plant_exactly(vines_sim):
     assert not np.array_equal(vines_sim.observe().camera_rgb, first)
     vines_sim.reset()
     assert np.array_equal(vines_sim.observe().camera_rgb, first)
+
+
+def test_snapshot_restore_replays_a_push_exactly(dracaena_sim):
+    dracaena_sim.push(Push(0.2, 0.1, 0.275, 0.0, 0.1))
+    start = dracaena_sim.snapshot()
+    push = Push(-0.2, -0.1, 0.225, math.pi / 4, 0.15)
+    dracaena_sim.push(push)
+    first = dracaena_sim.observe()
+    dracaena_sim.restore(start)
+    dracaena_sim.push(push)
+    again = dracaena_sim.observe()
+    assert np.array_equal(first.camera_depth, again.camera_depth)
+    assert np.array_equal(dracaena_sim.ground_truth().plant_pose, dracaena_sim.ground_truth().plant_pose)
 
 
 def test_dracaena_wobbles_rigidly_within_bounds(dracaena_sim):

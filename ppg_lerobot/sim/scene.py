@@ -89,7 +89,7 @@ def rotation_zyx(yaw: float, pitch: float = 0.0, roll: float = 0.0) -> np.ndarra
     return rz @ ry @ rx
 
 
-def common_header(timestep: float = 0.004, iterations: int = 15) -> str:
+def common_header(timestep: float = 0.008, iterations: int = 15) -> str:
     """Solver settings measured to keep 40 vines under a second per push (see sim-notes).
 
     The no-slip pass makes static friction static: without it, resting contacts creep and a woken
@@ -99,7 +99,7 @@ def common_header(timestep: float = 0.004, iterations: int = 15) -> str:
     return f"""
 <compiler angle="degree" autolimits="true"/>
 <option timestep="{timestep}" solver="PGS" iterations="{iterations}" tolerance="1e-4" noslip_iterations="5"
-        integrator="implicitfast" viscosity="0.02" sleep_tolerance="0.005"/>
+        integrator="implicitfast" viscosity="0.02" sleep_tolerance="0.003"/>
 <visual>
   <quality shadowsize="0" offsamples="0" numslices="8" numstacks="4"/>
   <global offwidth="1280" offheight="1280"/>

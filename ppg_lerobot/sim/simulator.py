@@ -48,6 +48,7 @@ from .scene import (  # noqa: E402
 from .vines import build_vines_scene, vines_params  # noqa: E402
 
 SLEEP_FLAG = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+NEVER_SLEEP = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
 
 
 def _headless_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
@@ -76,8 +77,11 @@ class PushTimeline:
     insert_s: float = 0.4
     push_speed: float = 0.15  # m/s along the board or ground
     retract_s: float = 0.3
-    settle_s: float = 1.0  # everything the tool touched stays awake this long after the retract
-    max_sleep_wait_s: float = 1.5  # then until every island sleeps
+    # After the retract, everything the push woke stays awake until it has been calm (tip speed under
+    # the sleep tolerance) for calm_s, at most settle_s; then MuJoCo puts it to sleep.
+    calm_s: float = 0.4
+    settle_s: float = 3.0
+    max_sleep_wait_s: float = 1.0
 
 
 @dataclass
@@ -93,10 +97,12 @@ class SimConfig:
     n_leaves: int | None = None
     # Island sleeping: what makes pushes fast and keeps untouched foliage still. Off only to compare.
     sleep: bool = True
+    # Rectangle (x_min, x_max, y_min, y_max, m) where no push may start; None keeps the plant's default.
+    excluded_rect: list[float] | None = None
 
 
 def build_scene(config: SimConfig, seed: int) -> tuple[SceneModel, PlantSetup]:
-    setup = plant_setup(config.plant)
+    setup = plant_setup(config.plant, config.excluded_rect)
     if config.plant == "vines":
         overrides = {} if config.n_vines is None else {"n_vines": config.n_vines}
         return build_vines_scene(vines_params(config.variant, **overrides), seed), setup
@@ -110,6 +116,7 @@ def check_sim_config(config: SimConfig) -> None:
     if config.plant not in build_params:
         raise ValueError(f"Unknown plant {config.plant!r}; choose one of {sorted(build_params)}")
     build_params[config.plant](config.variant)
+    plant_setup(config.plant, config.excluded_rect)
     if config.camera_width < 16 or config.camera_height < 16:
         raise ValueError("Camera images must be at least 16 x 16 pixels")
 
@@ -139,11 +146,20 @@ class PushResult:
     tool_max: np.ndarray
 
 
+@dataclass
+class SimSnapshot:
+    seed: int
+    data: mujoco.MjData
+    tool_position: np.ndarray
+    wobble: np.ndarray
+    wobble_rng_state: dict
+
+
 class PlantSim:
     def __init__(self, config: SimConfig | None = None):
         self.config = config or SimConfig()
         check_sim_config(self.config)
-        self.setup = plant_setup(self.config.plant)
+        self.setup = plant_setup(self.config.plant, self.config.excluded_rect)
         self._renderer: mujoco.Renderer | None = None
         self.seed: int | None = None
         self.reset(self.config.seed)
@@ -163,6 +179,20 @@ class PlantSim:
         self.tool_position = self._workspace_of(self.data.mocap_pos[self._tool_mocap])
         mujoco.mj_forward(self.model, self.data)
 
+    def snapshot(self) -> SimSnapshot:
+        """The complete state of the current scene, to come back to with ``restore``."""
+        return SimSnapshot(self.seed, copy.copy(self.data), self.tool_position.copy(), self._wobble.copy(),
+                           copy.deepcopy(self._wobble_rng.bit_generator.state))
+
+    def restore(self, snapshot: SimSnapshot) -> None:
+        if snapshot.seed != self.seed:
+            raise ValueError(f"Snapshot of scene {snapshot.seed} cannot be restored into scene {self.seed}")
+        mujoco.mj_copyData(self.data, self.model, snapshot.data)
+        self.tool_position = snapshot.tool_position.copy()
+        self._wobble = snapshot.wobble.copy()
+        self._wobble_rng.bit_generator.state = copy.deepcopy(snapshot.wobble_rng_state)
+        mujoco.mj_forward(self.model, self.data)
+
     def _build(self, seed: int) -> None:
         self.close()
         scene, _ = build_scene(self.config, seed)
@@ -177,6 +207,7 @@ class PlantSim:
         self._plant_mocap = self.model.body(PLANT_BASE_BODY).mocapid[0] if scene.wobble is not None else None
         self._camera_id = self.model.camera(scene.camera_name).id
         self._geom_classes = self._classify_geoms()
+        self._set_sleep_lengths()
         self._presettle()
         self._settled = copy.copy(self.data)
         self._renderer = _headless_renderer(self.model, self.config.camera_height, self.config.camera_width)
@@ -195,6 +226,26 @@ class PlantSim:
             self.close()
         except Exception:  # noqa: BLE001 - interpreter shutdown
             pass
+
+    def _set_sleep_lengths(self) -> None:
+        """Measure each hinge's velocity for the sleep test at the far end of what it carries.
+
+        MuJoCo scales angular velocities by a length of the hinge's own geometry, so a whole vine
+        swinging slowly about its top hinge, its tip still moving centimetres per second, would count as
+        at rest and be frozen mid-swing. With the carried length, the tolerance bounds the speed of the
+        tip instead.
+        """
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        reach = np.zeros(m.nbody)  # farthest geometry of each body, from its origin
+        np.maximum.at(reach, m.geom_bodyid, np.linalg.norm(d.geom_xpos - d.xpos[m.geom_bodyid], axis=1) + m.geom_rbound)
+        subtree = [[b] for b in range(m.nbody)]
+        for b in range(m.nbody - 1, 0, -1):  # MuJoCo numbers every body after its parent
+            subtree[m.body_parentid[b]].extend(subtree[b])
+        for dof in np.flatnonzero(m.jnt_type[m.dof_jntid] == mujoco.mjtJoint.mjJNT_HINGE):
+            carried = np.array(subtree[m.dof_bodyid[dof]])
+            length = np.max(np.linalg.norm(d.xpos[carried] - d.xanchor[m.dof_jntid[dof]], axis=1) + reach[carried])
+            m.dof_length[dof] = max(length, m.dof_length[dof])
 
     def _presettle(self) -> None:
         m, d = self.model, self.data
@@ -277,7 +328,7 @@ class PlantSim:
                 if self._plant_mocap is not None:
                     self._move_plant(wobble_from + (wobble_to - wobble_from) * (steps + i + 1) / steps_total)
                 mujoco.mj_step(self.model, self.data)
-                held |= self._keep_touched_trees_awake()
+                held |= self._keep_woken_trees_awake()
             steps += n
         self._wobble = wobble_to
         # Touched trees stay awake through the settle phase too, so they finish springing back
@@ -286,37 +337,54 @@ class PlantSim:
         return PushResult(executed, steps, self.awake_trees(), tool_min, tool_max)
 
     def _settle(self, held: set[int]) -> int:
-        n_settle = round(self.config.timeline.settle_s / self.model.opt.timestep)
-        self._step(n_settle)
-        self.model.tree_sleep_policy[list(held)] = self._sleep_policy[list(held)]
-        return n_settle + self._wait_for_sleep(self.config.timeline.max_sleep_wait_s)
+        """Hold woken trees awake until each has been calm for calm_s, then let everything sleep."""
+        m, d, timeline = self.model, self.data, self.config.timeline
+        calm_needed = round(timeline.calm_s / m.opt.timestep)
+        calm = np.zeros(m.ntree, dtype=np.int64)
+        held_mask = np.zeros(m.ntree, dtype=bool)
+        held_mask[list(held)] = True
+        seen = held_mask.copy()
+        steps = 0
+        while held_mask.any() and steps * m.opt.timestep < timeline.settle_s:
+            mujoco.mj_step(m, d)
+            steps += 1
+            woken = (d.tree_asleep < 0) & ~seen  # woken by a tree that is still settling
+            m.tree_sleep_policy[woken] = NEVER_SLEEP
+            held_mask |= woken
+            seen |= woken
+            calm = np.where(self._tree_speeds() < m.opt.sleep_tolerance, calm + 1, 0)
+            released = held_mask & (calm >= calm_needed)
+            m.tree_sleep_policy[released] = self._sleep_policy[released]
+            held_mask &= ~released
+        m.tree_sleep_policy[held_mask] = self._sleep_policy[held_mask]
+        return steps + self._wait_for_sleep(timeline.max_sleep_wait_s)
+
+    def _tree_speeds(self) -> np.ndarray:
+        """Per kinematic tree, its fastest dof's speed in m/s (angular speed times carried length)."""
+        speed = np.abs(self.data.qvel) * self.model.dof_length
+        return np.maximum.reduceat(speed, self.model.tree_dofadr) if speed.size else np.zeros(0)
 
     def null_rollout(self, seconds: float) -> int:
         """The push timeline with the tool kept clear and every tree awake: what the scene does when
         nothing touches it. Sleep cannot hide drift here, so this measures the simulator's drift."""
         self.data.qvel[:] = -0.0  # bytewise non-zero: wakes every island
         every_tree = set(range(self.model.ntree))
-        self.model.tree_sleep_policy[:] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+        self.model.tree_sleep_policy[:] = NEVER_SLEEP
         steps = round(seconds / self.model.opt.timestep)
         self._step(steps)
         return steps + self._settle(every_tree)
 
-    def _keep_touched_trees_awake(self) -> set[int]:
-        """Forbid sleep to every tree the tool touches until the primitive ends.
+    def _keep_woken_trees_awake(self) -> set[int]:
+        """Forbid sleep to every tree the push has woken, until the settle phase ends.
 
         The mocap tool has no velocity for MuJoCo's sleep test, so a vine pinned against the slowing
-        tool would fall asleep bent around it and stay so after the tool leaves.
+        tool would fall asleep bent around it; and a disturbed tangle takes seconds to come to rest, so
+        vines pushed by their neighbours would fall asleep on the way and hold strain that the next push
+        releases.
         """
-        d, m = self.data, self.model
-        if d.ncon == 0:
-            return set()
-        g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
-        b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
-        touched = np.concatenate([b2[b1 == self._tool_body], b1[b2 == self._tool_body]])
-        trees = set(m.body_treeid[touched].tolist()) - {-1}
-        if trees:
-            m.tree_sleep_policy[list(trees)] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
-        return trees
+        woken = np.flatnonzero((self.data.tree_asleep < 0) & (self.model.tree_sleep_policy != NEVER_SLEEP))
+        self.model.tree_sleep_policy[woken] = NEVER_SLEEP
+        return set(woken.tolist())
 
     def _move_plant(self, wobble: np.ndarray) -> None:
         pose = self._plant_pose_world(wobble)

@@ -54,36 +54,44 @@ def time_pushes(config: SimConfig, n_pushes: int, seed: int = 0, progress: bool 
 @dataclass
 class DriftRecord:
     scene_seed: int
+    warmup_pushes: int  # random pushes made on the scene before the measurement
     null_cm2: float  # the push timeline with the tool kept clear and every tree awake
     poke_cm2: float  # a zero-length push: insert and retract in place
     push_cm2: float  # a full push from the same start
     max_drift_mm: float  # largest body displacement during the null rollout
 
 
-def drift_study(config: SimConfig, n_scenes: int, seed: int = 0, progress: bool = True) -> list[DriftRecord]:
-    """Per scene: what nothing, a poke and a push reveal, each from the same settled start."""
+def drift_study(
+    config: SimConfig, n_scenes: int, warmup_pushes: int = 0, seed: int = 0, progress: bool = True
+) -> list[DriftRecord]:
+    """Per scene: what nothing, a poke and a push reveal, each from the same state.
+
+    The state is a freshly settled scene, or the scene after ``warmup_pushes`` random pushes, which
+    shows whether earlier pushes leave strain behind that a later wake-up releases.
+    """
     rng = np.random.default_rng(seed)
     sim = PlantSim(config)
     timeline = config.timeline
     null_seconds = timeline.insert_s + sim.setup.action_space.max_length / timeline.push_speed + timeline.retract_s
     records = []
     try:
-        for k in tqdm(range(n_scenes), desc="drift", unit="scene", disable=not progress):
-            scene_seed = config.seed + k
+        for k in tqdm(range(n_scenes), desc=f"drift after {warmup_pushes} pushes", unit="scene", disable=not progress):
+            sim.reset(config.seed + k)
+            for push in sample_grid_pushes(sim.setup.action_space, rng, warmup_pushes):
+                sim.push(push)
+            start = sim.snapshot()
             push = sample_grid_pushes(sim.setup.action_space, rng, 1)[0]
-            sim.reset(scene_seed)
             before, positions = sim.observe(), sim.data.xpos.copy()
             sim.null_rollout(null_seconds)
             null = revealed_cm2(sim, before, sim.observe())
             drift = float(np.linalg.norm(sim.data.xpos - positions, axis=1).max() * 1000.0)
-            sim.reset(scene_seed)
-            before = sim.observe()
+            sim.restore(start)
             sim.push(Push(push.x, push.y, push.z, push.theta, 0.0))
             poke = revealed_cm2(sim, before, sim.observe())
-            sim.reset(scene_seed)
-            before = sim.observe()
+            sim.restore(start)
             sim.push(push)
-            records.append(DriftRecord(scene_seed, null, poke, revealed_cm2(sim, before, sim.observe()), drift))
+            full = revealed_cm2(sim, before, sim.observe())
+            records.append(DriftRecord(sim.seed, warmup_pushes, null, poke, full, drift))
     finally:
         sim.close()
     return records
