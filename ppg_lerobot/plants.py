@@ -7,7 +7,7 @@ takes them as defaults and may override them from its calibration.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -75,8 +75,16 @@ DRACAENA = PlantSetup(
 PLANTS: dict[str, PlantSetup] = {"vines": VINES, "dracaena": DRACAENA}
 
 
-def plant_setup(name: str) -> PlantSetup:
+def plant_setup(name: str, excluded_rect: list[float] | tuple[float, ...] | None = None) -> PlantSetup:
+    """A plant's set-up; ``excluded_rect`` = (x_min, x_max, y_min, y_max) replaces the rectangle in which
+    no push may start (the Dracaena's stem), an empty sequence removes it."""
     try:
-        return PLANTS[name]
+        setup = PLANTS[name]
     except KeyError:
         raise ValueError(f"Unknown plant {name!r}; choose one of {sorted(PLANTS)}") from None
+    if excluded_rect is None:
+        return setup
+    if len(excluded_rect) not in (0, 4):
+        raise ValueError(f"excluded_rect needs x_min, x_max, y_min, y_max in metres, got {list(excluded_rect)}")
+    excluded = Rect(*(float(v) for v in excluded_rect)) if excluded_rect else None
+    return replace(setup, action_space=replace(setup.action_space, excluded=excluded))

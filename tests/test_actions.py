@@ -102,3 +102,14 @@ def test_sampling_is_seeded_and_restrictable():
     assert {round(p.theta, 6) for p in a} <= {0.0, round(math.pi, 6)}
     with pytest.raises(ValueError, match="not among the plant's push angles"):
         sample_grid_pushes(space, np.random.default_rng(1), 1, angles=(0.3,))
+
+
+def test_the_stem_exclusion_is_configurable():
+    from ppg_lerobot.plants import plant_setup
+
+    wide = plant_setup("dracaena", [-0.1, 0.1, -0.08, 0.08]).action_space
+    assert len(wide.grid_starts()) == 783 - 9 * 7
+    assert plant_setup("dracaena", []).action_space.excluded is None
+    assert plant_setup("dracaena").action_space.excluded == DRACAENA.action_space.excluded
+    with pytest.raises(ValueError, match="x_min, x_max, y_min, y_max"):
+        plant_setup("dracaena", [0.1, 0.2])

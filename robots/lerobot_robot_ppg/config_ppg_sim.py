@@ -26,6 +26,9 @@ class PPGSimRobotConfig(RobotConfig):
     publish_camera: bool = True  # also publish the raw camera RGB-D, not only the workspace maps
     n_vines: int | None = None  # override of the variant's size, e.g. for quick tests
     n_leaves: int | None = None
+    # Where no push may start, [x_min, x_max, y_min, y_max] in metres (default: 12 cm around the
+    # Dracaena's stem; [] for none).
+    excluded_rect: list[float] | None = None
     # LeRobot expects robots to carry cameras; the simulator renders its own.
     cameras: dict[str, CameraConfig] = field(default_factory=dict)
 
@@ -42,4 +45,5 @@ class PPGSimRobotConfig(RobotConfig):
             camera_height=self.camera_height,
             n_vines=self.n_vines,
             n_leaves=self.n_leaves,
+            excluded_rect=self.excluded_rect,
         )

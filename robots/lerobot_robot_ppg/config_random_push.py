@@ -22,8 +22,9 @@ class RandomPushTeleopConfig(TeleoperatorConfig):
     seed: int = 0
     pushes_per_trial: int = 10
     angles_deg: list[float] | None = None  # restrict to some of the plant's angles, e.g. [0, 180]
+    excluded_rect: list[float] | None = None  # as the robot's: where no push may start
 
     def __post_init__(self):
-        plant_setup(self.plant)
+        plant_setup(self.plant, self.excluded_rect)
         if self.pushes_per_trial < 1:
             raise ValueError(f"pushes_per_trial must be at least 1, got {self.pushes_per_trial}")

@@ -27,7 +27,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
         super().__init__(config)
         self.config = config
         self.cameras = {}
-        self.setup = plant_setup(config.plant)
+        self.setup = plant_setup(config.plant, config.excluded_rect)
         self.sim: PlantSim | None = None
         self.trial = 0
         self.push_index = 0

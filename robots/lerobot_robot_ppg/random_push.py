@@ -22,7 +22,7 @@ class RandomPushTeleop(NothingToCalibrate, Teleoperator):
     def __init__(self, config: RandomPushTeleopConfig):
         super().__init__(config)
         self.config = config
-        self.space = plant_setup(config.plant).action_space
+        self.space = plant_setup(config.plant, config.excluded_rect).action_space
         self.angles = None if config.angles_deg is None else tuple(math.radians(a) for a in config.angles_deg)
         self._rng: np.random.Generator | None = None
         self._pushes_in_trial = 0
