@@ -94,9 +94,7 @@ class Rect:
             raise ValueError(f"Empty rectangle {self}")
 
     def contains(self, x, y, tol: float = 0.0):
-        return (
-            (x >= self.x_min - tol) & (x <= self.x_max + tol) & (y >= self.y_min - tol) & (y <= self.y_max + tol)
-        )
+        return (x >= self.x_min - tol) & (x <= self.x_max + tol) & (y >= self.y_min - tol) & (y <= self.y_max + tol)
 
     def clip(self, x: float, y: float) -> tuple[float, float]:
         return min(max(x, self.x_min), self.x_max), min(max(y, self.y_min), self.y_max)

@@ -39,7 +39,13 @@ class SceneState:
     push_index: int
 
     def to_dict(self) -> dict[str, float]:
-        values = (*np.asarray(self.tool_position, dtype=float), self.plant_index, self.variant_index, self.scene_seed, self.push_index)
+        values = (
+            *np.asarray(self.tool_position, dtype=float),
+            self.plant_index,
+            self.variant_index,
+            self.scene_seed,
+            self.push_index,
+        )
         return dict(zip(STATE_KEYS, (float(v) for v in values), strict=True))
 
 

@@ -167,9 +167,7 @@ class WorkspaceMap:
         """Height above the surface (m) -> float32 depth from the virtual plane; 0 where invalid."""
         depth = np.where(valid, self.depth_plane - height, 0.0).astype(np.float32)
         if np.any(valid & (depth < NO_DEPTH_BELOW_M)):
-            raise ValueError(
-                f"Heights reach above the virtual depth plane at {self.depth_plane} m; raise depth_plane"
-            )
+            raise ValueError(f"Heights reach above the virtual depth plane at {self.depth_plane} m; raise depth_plane")
         return depth
 
     def depth_to_height(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -64,9 +64,7 @@ DRACAENA = PlantSetup(
         z_levels=tuple(DRACAENA_PLANT_TOP - d for d in (0.225, 0.175, 0.125)),
         excluded=Rect(-0.06, 0.06, -0.06, 0.06),  # around the stem: pushing there displaces the plant
     ),
-    workspace_map=WorkspaceMap(
-        x_min=-0.6, y_min=-0.58, cols=400, rows=386, resolution=0.003, projection="top_down"
-    ),
+    workspace_map=WorkspaceMap(x_min=-0.6, y_min=-0.58, cols=400, rows=386, resolution=0.003, projection="top_down"),
     region_of_interest=Rect(-0.40, 0.40, -0.40, 0.40),
     clearance_z=DRACAENA_PLANT_TOP + 0.10,
     label_rule="dracaena",

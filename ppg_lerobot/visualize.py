@@ -11,7 +11,9 @@ REVEALED_RGB = (255, 40, 40)
 INVALID_RGB = (0, 0, 0)
 
 
-def revealed_overlay(rgb: np.ndarray, revealed: np.ndarray, valid: np.ndarray | None = None, alpha: float = 0.7) -> np.ndarray:
+def revealed_overlay(
+    rgb: np.ndarray, revealed: np.ndarray, valid: np.ndarray | None = None, alpha: float = 0.7
+) -> np.ndarray:
     """The after-image with revealed pixels tinted red and invalid ones black."""
     out = rgb.astype(np.float32).copy()
     out[revealed] = (1 - alpha) * out[revealed] + alpha * np.array(REVEALED_RGB, dtype=np.float32)

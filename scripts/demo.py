@@ -80,7 +80,9 @@ def main(argv: list[str] | None = None) -> dict:
     }
     (args.output / "revealed.json").write_text(json.dumps(summary, indent=2))
     for r in records:
-        print(f"push {r['push']}: theta {math.degrees(r['push_theta.pos']):5.0f} deg, revealed {r['revealed_cm2']:7.1f} cm2")
+        print(
+            f"push {r['push']}: theta {math.degrees(r['push_theta.pos']):5.0f} deg, revealed {r['revealed_cm2']:7.1f} cm2"
+        )
     print(f"mean revealed {summary['mean_revealed_cm2']} cm2 per push; strip: {strip}")
     return summary
 

@@ -21,13 +21,13 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from ppg_lerobot.evaluation import mean_ci  # noqa: E402
-from ppg_lerobot.plants import plant_setup  # noqa: E402
-from ppg_lerobot.sim import SimConfig  # noqa: E402
-from ppg_lerobot.sim.studies import drift_study, mean_by_angle, random_push_study  # noqa: E402
+from ppg_lerobot.evaluation import mean_ci
+from ppg_lerobot.plants import plant_setup
+from ppg_lerobot.sim import SimConfig
+from ppg_lerobot.sim.studies import drift_study, mean_by_angle, random_push_study
 
 
 def main(argv: list[str] | None = None) -> dict:

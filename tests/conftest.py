@@ -2,9 +2,9 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
 
-import pytest  # noqa: E402
+import pytest
 
-from ppg_lerobot.sim import PlantSim, SimConfig  # noqa: E402
+from ppg_lerobot.sim import PlantSim, SimConfig
 
 # Small scenes keep the suite fast; the physics and rendering paths are the full ones.
 SMALL_VINES = SimConfig(plant="vines", n_vines=10, camera_width=128, camera_height=128, seed=3)

@@ -65,11 +65,11 @@ def test_violations_name_the_problem():
 
 def test_bad_action_dicts_are_named():
     good = Push(0.0, 0.0, 0.012, 0.0, 0.1).to_action()
-    with pytest.raises(ValueError, match="missing keys.*push_theta.pos"):
+    with pytest.raises(ValueError, match=r"missing keys.*push_theta\.pos"):
         Push.from_action({k: v for k, v in good.items() if k != "push_theta.pos"})
-    with pytest.raises(ValueError, match="not finite: push_x.pos"):
+    with pytest.raises(ValueError, match=r"not finite: push_x\.pos"):
         Push.from_action({**good, "push_x.pos": float("nan")})
-    with pytest.raises(ValueError, match="push_length.pos.*not a number"):
+    with pytest.raises(ValueError, match=r"push_length\.pos.*not a number"):
         Push.from_action({**good, "push_length.pos": "far"})
     assert Push.from_action(good) == Push(0.0, 0.0, 0.012, 0.0, 0.1)
     assert list(good) == list(ACTION_NAMES)

@@ -15,7 +15,9 @@ def load_script(name: str):
 
 
 def test_demo_writes_the_strip_and_the_areas(tmp_path):
-    summary = load_script("demo").main(["--num-pushes", "2", "--n-vines", "8", "--output", str(tmp_path), "--seed", "1"])
+    summary = load_script("demo").main(
+        ["--num-pushes", "2", "--n-vines", "8", "--output", str(tmp_path), "--seed", "1"]
+    )
     strip = cv2.imread(str(tmp_path / "pushes.png"))
     assert strip is not None and strip.shape[0] > 2 * 400 and strip.shape[1] > 3 * 400  # 2 rows of 3 maps
     written = json.loads((tmp_path / "revealed.json").read_text())

@@ -48,7 +48,7 @@ def test_board_rectification_puts_plane_points_on_their_pixels():
     lookup = board_lookup(cam, wmap)
     assert lookup.hit.all()
     # a camera image whose pixel value encodes where on the plane it looks
-    v, u = np.mgrid[0:128, 0:128]
+    _, u = np.mgrid[0:128, 0:128]
     x = (u - cam.cx) / cam.fx
     rgb = np.zeros((128, 128, 3), dtype=np.uint8)
     rgb[..., 0] = np.clip((x + 0.5) * 255, 0, 255)

@@ -150,7 +150,9 @@ def test_lerobot_record_names_a_bad_robot_option(tmp_path):
 
 def test_dracaena_pushes_never_start_in_the_configured_stem_rectangle():
     robot = PPGSimRobot(
-        PPGSimRobotConfig(plant="dracaena", n_leaves=6, camera_width=64, camera_height=64, excluded_rect=[-0.1, 0.1, -0.1, 0.1])
+        PPGSimRobotConfig(
+            plant="dracaena", n_leaves=6, camera_width=64, camera_height=64, excluded_rect=[-0.1, 0.1, -0.1, 0.1]
+        )
     )
     robot.connect()
     executed = Push.from_action(robot.send_action(Push(0.02, 0.09, 0.3, 0.0, 0.15).to_action()))

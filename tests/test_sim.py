@@ -1,4 +1,3 @@
-import hashlib
 import json
 import math
 import subprocess
@@ -11,7 +10,7 @@ from conftest import SMALL_DRACAENA, SMALL_VINES
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.labels import revealed_board
-from ppg_lerobot.sim import PlantSim, SimConfig
+from ppg_lerobot.sim import PlantSim
 from ppg_lerobot.sim.scene import CLASS_PLANT, CLASS_ROBOT, CLASS_SURFACE
 from ppg_lerobot.sim.studies import drift_study, time_pushes
 
@@ -31,7 +30,9 @@ print(digest.hexdigest())
 
 
 def fingerprint(config: dict) -> str:
-    out = subprocess.run([sys.executable, "-c", FINGERPRINT, json.dumps(config)], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", FINGERPRINT, json.dumps(config)], capture_output=True, text=True, check=True
+    )
     return out.stdout.strip().splitlines()[-1]
 
 
@@ -109,9 +110,15 @@ def test_snapshot_restore_replays_a_push_exactly(dracaena_sim):
 
 def test_dracaena_wobbles_rigidly_within_bounds(dracaena_sim):
     wobble = dracaena_sim.scene.wobble
-    plant_bodies = [b for b in range(dracaena_sim.model.nbody) if dracaena_sim.model.body(b).name.startswith("plant_leaf")]
+    plant_bodies = [
+        b for b in range(dracaena_sim.model.nbody) if dracaena_sim.model.body(b).name.startswith("plant_leaf")
+    ]
     yaws, shifts = [], []
-    for push in [Push(0.25, 0.0, 0.225, math.pi / 2, 0.15), Push(-0.2, 0.2, 0.275, 0.0, 0.15), Push(0.0, -0.25, 0.325, 0.0, 0.15)]:
+    for push in [
+        Push(0.25, 0.0, 0.225, math.pi / 2, 0.15),
+        Push(-0.2, 0.2, 0.275, 0.0, 0.15),
+        Push(0.0, -0.25, 0.325, 0.0, 0.15),
+    ]:
         pose_before = dracaena_sim.ground_truth().plant_pose
         points_before = dracaena_sim.data.xpos[plant_bodies].copy()
         dracaena_sim.push(push)
@@ -142,10 +149,13 @@ def test_dracaena_observation_is_a_top_down_height_map(dracaena_sim):
     assert 0.15 < np.percentile(seen.maps.height[plant], 90) < dracaena_sim.setup.clearance_z
 
 
-@pytest.mark.parametrize("field, value, message", [
-    ("plant", "fern", "Unknown plant 'fern'"),
-    ("variant", "dense", "Unknown vines variant 'dense'"),
-])
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("plant", "fern", "Unknown plant 'fern'"),
+        ("variant", "dense", "Unknown vines variant 'dense'"),
+    ],
+)
 def test_unknown_scenes_are_named(field, value, message):
     with pytest.raises(ValueError, match=message):
         PlantSim(replace(SMALL_VINES, **{field: value}))

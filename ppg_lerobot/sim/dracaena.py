@@ -30,7 +30,10 @@ from .scene import (
     tool_body_xml,
 )
 
-WORLD_FROM_WORKSPACE = np.eye(4)  # the workspace frame is the ground frame, origin at the stem
+WORLD_FROM_WORKSPACE = np.eye(4)
+DEFAULT_WOBBLE = Wobble(
+    max_yaw_deg=2.0, max_tilt_deg=0.8, max_shift=0.006
+)  # the workspace frame is the ground frame, origin at the stem
 GRAVITY = 9.81
 
 
@@ -52,7 +55,7 @@ class DracaenaParams:
     leaf_hue: tuple[float, float] = (90.0, 125.0)
     leaf_sat: tuple[float, float] = (0.5, 0.8)
     leaf_val: tuple[float, float] = (0.3, 0.6)
-    wobble: Wobble = Wobble(max_yaw_deg=2.0, max_tilt_deg=0.8, max_shift=0.006)
+    wobble: Wobble = DEFAULT_WOBBLE
     tool_radius: float = 0.008
     tool_length: float = 0.3
 
@@ -68,9 +71,7 @@ def dracaena_params(variant: str, **overrides) -> DracaenaParams:
     try:
         base = DRACAENA_VARIANTS[variant]
     except KeyError:
-        raise ValueError(
-            f"Unknown dracaena variant {variant!r}; choose one of {sorted(DRACAENA_VARIANTS)}"
-        ) from None
+        raise ValueError(f"Unknown dracaena variant {variant!r}; choose one of {sorted(DRACAENA_VARIANTS)}") from None
     return replace(base, **overrides)
 
 
@@ -118,7 +119,9 @@ def build_dracaena_scene(params: DracaenaParams, seed: int) -> SceneModel:
     leaves = []
     for j in range(p.n_leaves):
         # a spiral up the stem, denser near the top as on a real cane
-        height = p.pot_height + 0.02 + (stem_top - p.pot_height - 0.02) * math.sqrt((j + rng.uniform(0.2, 0.8)) / p.n_leaves)
+        height = (
+            p.pot_height + 0.02 + (stem_top - p.pot_height - 0.02) * math.sqrt((j + rng.uniform(0.2, 0.8)) / p.n_leaves)
+        )
         leaves.append(_leaf_xml(p, rng, j, phase + j * golden + rng.normal(0, 0.2), height))
     ground_rgba = sample_hsv(rng, (20.0, 40.0), (0.08, 0.3), (0.35, 0.6))
     pot_rgba = sample_hsv(rng, (12.0, 24.0), (0.5, 0.7), (0.45, 0.7))

@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must be set before mujoco is imported
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
+import mujoco
+import numpy as np
 
-from ..actions import Push, push_waypoints  # noqa: E402
-from ..geometry import (  # noqa: E402
+from ..actions import Push, push_waypoints
+from ..geometry import (
     CameraModel,
     MapLookup,
     WorkspaceMaps,
@@ -31,9 +31,9 @@ from ..geometry import (  # noqa: E402
     capsule_footprint,
     make_workspace_maps,
 )
-from ..plants import PlantSetup, plant_setup  # noqa: E402
-from .dracaena import dracaena_params, build_dracaena_scene  # noqa: E402
-from .scene import (  # noqa: E402
+from ..plants import plant_setup
+from .dracaena import build_dracaena_scene, dracaena_params
+from .scene import (
     CLASS_OTHER,
     CLASS_PLANT,
     CLASS_ROBOT,
@@ -45,7 +45,7 @@ from .scene import (  # noqa: E402
     quat_from_matrix,
     rotation_zyx,
 )
-from .vines import build_vines_scene, vines_params  # noqa: E402
+from .vines import build_vines_scene, vines_params
 
 SLEEP_FLAG = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
 NEVER_SLEEP = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
@@ -101,13 +101,12 @@ class SimConfig:
     excluded_rect: list[float] | None = None
 
 
-def build_scene(config: SimConfig, seed: int) -> tuple[SceneModel, PlantSetup]:
-    setup = plant_setup(config.plant, config.excluded_rect)
+def build_scene(config: SimConfig, seed: int) -> SceneModel:
     if config.plant == "vines":
         overrides = {} if config.n_vines is None else {"n_vines": config.n_vines}
-        return build_vines_scene(vines_params(config.variant, **overrides), seed), setup
+        return build_vines_scene(vines_params(config.variant, **overrides), seed)
     overrides = {} if config.n_leaves is None else {"n_leaves": config.n_leaves}
-    return build_dracaena_scene(dracaena_params(config.variant, **overrides), seed), setup
+    return build_dracaena_scene(dracaena_params(config.variant, **overrides), seed)
 
 
 def check_sim_config(config: SimConfig) -> None:
@@ -181,8 +180,13 @@ class PlantSim:
 
     def snapshot(self) -> SimSnapshot:
         """The complete state of the current scene, to come back to with ``restore``."""
-        return SimSnapshot(self.seed, copy.copy(self.data), self.tool_position.copy(), self._wobble.copy(),
-                           copy.deepcopy(self._wobble_rng.bit_generator.state))
+        return SimSnapshot(
+            self.seed,
+            copy.copy(self.data),
+            self.tool_position.copy(),
+            self._wobble.copy(),
+            copy.deepcopy(self._wobble_rng.bit_generator.state),
+        )
 
     def restore(self, snapshot: SimSnapshot) -> None:
         if snapshot.seed != self.seed:
@@ -195,8 +199,7 @@ class PlantSim:
 
     def _build(self, seed: int) -> None:
         self.close()
-        scene, _ = build_scene(self.config, seed)
-        self.scene = scene
+        scene = self.scene = build_scene(self.config, seed)
         self.model = mujoco.MjModel.from_xml_string(scene.xml)
         self.data = mujoco.MjData(self.model)
         self.seed = seed
@@ -224,7 +227,7 @@ class PlantSim:
     def __del__(self):
         try:
             self.close()
-        except Exception:  # noqa: BLE001 - interpreter shutdown
+        except Exception:
             pass
 
     def _set_sleep_lengths(self) -> None:
@@ -248,7 +251,7 @@ class PlantSim:
             m.dof_length[dof] = max(length, m.dof_length[dof])
 
     def _presettle(self) -> None:
-        m, d = self.model, self.data
+        m = self.model
         m.opt.enableflags &= ~SLEEP_FLAG
         m.dof_damping[:] = self._base_damping * self.scene.presettle_damping
         self._step(int(self.scene.presettle_s / m.opt.timestep))
@@ -298,7 +301,13 @@ class PlantSim:
     def _next_wobble(self) -> np.ndarray:
         w = self.scene.wobble
         step = np.array(
-            [math.radians(w.max_yaw_deg), math.radians(w.max_tilt_deg), math.radians(w.max_tilt_deg), w.max_shift, w.max_shift]
+            [
+                math.radians(w.max_yaw_deg),
+                math.radians(w.max_tilt_deg),
+                math.radians(w.max_tilt_deg),
+                w.max_shift,
+                w.max_shift,
+            ]
         )
         return np.clip(self._wobble + self._wobble_rng.uniform(-step, step), -2 * step, 2 * step)
 

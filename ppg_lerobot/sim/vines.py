@@ -31,9 +31,7 @@ from .scene import (
 
 BOARD_CENTRE_HEIGHT = 0.6  # world height of the workspace origin
 # workspace (x right, y up, z towards the camera) -> world (z up); the board is the plane world y = 0
-WORLD_FROM_WORKSPACE = np.array(
-    [[1.0, 0, 0, 0], [0, 0, -1.0, 0], [0, 1.0, 0, BOARD_CENTRE_HEIGHT], [0, 0, 0, 1.0]]
-)
+WORLD_FROM_WORKSPACE = np.array([[1.0, 0, 0, 0], [0, 0, -1.0, 0], [0, 1.0, 0, BOARD_CENTRE_HEIGHT], [0, 0, 0, 1.0]])
 
 
 @dataclass(frozen=True)
