@@ -38,7 +38,7 @@ class SceneModel:
     tool_length: float
     surface_geoms: tuple[str, ...]  # the board or the ground: what "revealed" means
     wobble: Wobble | None = None  # for scenes whose plant hangs from the mocap body "plant_base"
-    presettle_s: float = 6.0
+    presettle_s: float = 12.0
     presettle_damping: float = 3.0
 
 

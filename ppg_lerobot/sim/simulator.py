@@ -79,8 +79,8 @@ class PushTimeline:
     retract_s: float = 0.3
     # After the retract, everything the push woke stays awake until it has been calm (tip speed under
     # the sleep tolerance) for calm_s, at most settle_s; then MuJoCo puts it to sleep.
-    calm_s: float = 0.4
-    settle_s: float = 3.0
+    calm_s: float = 1.2
+    settle_s: float = 5.0
     max_sleep_wait_s: float = 1.0
 
 
