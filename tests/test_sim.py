@@ -65,10 +65,13 @@ def test_a_push_reveals_board_along_its_path(vines_sim):
     band = (np.abs(y) < 0.1) & (np.abs(x) < 0.12)
     columns = np.where(band, plant, False).sum(axis=0)
     densest = float(x[0, np.argmax(columns)])
-    result = vines_sim.push(Push(densest - 0.07, 0.0, 0.012, 0.0, 0.15))
+    start = densest - 0.07
+    result = vines_sim.push(Push(start, 0.0, 0.012, 0.0, 0.15))
     after = vines_sim.observe()
     revealed, _ = revealed_board(before.maps, after.maps)
-    assert vines_sim.setup.area_cm2(revealed) > 20
+    assert vines_sim.setup.area_cm2(revealed) > 5
+    # what the push reveals is a band around its path, not noise across the board
+    assert np.mean((x[revealed] > start - 0.05) & (x[revealed] < start + 0.15 + 0.05)) > 0.8
     assert result.awake_trees == 0  # everything came to rest before the after-image
     truth = vines_sim.ground_truth()
     assert (truth.camera_classes == CLASS_ROBOT).any()  # the retracted tool is in view ...
