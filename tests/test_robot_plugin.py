@@ -1,10 +1,8 @@
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import lerobot_record
 from lerobot.robots.utils import make_robot_from_config
 from lerobot.teleoperators.utils import make_teleoperator_from_config
 from lerobot_robot_ppg import PPGSimRobot, PPGSimRobotConfig, RandomPushTeleop, RandomPushTeleopConfig
@@ -13,7 +11,6 @@ from ppg_lerobot.actions import ACTION_NAMES, Push
 from ppg_lerobot.features import STATE_KEYS, maps_from_observation
 from ppg_lerobot.plants import VINES
 
-BIN = Path(sys.executable).parent
 TINY = dict(n_vines=6, camera_width=64, camera_height=64)
 
 
@@ -99,51 +96,38 @@ def test_random_push_teleop_ends_each_trial():
     assert all(VINES.action_space.is_feasible(a) for a in actions if not a.is_end_of_trial)
 
 
-def record(tmp_path, *extra):
-    return subprocess.run(
-        [
-            str(BIN / "lerobot-record"),
-            "--robot.type=ppg_sim",
-            "--robot.n_vines=6",
-            "--robot.camera_width=64",
-            "--robot.camera_height=64",
-            "--teleop.type=ppg_random_push",
-            "--teleop.pushes_per_trial=2",
-            "--dataset.repo_id=local/ppg_sim_test",
-            f"--dataset.root={tmp_path / 'dataset'}",
-            "--dataset.num_episodes=1",
-            "--dataset.fps=1",
-            "--dataset.episode_time_s=3",
-            "--dataset.reset_time_s=0",
-            "--dataset.push_to_hub=false",
-            "--dataset.no_stamp=true",
-            "--dataset.single_task=reveal the board",
-            "--play_sounds=false",
-            *extra,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-
-
-def test_stock_lerobot_record_discovers_the_plugins_and_records_pushes(tmp_path):
-    result = record(tmp_path)
-    assert result.returncode == 0, result.stderr[-3000:]
+def test_stock_lerobot_record_discovers_the_plugins_and_records_pushes(recorded_vines):
     from lerobot.datasets import LeRobotDataset
 
-    dataset = LeRobotDataset("local/ppg_sim_test", root=tmp_path / "dataset")
-    assert dataset.num_episodes == 1 and len(dataset) == 3
+    dataset = LeRobotDataset("local/ppg_sim_test", root=recorded_vines, episodes=[0])
+    assert len(dataset) == 3
     assert dataset.meta.features["observation.images.map_depth"]["info"]["is_depth_map"]
     actions = [Push.from_array(dataset[i]["action"].numpy()) for i in range(3)]
     assert [a.is_end_of_trial for a in actions] == [False, False, True]  # the last frame is the after-image
     pushes = [dataset[i]["observation.state"][STATE_KEYS.index("push_index.pos")].item() for i in range(3)]
     assert pushes == [0.0, 1.0, 2.0]
+    seeds = {dataset[i]["observation.state"][STATE_KEYS.index("scene_seed.pos")].item() for i in range(3)}
+    assert seeds == {0.0}
+
+
+def test_every_trial_is_one_episode_on_a_fresh_plant(recorded_vines):
+    from lerobot.datasets import LeRobotDataset
+
+    dataset = LeRobotDataset("local/ppg_sim_test", root=recorded_vines)
+    assert dataset.num_episodes == 3 and len(dataset) == 9
+    seed = STATE_KEYS.index("scene_seed.pos")
+    per_episode = [{dataset[i]["observation.state"][seed].item() for i in range(3 * e, 3 * e + 3)} for e in range(3)]
+    assert per_episode == [{0.0}, {1.0}, {2.0}]
+
+
+def test_lerobot_record_logs_no_traceback(tmp_path):
+    result = lerobot_record(tmp_path / "dataset", pushes=1)
+    assert result.returncode == 0, result.stderr[-3000:]
     assert "Traceback" not in result.stderr
 
 
 def test_lerobot_record_names_a_bad_robot_option(tmp_path):
-    result = record(tmp_path, "--robot.variant=dense")
+    result = lerobot_record(tmp_path / "dataset", "--robot.variant=dense")
     assert result.returncode != 0
     assert "Unknown vines variant 'dense'" in result.stderr + result.stdout
 

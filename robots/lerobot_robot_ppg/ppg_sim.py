@@ -31,7 +31,6 @@ class PPGSimRobot(NothingToCalibrate, Robot):
         self.sim: PlantSim | None = None
         self.trial = 0
         self.push_index = 0
-        self._new_plant_pending = False
 
     @property
     def observation_features(self) -> dict:
@@ -64,12 +63,9 @@ class PPGSimRobot(NothingToCalibrate, Robot):
             seed = self.config.seed + self.trial if self.config.new_plant_each_trial else self.config.seed
         self.sim.reset(seed)
         self.push_index = 0
-        self._new_plant_pending = False
 
     @check_if_not_connected
     def get_observation(self) -> dict:
-        if self._new_plant_pending:
-            self.new_plant()
         seen = self.sim.observe()
         state = SceneState(
             tool_position=seen.tool_position,
@@ -89,8 +85,10 @@ class PPGSimRobot(NothingToCalibrate, Robot):
             return dict(action)
         push = Push.from_action(action)
         if push.is_end_of_trial:
+            # The new plant is built now, in the tick that ends the trial, so the next trial's first
+            # tick is not slowed down by it (lerobot-record ends episodes by time).
             self.sim.park()
-            self._new_plant_pending = True
+            self.new_plant()
             return push.to_action()
         result = self.sim.push(push)
         self.push_index += 1
