@@ -5,8 +5,8 @@ Rules, named as in the paper's Table 1:
 - ``vines_all``: board colour visible after and not before;
 - ``vines_5cm``: height decreased by more than 5 cm;
 - ``dracaena``: height decreased by at least 5 cm, after discounting whole-plant wobble.
-Each returns ``(revealed, valid)``: ``valid`` excludes pixels invalid before or after (no depth, or
-occluded by the arm), and ``revealed`` is always False where not valid.
+Each returns a ``Label``: ``valid`` excludes pixels invalid before or after (no depth, or occluded by the
+arm), and ``revealed`` is always False where not valid.
 """
 
 from __future__ import annotations
@@ -16,7 +16,16 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .geometry import WorkspaceMaps
+from .geometry import WorkspaceMap, WorkspaceMaps
+from .registration import DEFAULT_REGISTRATION, Registration, RegistrationParams, plant_points, register
+
+
+@dataclass
+class Label:
+    revealed: np.ndarray  # (rows, cols) bool
+    valid: np.ndarray  # (rows, cols) bool
+    height_drop: np.ndarray | None = None  # (rows, cols) float32 m, the Dracaena's regression target
+    registration: Registration | None = None  # the plant's rigid motion, for the Dracaena rule
 
 
 @dataclass(frozen=True)
@@ -51,31 +60,57 @@ def _pair_valid(before: WorkspaceMaps, after: WorkspaceMaps) -> np.ndarray:
     return before.valid & after.valid
 
 
-def revealed_board(
-    before: WorkspaceMaps, after: WorkspaceMaps, board: HSVRange = BLUE_BOARD
-) -> tuple[np.ndarray, np.ndarray]:
+def revealed_board(before: WorkspaceMaps, after: WorkspaceMaps, board: HSVRange = BLUE_BOARD) -> Label:
     """``vines_all``: the board became visible."""
     valid = _pair_valid(before, after)
-    revealed = board.mask(after.rgb) & ~board.mask(before.rgb) & valid
-    return revealed, valid
+    return Label(board.mask(after.rgb) & ~board.mask(before.rgb) & valid, valid)
 
 
-def revealed_height_drop(
-    before: WorkspaceMaps, after: WorkspaceMaps, threshold: float = 0.05
-) -> tuple[np.ndarray, np.ndarray]:
+def revealed_height_drop(before: WorkspaceMaps, after: WorkspaceMaps, threshold: float = 0.05) -> Label:
     """``vines_5cm``: the surface seen at a pixel moved back by more than ``threshold`` metres."""
     valid = _pair_valid(before, after)
-    revealed = ((before.height - after.height) > threshold) & valid
-    return revealed, valid
+    return Label(((before.height - after.height) > threshold) & valid, valid)
 
 
-RULES = {"vines_all": revealed_board, "vines_5cm": revealed_height_drop}
+def revealed_dracaena(
+    before: WorkspaceMaps,
+    after: WorkspaceMaps,
+    wmap: WorkspaceMap,
+    threshold: float = 0.05,
+    params: RegistrationParams = DEFAULT_REGISTRATION,
+) -> Label:
+    """``dracaena``: height decreased by at least ``threshold`` both after aligning the plant's rigid
+    wobble and without it, each difference median-filtered (paper Sec. S2.3)."""
+    valid = _pair_valid(before, after)
+    plant_before = plant_points(before, wmap, params.min_plant_height)
+    registration = register(plant_before, plant_points(after, wmap, params.min_plant_height), params)
+    moved = plant_before @ registration.transform[:3, :3].T + registration.transform[:3, 3]
+    aligned_before = splat_heights(moved, wmap)
+    aligned_drop = cv2.medianBlur((aligned_before - after.height).astype(np.float32), 5)
+    raw_drop = cv2.medianBlur((before.height - after.height).astype(np.float32), 5)
+    revealed = (aligned_drop >= threshold) & (raw_drop >= threshold) & valid
+    return Label(revealed, valid, np.where(valid, aligned_drop, 0.0).astype(np.float32), registration)
 
 
-def reveal(rule: str, before: WorkspaceMaps, after: WorkspaceMaps) -> tuple[np.ndarray, np.ndarray]:
-    """Apply a label rule by name."""
-    try:
-        fn = RULES[rule]
-    except KeyError:
-        raise ValueError(f"Unknown label rule {rule!r}; choose one of {sorted(RULES)}") from None
-    return fn(before, after)
+def splat_heights(points: np.ndarray, wmap: WorkspaceMap) -> np.ndarray:
+    """The highest of the points in each map cell; 0 (the ground) where there is none."""
+    height = np.zeros(wmap.shape, dtype=np.float32)
+    col = np.floor((points[:, 0] - wmap.x_min) / wmap.resolution).astype(np.int64)
+    row = np.floor((wmap.y_max - points[:, 1]) / wmap.resolution).astype(np.int64)
+    inside = (col >= 0) & (col < wmap.cols) & (row >= 0) & (row < wmap.rows)
+    np.maximum.at(height, (row[inside], col[inside]), points[inside, 2].astype(np.float32))
+    return height
+
+
+RULES = ("vines_all", "vines_5cm", "dracaena")
+
+
+def reveal(rule: str, before: WorkspaceMaps, after: WorkspaceMaps, wmap: WorkspaceMap) -> Label:
+    """Apply a label rule by its name in the paper's Table 1."""
+    if rule == "vines_all":
+        return revealed_board(before, after)
+    if rule == "vines_5cm":
+        return revealed_height_drop(before, after)
+    if rule == "dracaena":
+        return revealed_dracaena(before, after, wmap)
+    raise ValueError(f"Unknown label rule {rule!r}; choose one of {list(RULES)}")

@@ -52,8 +52,8 @@ def main(argv: list[str] | None = None) -> dict:
             executed = Push.from_action(robot.send_action(push.to_action()))
             after = robot.get_observation()
             maps_before, maps_after = maps_from_observation(before, wmap), maps_from_observation(after, wmap)
-            revealed, valid = reveal(setup.label_rule, maps_before, maps_after)
-            area = setup.area_cm2(revealed)
+            label = reveal(setup.label_rule, maps_before, maps_after, wmap)
+            area = setup.area_cm2(label.revealed)
             records.append({"push": i, **executed.to_action(), "revealed_cm2": round(area, 2)})
             arrow = (wmap.pixel_of(*executed.start), wmap.pixel_of(*executed.end))
             caption = f"#{i} theta={math.degrees(executed.theta):.0f} d={executed.length * 100:.0f}cm"
@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> dict:
                 [
                     labelled(draw_push(maps_before.rgb, *arrow), f"before {caption}"),
                     labelled(maps_after.rgb, "after"),
-                    labelled(revealed_overlay(maps_after.rgb, revealed, valid), f"revealed {area:.0f} cm2"),
+                    labelled(revealed_overlay(maps_after.rgb, label.revealed, label.valid), f"revealed {area:.0f} cm2"),
                 ]
             )
             before = after

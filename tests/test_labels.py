@@ -27,22 +27,21 @@ def test_board_colour_is_read_as_rgb():
 def test_vines_all_reveals_board_that_appears_and_skips_invalid_pixels():
     before = maps(np.array([[GREEN, GREEN, BLUE, GREEN]], np.uint8))
     after = maps(np.array([[BLUE, GREEN, BLUE, BLUE]], np.uint8), valid=np.array([[True, True, True, False]]))
-    revealed, valid = revealed_board(before, after)
-    assert revealed.tolist() == [[True, False, False, False]]
-    assert valid.tolist() == [[True, True, True, False]]
+    label = revealed_board(before, after)
+    assert label.revealed.tolist() == [[True, False, False, False]]
+    assert label.valid.tolist() == [[True, True, True, False]]
 
 
 def test_vines_5cm_is_a_height_drop_above_threshold():
     rgb = np.zeros((1, 3, 3), np.uint8)
     before = maps(rgb, height=np.array([[0.10, 0.10, 0.10]], np.float32))
     after = maps(rgb, height=np.array([[0.04, 0.06, 0.20]], np.float32))
-    revealed, _ = revealed_height_drop(before, after)
-    assert revealed.tolist() == [[True, False, False]]
+    assert revealed_height_drop(before, after).revealed.tolist() == [[True, False, False]]
 
 
 def test_unknown_rule_and_mismatched_maps_are_named():
     a = maps(np.zeros((2, 2, 3), np.uint8))
     with pytest.raises(ValueError, match="Unknown label rule 'vines_1cm'"):
-        reveal("vines_1cm", a, a)
+        reveal("vines_1cm", a, a, None)
     with pytest.raises(ValueError, match="Map shapes differ"):
         revealed_board(a, maps(np.zeros((3, 2, 3), np.uint8)))

@@ -68,7 +68,7 @@ def test_a_push_reveals_board_along_its_path(vines_sim):
     start = densest - 0.07
     result = vines_sim.push(Push(start, 0.0, 0.012, 0.0, 0.15))
     after = vines_sim.observe()
-    revealed, _ = revealed_board(before.maps, after.maps)
+    revealed = revealed_board(before.maps, after.maps).revealed
     assert vines_sim.setup.area_cm2(revealed) > 5
     # what the push reveals is a band around its path, not noise across the board
     assert np.mean((x[revealed] > start - 0.05) & (x[revealed] < start + 0.15 + 0.05)) > 0.8

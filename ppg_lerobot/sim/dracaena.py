@@ -50,7 +50,7 @@ class DracaenaParams:
     arch_deg: tuple[float, float] = (2.0, 6.0)  # rest bend per joint: the leaf arches outwards and down
     sag_rad: float = 0.04  # how far the weight of the leaf beyond a joint bends it
     stiffness: tuple[float, float] = (0.7, 1.5)  # relative to the stiffness that gives sag_rad
-    yield_deg: tuple[float, float] = (6.0, 15.0)
+    yield_deg: tuple[float, float] = (1.5, 5.0)
     leaf_density: float = 600.0
     leaf_hue: tuple[float, float] = (90.0, 125.0)
     leaf_sat: tuple[float, float] = (0.5, 0.8)

@@ -20,8 +20,8 @@ from .simulator import PlantSim, SceneObservation, SimConfig
 
 
 def revealed_cm2(sim: PlantSim, before: SceneObservation, after: SceneObservation) -> float:
-    revealed, _ = reveal(sim.setup.label_rule, before.maps, after.maps)
-    return sim.setup.area_cm2(revealed)
+    label = reveal(sim.setup.label_rule, before.maps, after.maps, sim.setup.workspace_map)
+    return sim.setup.area_cm2(label.revealed)
 
 
 @dataclass
@@ -134,3 +134,54 @@ def mean_by_angle(records: list[PushRecord], angles: tuple[float, ...]) -> dict[
         nearest = min(angles, key=lambda a: abs(a - r.push.theta))
         groups[round(math.degrees(nearest), 1)].append(r.revealed_cm2)
     return groups
+
+
+@dataclass
+class LabelCheck:
+    scene_seed: int
+    push: Push
+    iou: float | None  # vines: rule vs exact board visibility; None when neither reveals anything
+    translation_error_mm: float | None  # Dracaena: estimated vs true plant wobble, at the plant centre
+    rotation_error_deg: float | None
+    label_s: float  # time the label rule took
+
+
+def label_truth_study(
+    config: SimConfig, n_scenes: int, pushes_per_scene: int, seed: int = 0, progress: bool = True
+) -> list[LabelCheck]:
+    """Random pushes labelled by the plant's rule and checked against the simulator's exact truth."""
+    from ..registration import rigid_error
+    from .scene import CLASS_SURFACE
+
+    rng = np.random.default_rng(seed)
+    sim = PlantSim(config)
+    wmap = sim.setup.workspace_map
+    centre = np.array([0.0, 0.0, 0.3])  # where the Dracaena's wobble is compared
+    checks = []
+    try:
+        with tqdm(total=n_scenes * pushes_per_scene, desc="labels vs truth", unit="push", disable=not progress) as bar:
+            for k in range(n_scenes):
+                sim.reset(config.seed + k)
+                before, truth_before = sim.observe(), sim.ground_truth()
+                for push in sample_grid_pushes(sim.setup.action_space, rng, pushes_per_scene):
+                    executed = sim.push(push).executed
+                    after, truth_after = sim.observe(), sim.ground_truth()
+                    t0 = time.perf_counter()
+                    label = reveal(sim.setup.label_rule, before.maps, after.maps, wmap)
+                    label_s = time.perf_counter() - t0
+                    iou = t_err = r_err = None
+                    if truth_after.plant_pose is None:
+                        truth = (truth_after.map_classes == CLASS_SURFACE) & (truth_before.map_classes != CLASS_SURFACE)
+                        truth &= label.valid
+                        union = np.count_nonzero(truth | label.revealed)
+                        iou = np.count_nonzero(truth & label.revealed) / union if union else None
+                    else:
+                        wobble = truth_after.plant_pose @ np.linalg.inv(truth_before.plant_pose)
+                        t_err, r_err = rigid_error(label.registration.transform, wobble, centre)
+                        t_err *= 1000.0
+                    checks.append(LabelCheck(sim.seed, executed, iou, t_err, r_err, label_s))
+                    before, truth_before = after, truth_after
+                    bar.update()
+    finally:
+        sim.close()
+    return checks
