@@ -1,0 +1,319 @@
+"""Turn a recorded interaction log into a training dataset: a space-revealed label for every push.
+
+    ppg-label --source_repo_id=me/ppg_vines --source_root=data/ppg_vines \\
+              --target_root=data/ppg_vines_all [--rule=vines_all] [--split_seed=0]
+
+The labelled dataset holds one frame per executed push: the scene before it (workspace maps, state), the
+push, ``observation.revealed`` and ``observation.revealed_valid`` on the workspace map (and, for the
+Dracaena, the aligned height decrease ``observation.height_drop``). Its episodes are ordered train, val,
+test (8:1:1 by episode, shuffled with ``split_seed``) and LeRobot's ``splits`` in ``meta/info.json`` give
+their ranges; ``meta/ppg_labels.json`` records the rule, the split, where every episode came from and the
+label statistics. The source is only read. The result is written next to the target and moved into place
+when complete, so an interrupted run leaves nothing that loads as a dataset.
+"""
+
+import contextlib
+import json
+import logging
+import math
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import draccus
+import numpy as np
+from tqdm import tqdm
+
+from ppg_lerobot.features import CAMERA_DEPTH, CAMERA_RGB
+from ppg_lerobot.geometry import WorkspaceMaps
+from ppg_lerobot.labels import RULES, Label, reveal
+from ppg_lerobot.plants import PlantSetup
+
+from .schema import (
+    HEIGHT_DROP,
+    MAP_DEPTH_KEY,
+    MAP_RGB_KEY,
+    REVEALED,
+    REVEALED_VALID,
+    STATE,
+    InteractionLog,
+    SchemaError,
+    check_interaction_log,
+    plant_of,
+)
+from .splits import SPLITS, split_episodes
+
+logger = logging.getLogger(__name__)
+LABELS_FILE = "meta/ppg_labels.json"
+# x265 with closed GOPs: LeRobot 0.6.1 concatenates episode videos by stream copy, and the default open
+# GOPs then cannot be decoded at the first frames of later episodes.
+DEPTH_X265_PARAMS = "lossless=1:open-gop=0:bframes=0:log-level=error"
+OPEN_GOP_HINT = (
+    "LeRobot 0.6.1 concatenates episode videos, and depth encoded with x265's default open GOPs cannot be "
+    "decoded at later episodes' first frames. Record with "
+    f'--dataset.depth_encoder.extra_options=\'{{"x265-params": "{DEPTH_X265_PARAMS}"}}\''
+)
+RULE_PLANT = {"vines_all": "vines", "vines_5cm": "vines", "dracaena": "dracaena"}
+
+
+class DatasetReadError(RuntimeError):
+    """A dataset file that cannot be read (missing, truncated, corrupt)."""
+
+
+@dataclass
+class LabelConfig:
+    source_repo_id: str = ""
+    source_root: str = ""
+    target_root: str = ""
+    target_repo_id: str | None = None  # default: <source_repo_id>_<rule>
+    rule: str | None = None  # vines_all | vines_5cm | dracaena; default: the plant's rule
+    split_seed: int = 0
+    keep_camera: bool = False  # also copy the raw camera RGB-D streams
+    overwrite: bool = False
+    push_to_hub: bool = False
+    private: bool = False
+    tags: list[str] = field(default_factory=list)
+
+
+@dataclass
+class PushStats:
+    theta_deg: float
+    revealed_cm2: float
+    revealed_px: int
+
+
+def open_dataset(repo_id: str, root: Path):
+    """A local LeRobot dataset, or an error that names the file that could not be read."""
+    from lerobot.datasets import LeRobotDataset
+
+    if not (root / "meta" / "info.json").is_file():
+        raise FileNotFoundError(f"No LeRobot dataset at {root} (meta/info.json is missing)")
+    try:
+        return LeRobotDataset(repo_id, root=root, depth_output_unit="m", return_uint8=True)
+    except Exception as err:
+        raise DatasetReadError(f"Cannot read the dataset at {root}: {type(err).__name__}: {err}") from err
+
+
+def _hwc(tensor) -> np.ndarray:
+    return np.ascontiguousarray(tensor.numpy().transpose(1, 2, 0))
+
+
+def frame_maps(item: dict, setup: PlantSetup, where: str) -> WorkspaceMaps:
+    rgb = _hwc(item[MAP_RGB_KEY])
+    depth = item[MAP_DEPTH_KEY].numpy()
+    try:
+        height, valid = setup.workspace_map.depth_to_height(depth)
+    except ValueError as err:
+        raise ValueError(f"{where}: {err}") from err
+    return WorkspaceMaps(rgb=rgb, height=height, valid=valid)
+
+
+def target_features(source: dict, setup: PlantSetup, rule: str, keep_camera: bool) -> dict:
+    streams = [MAP_RGB_KEY, MAP_DEPTH_KEY]
+    if keep_camera:
+        streams += [
+            k for k in (f"observation.images.{CAMERA_RGB}", f"observation.images.{CAMERA_DEPTH}") if k in source
+        ]
+    features = {}
+    for key in ["action", STATE, *streams]:
+        spec = source[key]
+        features[key] = {"dtype": spec["dtype"], "shape": tuple(spec["shape"]), "names": spec.get("names")}
+        if spec["dtype"] in ("video", "image"):
+            features[key]["info"] = {"is_depth_map": bool((spec.get("info") or {}).get("is_depth_map", False))}
+    shape = setup.workspace_map.shape
+    features[REVEALED] = {"dtype": "bool", "shape": shape, "names": None}
+    features[REVEALED_VALID] = {"dtype": "bool", "shape": shape, "names": None}
+    if rule == "dracaena":
+        features[HEIGHT_DROP] = {"dtype": "float32", "shape": shape, "names": None}
+    return features
+
+
+def _output_frame(item: dict, features: dict, label: Label) -> dict:
+    frame = {}
+    for key, spec in features.items():
+        if key in (REVEALED, REVEALED_VALID, HEIGHT_DROP):
+            continue
+        value = item[key]
+        if spec["dtype"] in ("video", "image"):
+            frame[key] = _hwc(value)  # uint8 colour, float32 metres for depth
+        else:
+            frame[key] = value.numpy().astype(np.float32)
+    frame[REVEALED] = label.revealed
+    frame[REVEALED_VALID] = label.valid
+    if HEIGHT_DROP in features:
+        frame[HEIGHT_DROP] = label.height_drop
+    frame["task"] = item["task"]
+    return frame
+
+
+def executed_pushes(
+    log: InteractionLog, states: np.ndarray, actions: np.ndarray, next_state: np.ndarray | None = None
+) -> tuple[list[int], dict[str, int]]:
+    """Frames (episode-relative) whose push was executed, with its after-image in the next frame.
+
+    ``next_state`` is the first state of the following episode: lerobot-record ends episodes by time,
+    so a slow tick can leave a push's after-image at the start of the next episode; it is still used.
+    """
+    keep, skipped = [], {"end_of_trial": 0, "no_after_frame": 0, "not_executed": 0}
+    states = list(states) + ([] if next_state is None else [next_state])
+    push_index = [log.value(s, "push_index.pos") for s in states]
+    seeds = [log.value(s, "scene_seed.pos") for s in states]
+    for i, action in enumerate(actions):
+        if log.push(action).is_end_of_trial:
+            skipped["end_of_trial"] += 1
+        elif i + 1 == len(states):
+            skipped["no_after_frame"] += 1
+        elif seeds[i + 1] != seeds[i] or push_index[i + 1] != push_index[i] + 1:
+            skipped["not_executed"] += 1
+        else:
+            keep.append(i)
+    return keep, skipped
+
+
+def label_dataset(cfg: LabelConfig) -> dict:
+    """Label ``cfg.source_root`` into ``cfg.target_root``; returns the summary written to ppg_labels.json."""
+    from lerobot.configs.video import DepthEncoderConfig
+    from lerobot.datasets import LeRobotDataset
+    from lerobot.datasets.io_utils import write_info
+
+    source_root, target_root = Path(cfg.source_root), Path(cfg.target_root)
+    if not cfg.source_repo_id or not cfg.source_root or not cfg.target_root:
+        raise ValueError("--source_repo_id, --source_root and --target_root are required")
+    if target_root.resolve() == source_root.resolve():
+        raise ValueError("The target must differ from the source: the source is never modified")
+    if target_root.exists() and not cfg.overwrite:
+        raise FileExistsError(f"{target_root} exists; pass --overwrite=true to replace it")
+    source = open_dataset(cfg.source_repo_id, source_root)
+    log = check_interaction_log(source.meta.features, f"dataset at {source_root}")
+    if source.num_episodes == 0:
+        raise SchemaError(f"The dataset at {source_root} has no episodes")
+    columns = source.hf_dataset.with_format("numpy")
+    setup = plant_of(log, columns[0][STATE])
+    rule = cfg.rule or setup.label_rule
+    if rule not in RULES:
+        raise ValueError(f"Unknown label rule {rule!r}; choose one of {list(RULES)}")
+    if RULE_PLANT[rule] != setup.name:
+        raise ValueError(f"Rule {rule!r} labels {RULE_PLANT[rule]}, but this dataset was recorded on {setup.name}")
+
+    split = split_episodes(list(range(source.num_episodes)), seed=cfg.split_seed)
+    features = target_features(source.meta.features, setup, rule, cfg.keep_camera)
+    repo_id = cfg.target_repo_id or f"{cfg.source_repo_id}_{rule}"
+    partial = target_root.parent / f".{target_root.name}.partial"
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.parent.mkdir(parents=True, exist_ok=True)
+    stats: list[PushStats] = []
+    skipped_total: dict[str, int] = {}
+    origin, ranges = [], {}
+    out = None
+    try:
+        out = LeRobotDataset.create(
+            repo_id,
+            source.fps,
+            features=features,
+            root=partial,
+            robot_type=source.meta.robot_type,
+            use_videos=True,
+            depth_encoder=DepthEncoderConfig(extra_options={"x265-params": DEPTH_X265_PARAMS}),
+        )
+        plan = [(name, ep) for name in SPLITS for ep in split[name]]
+        with tqdm(total=len(columns), desc=f"labelling ({rule})", unit="frame") as progress:
+            for name, ep in plan:
+                start_episode = len(origin)
+                meta = source.meta.episodes[ep]
+                first, last = int(meta["dataset_from_index"]), int(meta["dataset_to_index"])
+                rows = columns[first:last]
+                following = columns[last][STATE] if last < len(columns) else None
+                keep, skipped = executed_pushes(log, rows[STATE], rows["action"], following)
+                for reason, count in skipped.items():
+                    skipped_total[reason] = skipped_total.get(reason, 0) + count
+                if _label_episode(source, out, log, setup, rule, features, first, keep, ep, stats, source_root):
+                    out.save_episode()
+                    origin.append(ep)
+                ranges.setdefault(name, [start_episode, start_episode])[1] = len(origin)
+                progress.update(last - first)
+        out.finalize()
+        out.meta.info.splits = {name: f"{a}:{b}" for name, (a, b) in ranges.items() if b > a}
+        write_info(out.meta.info, partial)
+        summary = _summary(cfg, repo_id, rule, setup, split, origin, stats, skipped_total)
+        (partial / LABELS_FILE).write_text(json.dumps(summary, indent=2))
+    except BaseException:
+        if out is not None:
+            # close LeRobot's writers first: their finalizer would otherwise write metadata into the
+            # removed folder when the object is collected
+            with contextlib.suppress(Exception):
+                out.finalize()
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    if target_root.exists():
+        shutil.rmtree(target_root)
+    partial.rename(target_root)
+    logger.info("Labelled %d pushes into %s", len(stats), target_root)
+    if cfg.push_to_hub:
+        from .hub import publish
+
+        publish(repo_id, target_root, private=cfg.private, tags=cfg.tags)
+    return summary
+
+
+def _label_episode(source, out, log, setup, rule, features, first, keep, ep, stats, root) -> bool:
+    previous = None
+    for i in keep:
+        where = f"{root} episode {ep} frame {i}"
+        before_item = previous if previous is not None and previous[0] == i else (i, _read(source, first + i, where))
+        after_item = (i + 1, _read(source, first + i + 1, where))
+        before = frame_maps(before_item[1], setup, where)
+        after = frame_maps(after_item[1], setup, f"{root} episode {ep} frame {i + 1}")
+        label = reveal(rule, before, after, setup.workspace_map)
+        out.add_frame(_output_frame(before_item[1], features, label))
+        push = log.push(before_item[1]["action"].numpy())
+        area = setup.area_cm2(label.revealed)
+        stats.append(PushStats(math.degrees(push.theta), area, int(label.revealed.sum())))
+        previous = after_item
+    return bool(keep)
+
+
+def _read(source, index: int, where: str) -> dict:
+    try:
+        return source[index]
+    except Exception as err:
+        hint = f" {OPEN_GOP_HINT}" if type(err).__name__ == "FrameTimestampError" else ""
+        raise DatasetReadError(f"Cannot read {where}: {type(err).__name__}: {err}{hint}") from err
+
+
+def _summary(cfg, repo_id, rule, setup, split, origin, stats: list[PushStats], skipped) -> dict:
+    by_angle: dict[str, dict] = {}
+    for angle in setup.action_space.angles:
+        areas = [s.revealed_cm2 for s in stats if abs(s.theta_deg - math.degrees(angle)) < 0.5]
+        by_angle[f"{math.degrees(angle):.0f}"] = {
+            "pushes": len(areas),
+            "mean_revealed_cm2": round(float(np.mean(areas)), 2) if areas else None,
+        }
+    areas = [s.revealed_cm2 for s in stats]
+    return {
+        "source_repo_id": cfg.source_repo_id,
+        "repo_id": repo_id,
+        "plant": setup.name,
+        "rule": rule,
+        "split_seed": cfg.split_seed,
+        "split_source_episodes": split,
+        "episode_source": origin,
+        "pushes": len(stats),
+        "skipped_frames": skipped,
+        "statistics": {
+            "mean_revealed_cm2": round(float(np.mean(areas)), 2) if areas else None,
+            "mean_revealed_px": round(float(np.mean([s.revealed_px for s in stats])), 1) if stats else None,
+            "pushes_revealing_nothing": int(sum(1 for s in stats if s.revealed_px == 0)),
+            "by_angle_deg": by_angle,
+        },
+    }
+
+
+@draccus.wrap()
+def main(cfg: LabelConfig) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    summary = label_dataset(cfg)
+    print(json.dumps({k: summary[k] for k in ("repo_id", "rule", "pushes", "skipped_frames", "statistics")}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,73 @@
+"""What a recorded ppg interaction log must contain, checked before anything is read or written."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ppg_lerobot.actions import ACTION_NAMES, Push
+from ppg_lerobot.features import MAP_DEPTH, MAP_RGB, STATE_KEYS
+from ppg_lerobot.plants import PLANTS, PlantSetup
+
+STATE = "observation.state"
+MAP_RGB_KEY = f"observation.images.{MAP_RGB}"
+MAP_DEPTH_KEY = f"observation.images.{MAP_DEPTH}"
+REVEALED = "observation.revealed"
+REVEALED_VALID = "observation.revealed_valid"
+HEIGHT_DROP = "observation.height_drop"
+LABEL_KEYS = (REVEALED, REVEALED_VALID, HEIGHT_DROP)
+
+
+class SchemaError(ValueError):
+    """A dataset that is not a ppg interaction log, with what is wrong about it."""
+
+
+@dataclass(frozen=True)
+class InteractionLog:
+    """Where the ppg fields live in a LeRobot dataset's features."""
+
+    features: dict
+    state_index: dict[str, int]
+
+    def value(self, state, key: str) -> float:
+        return float(state[self.state_index[key]])
+
+    def push(self, action) -> Push:
+        return Push.from_array(np.asarray(action, dtype=np.float64))
+
+
+def check_interaction_log(features: dict, what: str = "dataset") -> InteractionLog:
+    """Raise SchemaError naming every problem that keeps ``features`` from being a ppg interaction log."""
+    problems = []
+    action = features.get("action")
+    if action is None or list(action.get("names") or []) != list(ACTION_NAMES):
+        found = None if action is None else action.get("names")
+        problems.append(f"its action must be the push {list(ACTION_NAMES)}, found {found}")
+    state = features.get(STATE)
+    names = list((state or {}).get("names") or [])
+    missing_state = [k for k in STATE_KEYS if k not in names]
+    if missing_state:
+        problems.append(f"{STATE} lacks {missing_state} (recorded by another robot?)")
+    if MAP_RGB_KEY not in features:
+        problems.append(f"it has no workspace map colour stream {MAP_RGB_KEY!r}")
+    depth = features.get(MAP_DEPTH_KEY)
+    if depth is None:
+        problems.append(f"it has no depth stream {MAP_DEPTH_KEY!r}")
+    elif not (depth.get("info") or {}).get("is_depth_map", False):
+        problems.append(f"{MAP_DEPTH_KEY!r} is not flagged as a depth map (is_depth_map)")
+    if problems:
+        raise SchemaError(f"The {what} is not a ppg interaction log: " + "; ".join(problems))
+    return InteractionLog(features, {k: names.index(k) for k in STATE_KEYS})
+
+
+def plant_of(log: InteractionLog, first_state) -> PlantSetup:
+    """The plant a log was recorded on, checked against its map shape."""
+    index = int(round(log.value(first_state, "scene_plant.pos")))
+    if not 0 <= index < len(PLANTS):
+        raise SchemaError(f"scene_plant.pos = {index} names no known plant {list(PLANTS)}")
+    setup = list(PLANTS.values())[index]
+    shape = tuple(log.features[MAP_RGB_KEY]["shape"][:2])
+    if shape != setup.workspace_map.shape:
+        raise SchemaError(f"Map is {shape} but the {setup.name} workspace map is {setup.workspace_map.shape}")
+    return setup

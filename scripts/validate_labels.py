@@ -1,0 +1,68 @@
+#!/usr/bin/env python
+"""Check the label rules against the simulator's exact truth.
+
+- vines_all: intersection over union with the exact board visibility (segmentation) of the same pushes;
+- dracaena: the FPFH + RANSAC + ICP alignment against the plant's known wobble (at the plant centre).
+
+    python scripts/validate_labels.py --vines-pushes 60 --dracaena-pushes 60
+"""
+
+import argparse
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from ppg_lerobot.sim import SimConfig
+from ppg_lerobot.sim.studies import label_truth_study
+
+PUSHES_PER_SCENE = 6
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--vines-pushes", type=int, default=60)
+    parser.add_argument("--dracaena-pushes", type=int, default=60)
+    parser.add_argument("--seed", type=int, default=2000)
+    parser.add_argument("--output", type=Path, default=Path("outputs/label_validation"))
+    args = parser.parse_args(argv)
+
+    scenes = lambda n: max(1, -(-n // PUSHES_PER_SCENE))  # noqa: E731
+    vines = label_truth_study(SimConfig(plant="vines", seed=args.seed), scenes(args.vines_pushes), PUSHES_PER_SCENE)
+    dracaena = label_truth_study(
+        SimConfig(plant="dracaena", seed=args.seed), scenes(args.dracaena_pushes), PUSHES_PER_SCENE
+    )
+    ious = [c.iou for c in vines if c.iou is not None]
+    ok = [c.translation_error_mm <= 5.0 and c.rotation_error_deg <= 1.0 for c in dracaena]
+    summary = {
+        "vines_all_iou_mean": float(np.mean(ious)),
+        "vines_all_iou_min": float(np.min(ious)),
+        "vines_pushes_compared": len(ious),
+        "vines_pushes_revealing_nothing_in_either": len(vines) - len(ious),
+        "dracaena_within_5mm_1deg": float(np.mean(ok)),
+        "dracaena_translation_error_mm_median": float(np.median([c.translation_error_mm for c in dracaena])),
+        "dracaena_translation_error_mm_max": float(np.max([c.translation_error_mm for c in dracaena])),
+        "dracaena_rotation_error_deg_median": float(np.median([c.rotation_error_deg for c in dracaena])),
+        "dracaena_rotation_error_deg_max": float(np.max([c.rotation_error_deg for c in dracaena])),
+        "dracaena_pushes": len(dracaena),
+    }
+    args.output.mkdir(parents=True, exist_ok=True)
+    records = {
+        "vines": [asdict(c) | {"push": asdict(c.push)} for c in vines],
+        "dracaena": [asdict(c) | {"push": asdict(c.push)} for c in dracaena],
+    }
+    (args.output / "label_validation.json").write_text(json.dumps({"summary": summary, **records}, indent=2))
+    print(
+        f"vines_all vs exact board visibility: mean IoU {summary['vines_all_iou_mean']:.3f} "
+        f"(min {summary['vines_all_iou_min']:.3f}) over {len(ious)} pushes\n"
+        f"dracaena alignment vs known wobble: {summary['dracaena_within_5mm_1deg']:.0%} of {len(dracaena)} pushes "
+        f"within 5 mm and 1 deg (median {summary['dracaena_translation_error_mm_median']:.2f} mm, "
+        f"{summary['dracaena_rotation_error_deg_median']:.2f} deg; max {summary['dracaena_translation_error_mm_max']:.2f} mm, "
+        f"{summary['dracaena_rotation_error_deg_max']:.2f} deg)"
+    )
+    return summary
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,213 @@
+import hashlib
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import BIN
+from lerobot.datasets import LeRobotDataset
+from ppg_datasets.label import DatasetReadError, LabelConfig, label_dataset
+from ppg_datasets.schema import HEIGHT_DROP, REVEALED, REVEALED_VALID, SchemaError
+from ppg_datasets.splits import split_episodes
+
+
+def tree_digest(root: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
+
+
+def test_ppg_label_cli_labels_every_executed_push_and_leaves_the_source_alone(recorded_vines, tmp_path):
+    before = tree_digest(recorded_vines)
+    target = tmp_path / "labelled"
+    result = subprocess.run(
+        [
+            str(BIN / "ppg-label"),
+            "--source_repo_id=local/ppg_sim_test",
+            f"--source_root={recorded_vines}",
+            f"--target_root={target}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert tree_digest(recorded_vines) == before
+    labelled = LeRobotDataset("local/ppg_sim_test_vines_all", root=target)
+    assert labelled.num_episodes == 3 and len(labelled) == 6  # 3 trials x 2 pushes; end-of-trial frames dropped
+    item = labelled[0]
+    assert item[REVEALED].shape == (400, 400) and item[REVEALED].dtype.is_floating_point is False
+    assert item[REVEALED_VALID].float().mean() > 0.9
+    assert not (item[REVEALED] & ~item[REVEALED_VALID]).any()
+    summary = json.loads((target / "meta" / "ppg_labels.json").read_text())
+    assert summary["rule"] == "vines_all" and summary["pushes"] == 6
+    assert summary["skipped_frames"]["end_of_trial"] == 3 and summary["skipped_frames"]["no_after_frame"] == 0
+    info = json.loads((target / "meta" / "info.json").read_text())
+    assert info["splits"] == {"train": "0:1", "val": "1:2", "test": "2:3"}
+    assert sorted(e for eps in summary["split_source_episodes"].values() for e in eps) == [0, 1, 2]
+    assert "Traceback" not in result.stderr
+
+
+def test_labels_are_the_rule_applied_to_consecutive_frames(recorded_vines, tmp_path):
+    from ppg_datasets.label import frame_maps, open_dataset
+
+    from ppg_lerobot.labels import revealed_board
+    from ppg_lerobot.plants import VINES
+
+    summary = label_dataset(LabelConfig("local/ppg_sim_test", str(recorded_vines), str(tmp_path / "l")))
+    labelled = LeRobotDataset("x", root=tmp_path / "l")
+    source = open_dataset("local/ppg_sim_test", recorded_vines)
+    first_source_episode = summary["episode_source"][0]
+    start = int(source.meta.episodes[first_source_episode]["dataset_from_index"])
+    expected = revealed_board(frame_maps(source[start], VINES, "a"), frame_maps(source[start + 1], VINES, "b"))
+    assert np.array_equal(labelled[0][REVEALED].numpy(), expected.revealed)
+    assert np.array_equal(labelled[0][REVEALED_VALID].numpy(), expected.valid)
+
+
+def test_the_5cm_rule_and_an_existing_target(recorded_vines, tmp_path):
+    target = tmp_path / "l5"
+    summary = label_dataset(LabelConfig("local/x", str(recorded_vines), str(target), rule="vines_5cm"))
+    assert summary["rule"] == "vines_5cm"
+    with pytest.raises(FileExistsError, match="--overwrite=true"):
+        label_dataset(LabelConfig("local/x", str(recorded_vines), str(target), rule="vines_5cm"))
+    with pytest.raises(ValueError, match="Rule 'dracaena' labels dracaena"):
+        label_dataset(LabelConfig("local/x", str(recorded_vines), str(tmp_path / "d"), rule="dracaena"))
+    with pytest.raises(ValueError, match="source is never modified"):
+        label_dataset(LabelConfig("local/x", str(recorded_vines), str(recorded_vines), overwrite=True))
+
+
+def test_dracaena_labels_carry_the_height_drop(recorded_dracaena, tmp_path):
+    summary = label_dataset(LabelConfig("local/d", str(recorded_dracaena), str(tmp_path / "d")))
+    assert summary["rule"] == "dracaena" and summary["pushes"] == 3
+    labelled = LeRobotDataset("x", root=tmp_path / "d")
+    item = labelled[0]
+    assert item[HEIGHT_DROP].shape == (386, 400) and item[HEIGHT_DROP].dtype.is_floating_point
+    drop, revealed = item[HEIGHT_DROP].numpy(), item[REVEALED].numpy()
+    assert np.all(drop[revealed] >= 0.05)
+
+
+def test_an_interrupted_run_leaves_nothing_that_loads(recorded_vines, tmp_path, monkeypatch):
+    import ppg_datasets.label as label
+
+    calls = {"n": 0}
+    real = label.reveal
+
+    def interrupt_on_the_third_push(*args):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(*args)
+
+    monkeypatch.setattr(label, "reveal", interrupt_on_the_third_push)
+    target = tmp_path / "interrupted"
+    with pytest.raises(KeyboardInterrupt):
+        label_dataset(LabelConfig("local/x", str(recorded_vines), str(target)))
+    assert not target.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_split_is_8_1_1_by_episode_and_reproducible():
+    split = split_episodes(list(range(20)), seed=3)
+    assert [len(split[k]) for k in ("train", "val", "test")] == [16, 2, 2]
+    assert sorted(e for eps in split.values() for e in eps) == list(range(20))
+    assert split == split_episodes(list(range(20)), seed=3) != split_episodes(list(range(20)), seed=4)
+    assert [len(v) for v in split_episodes([0, 1, 2], seed=0).values()] == [1, 1, 1]
+    with pytest.raises(ValueError, match="summing to 1"):
+        split_episodes([0, 1], fractions=(0.5, 0.5, 0.5))
+
+
+# ---- bad input: a clear error that names the problem, and nothing written ----------------------------
+
+
+def write_dataset(root: Path, features: dict, frame: dict, frames: int = 2, use_videos: bool = False) -> Path:
+    dataset = LeRobotDataset.create("local/bad", 1, features=features, root=root, use_videos=use_videos)
+    for _ in range(frames):
+        dataset.add_frame({**frame, "task": "t"})
+    dataset.save_episode()
+    dataset.finalize()
+    return root
+
+
+def ppg_like(recorded: Path, drop: tuple = (), state_names=None):
+    """Features and one frame shaped like a ppg log (image storage, so depth may hold anything)."""
+    source = LeRobotDataset("x", root=recorded)
+    features = {}
+    for key in ("action", "observation.state", "observation.images.map_rgb", "observation.images.map_depth"):
+        if key in drop:
+            continue
+        spec = source.meta.features[key]
+        features[key] = {
+            "dtype": "image" if spec["dtype"] == "video" else spec["dtype"],
+            "shape": tuple(spec["shape"]),
+            "names": spec["names"],
+        }
+        if spec["dtype"] == "video":
+            features[key]["info"] = {"is_depth_map": spec["info"]["is_depth_map"]}
+    if state_names is not None:
+        features["observation.state"] = {"dtype": "float32", "shape": (len(state_names),), "names": state_names}
+    item = source[0]
+    frame = {
+        "action": item["action"].numpy(),
+        "observation.state": np.zeros(len(features["observation.state"]["names"]), np.float32),
+        "observation.images.map_rgb": (item["observation.images.map_rgb"].numpy().transpose(1, 2, 0) * 255).astype(
+            np.uint8
+        ),
+        "observation.images.map_depth": np.full((400, 400, 1), 0.9, np.float32),
+    }
+    return features, {k: v for k, v in frame.items() if k in features}
+
+
+def test_a_dataset_without_depth_is_refused(recorded_vines, tmp_path):
+    features, frame = ppg_like(recorded_vines, drop=("observation.images.map_depth",))
+    source = write_dataset(tmp_path / "nodepth", features, frame)
+    with pytest.raises(SchemaError, match=r"no depth stream 'observation\.images\.map_depth'"):
+        label_dataset(LabelConfig("local/bad", str(source), str(tmp_path / "out")))
+    assert not (tmp_path / "out").exists()
+
+
+def test_another_robots_dataset_is_refused(recorded_vines, tmp_path):
+    features, frame = ppg_like(recorded_vines, state_names=["shoulder_pan.pos", "gripper.pos"])
+    source = write_dataset(tmp_path / "so100", features, frame)
+    with pytest.raises(SchemaError, match=r"lacks \['tool_x.pos'.*another robot"):
+        label_dataset(LabelConfig("local/bad", str(source), str(tmp_path / "out")))
+
+
+def test_nan_depth_is_named_with_its_frame(recorded_vines, tmp_path):
+    features, frame = ppg_like(recorded_vines)
+    state = np.zeros(7, np.float32)
+    frames = []
+    for push_index in range(2):
+        state = state.copy()
+        state[6] = push_index
+        frames.append(state)
+    frame["observation.images.map_depth"][10:20, 10:20] = np.nan
+    dataset = LeRobotDataset.create("local/bad", 1, features=features, root=tmp_path / "nan", use_videos=False)
+    for s in frames:
+        dataset.add_frame({**frame, "observation.state": s, "task": "t"})
+    dataset.save_episode()
+    dataset.finalize()
+    with pytest.raises(ValueError, match=r"episode 0 frame 0: Map depth contains 100 non-finite values"):
+        label_dataset(LabelConfig("local/bad", str(tmp_path / "nan"), str(tmp_path / "out")))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["nan"]
+
+
+def test_a_truncated_file_is_named(recorded_vines, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(recorded_vines, copy)
+    video = next((copy / "videos" / "observation.images.map_rgb").rglob("*.mp4"))
+    video.write_bytes(video.read_bytes()[: video.stat().st_size // 3])
+    with pytest.raises(DatasetReadError, match="Cannot read"):
+        label_dataset(LabelConfig("local/x", str(copy), str(tmp_path / "out")))
+    assert not (tmp_path / "out").exists() and not (tmp_path / ".out.partial").exists()
+    data = next((copy / "data").rglob("*.parquet"))
+    data.write_bytes(data.read_bytes()[:100])
+    with pytest.raises(DatasetReadError, match=r"Cannot read the dataset at .*copy"):
+        label_dataset(LabelConfig("local/x", str(copy), str(tmp_path / "out")))
+
+
+def test_a_missing_dataset_is_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match=r"meta/info\.json is missing"):
+        label_dataset(LabelConfig("local/x", str(tmp_path / "nowhere"), str(tmp_path / "out")))
