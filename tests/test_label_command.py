@@ -48,7 +48,12 @@ def test_ppg_label_cli_labels_every_executed_push_and_leaves_the_source_alone(re
     assert summary["skipped_frames"]["end_of_trial"] == 3 and summary["skipped_frames"]["no_after_frame"] == 0
     info = json.loads((target / "meta" / "info.json").read_text())
     assert info["splits"] == {"train": "0:1", "val": "1:2", "test": "2:3"}
-    assert sorted(e for eps in summary["split_source_episodes"].values() for e in eps) == [0, 1, 2]
+    split = summary["split_trials"]
+    assert sorted(t for ts in split.values() for t in ts) == [0, 1, 2]
+    # one episode per trial, in split order; each trial is one plant (the recording's trials 0, 1, 2)
+    order = split["train"] + split["val"] + split["test"]
+    assert [[t["trial"] for t in e] for e in summary["episodes"]] == [[k] for k in order]
+    assert [e[0]["scene_seed"] for e in summary["episodes"]] == [float(k) for k in order]
     assert "Traceback" not in result.stderr
 
 
@@ -61,8 +66,7 @@ def test_labels_are_the_rule_applied_to_consecutive_frames(recorded_vines, tmp_p
     summary = label_dataset(LabelConfig("local/ppg_sim_test", str(recorded_vines), str(tmp_path / "l")))
     labelled = LeRobotDataset("x", root=tmp_path / "l")
     source = open_dataset("local/ppg_sim_test", recorded_vines)
-    first_source_episode = summary["episode_source"][0]
-    start = int(source.meta.episodes[first_source_episode]["dataset_from_index"])
+    start = summary["episodes"][0][0]["source_frames"][0]
     expected = revealed_board(frame_maps(source[start], VINES, "a"), frame_maps(source[start + 1], VINES, "b"))
     assert np.array_equal(labelled[0][REVEALED].numpy(), expected.revealed)
     assert np.array_equal(labelled[0][REVEALED_VALID].numpy(), expected.valid)
@@ -179,7 +183,7 @@ def test_nan_depth_is_named_with_its_frame(recorded_vines, tmp_path):
     features, frame = ppg_like(recorded_vines)
     state = np.zeros(7, np.float32)
     frames = []
-    for push_index in range(2):
+    for push_index in range(3):
         state = state.copy()
         state[6] = push_index
         frames.append(state)
@@ -189,7 +193,7 @@ def test_nan_depth_is_named_with_its_frame(recorded_vines, tmp_path):
         dataset.add_frame({**frame, "observation.state": s, "task": "t"})
     dataset.save_episode()
     dataset.finalize()
-    with pytest.raises(ValueError, match=r"episode 0 frame 0: Map depth contains 100 non-finite values"):
+    with pytest.raises(ValueError, match=r"nan frame 0: Map depth contains 100 non-finite values"):
         label_dataset(LabelConfig("local/bad", str(tmp_path / "nan"), str(tmp_path / "out")))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["nan"]
 
@@ -211,3 +215,70 @@ def test_a_truncated_file_is_named(recorded_vines, tmp_path):
 def test_a_missing_dataset_is_named(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"meta/info\.json is missing"):
         label_dataset(LabelConfig("local/x", str(tmp_path / "nowhere"), str(tmp_path / "out")))
+
+
+def test_trials_follow_the_plant_not_the_time_based_episodes():
+    from ppg_datasets.label import trials
+    from ppg_datasets.schema import check_interaction_log
+
+    from ppg_lerobot.actions import ACTION_NAMES, Push
+    from ppg_lerobot.features import STATE_KEYS
+
+    log = check_interaction_log(
+        {
+            "action": {"names": list(ACTION_NAMES)},
+            "observation.state": {"names": list(STATE_KEYS)},
+            "observation.images.map_rgb": {},
+            "observation.images.map_depth": {"info": {"is_depth_map": True}},
+        }
+    )
+
+    def state(seed, count):
+        s = np.zeros(len(STATE_KEYS))
+        s[STATE_KEYS.index("scene_seed.pos")], s[STATE_KEYS.index("push_index.pos")] = seed, count
+        return s
+
+    push, end = Push(0, 0, 0.012, 0, 0.1).to_array(), Push.end_of_trial().to_array()
+    # plant 0: two pushes and the end; plant 1: a push, the end, then the same seed again from count 0
+    states = [state(0, 0), state(0, 1), state(0, 2), state(1, 0), state(1, 1), state(1, 0), state(1, 1)]
+    actions = [push, push, end, push, end, push, push]
+    found, skipped = trials(log, np.array(states), np.array(actions))
+    assert [(t.first, t.last, t.pushes) for t in found] == [(0, 3, [0, 1]), (3, 5, [3]), (5, 7, [5])]
+    assert skipped == {"end_of_trial": 2, "no_after_frame": 1, "not_executed": 0}
+
+
+def test_one_push_trials_share_an_episode_and_tiny_splits_join_train():
+    from ppg_datasets.label import episode_groups
+
+    split = {"train": [0, 1, 2, 3], "val": [4], "test": [5, 6]}
+    pushes = [3, 1, 1, 1, 1, 2, 5]
+    assert episode_groups(split, pushes) == {"train": [[0], [1, 2], [3, 4]], "val": [], "test": [[5], [6]]}
+    with pytest.raises(SchemaError, match="at least two executed pushes"):
+        episode_groups({"train": [0], "val": [], "test": []}, [1])
+
+
+def test_labels_reach_the_forward_batch_through_lerobots_preprocessor(recorded_vines, tmp_path):
+    import torch
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot.policies.act.configuration_act import ACTConfig
+    from lerobot.processor import make_default_pre_post_processors
+
+    label_dataset(LabelConfig("local/x", str(recorded_vines), str(tmp_path / "l")))
+    labelled = LeRobotDataset("local/x_vines_all", root=tmp_path / "l", depth_output_unit="m")
+    # a policy sees the maps; the labels are targets, not inputs, so they are kept out of the normaliser
+    config = ACTConfig(
+        input_features={
+            "observation.images.map_rgb": PolicyFeature(FeatureType.VISUAL, (3, 400, 400)),
+            "observation.images.map_depth": PolicyFeature(FeatureType.VISUAL, (1, 400, 400)),
+        },
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (5,))},
+        device="cpu",
+    )
+    preprocessor, _ = make_default_pre_post_processors(config, labelled.meta.stats)
+    batch = next(iter(torch.utils.data.DataLoader(labelled, batch_size=2)))
+    processed = preprocessor(batch)
+    for key in (REVEALED, REVEALED_VALID):
+        assert processed[key].shape == (2, 400, 400) and processed[key].dtype == torch.bool
+        assert torch.equal(processed[key], batch[key])
+    assert processed["action"].shape == (2, 5)
+    assert not torch.equal(processed["observation.images.map_rgb"], batch["observation.images.map_rgb"])  # normalised

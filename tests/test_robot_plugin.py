@@ -86,6 +86,16 @@ def test_unknown_variant_fails_at_configuration():
         PPGSimRobotConfig(variant="dense")
 
 
+def test_the_teleop_stops_after_its_trials_and_extra_ends_move_nothing(robot):
+    teleop = RandomPushTeleop(RandomPushTeleopConfig(pushes_per_trial=1, trials=2))
+    teleop.connect()
+    actions = [Push.from_action(teleop.get_action()) for _ in range(6)]
+    assert [a.is_end_of_trial for a in actions] == [False, True, False, True, True, True]
+    for a in actions:
+        robot.send_action(a.to_action())
+    assert robot.get_observation()["scene_seed.pos"] == 4.0  # two trials, two new plants, no more
+
+
 def test_random_push_teleop_ends_each_trial():
     teleop = make_teleoperator_from_config(RandomPushTeleopConfig(pushes_per_trial=2, angles_deg=[0, 180], seed=1))
     assert isinstance(teleop, RandomPushTeleop)

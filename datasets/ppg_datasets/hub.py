@@ -57,7 +57,7 @@ def describe(root: Path, repo_id: str = "local/dataset") -> tuple[str, list[str]
     if labels_path.is_file():
         labels = json.loads(labels_path.read_text())
         stats = labels["statistics"]
-        sizes = {name: len(labels["split_source_episodes"][name]) for name in SPLITS}
+        sizes = {name: len(labels["split_trials"][name]) for name in SPLITS}
         splits = dataset.meta.info.splits
         lines += [
             "",
@@ -65,7 +65,7 @@ def describe(root: Path, repo_id: str = "local/dataset") -> tuple[str, list[str]
             "",
             f"- **Rule:** `{labels['rule']}` (the paper's Table 1), from `{labels['source_repo_id']}`; every frame "
             "is one executed push with `observation.revealed` and `observation.revealed_valid` on the workspace map",
-            f"- **Split (by episode, seed {labels['split_seed']}):** "
+            f"- **Split (by trial, one episode each, seed {labels['split_seed']}):** "
             + ", ".join(f"{name} {sizes[name]} episodes (`{splits.get(name, '-')}`)" for name in SPLITS),
             f"- **Mean revealed per push:** {stats['mean_revealed_cm2']} cm^2 in the region of interest "
             f"({stats['mean_revealed_px']} px); {stats['pushes_revealing_nothing']} of {labels['pushes']} pushes reveal nothing",

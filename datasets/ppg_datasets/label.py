@@ -3,10 +3,11 @@
     ppg-label --source_repo_id=me/ppg_vines --source_root=data/ppg_vines \\
               --target_root=data/ppg_vines_all [--rule=vines_all] [--split_seed=0]
 
-The labelled dataset holds one frame per executed push: the scene before it (workspace maps, state), the
+The labelled dataset holds the recording's trials (one plant each, from a reset to the next; one per
+episode, or two when a trial has a single push) and one frame per executed push: the scene before it (workspace maps, state), the
 push, ``observation.revealed`` and ``observation.revealed_valid`` on the workspace map (and, for the
 Dracaena, the aligned height decrease ``observation.height_drop``). Its episodes are ordered train, val,
-test (8:1:1 by episode, shuffled with ``split_seed``) and LeRobot's ``splits`` in ``meta/info.json`` give
+test (8:1:1 by trial, shuffled with ``split_seed``) and LeRobot's ``splits`` in ``meta/info.json`` give
 their ranges; ``meta/ppg_labels.json`` records the rule, the split, where every episode came from and the
 label statistics. The source is only read. The result is written next to the target and moved into place
 when complete, so an interrupted run leaves nothing that loads as a dataset.
@@ -146,28 +147,68 @@ def _output_frame(item: dict, features: dict, label: Label) -> dict:
     return frame
 
 
-def executed_pushes(
-    log: InteractionLog, states: np.ndarray, actions: np.ndarray, next_state: np.ndarray | None = None
-) -> tuple[list[int], dict[str, int]]:
-    """Frames (episode-relative) whose push was executed, with its after-image in the next frame.
+@dataclass
+class Trial:
+    """Consecutive frames on one plant, from a reset to the next (the unit of labels and splits)."""
 
-    ``next_state`` is the first state of the following episode: lerobot-record ends episodes by time,
-    so a slow tick can leave a push's after-image at the start of the next episode; it is still used.
+    first: int  # global frame indices [first, last)
+    last: int
+    pushes: list[int]  # global indices of executed pushes; each one's after-image is the next frame
+
+
+def trials(log: InteractionLog, states: np.ndarray, actions: np.ndarray) -> tuple[list[Trial], dict[str, int]]:
+    """Split a recording into trials and find the executed pushes of each.
+
+    A trial ends where the plant changes (scene seed or variant) or is reset (the push count drops).
+    lerobot-record ends its episodes by time, so its episodes need not match trials: a slow tick can
+    leave a push's after-image in the next episode. Trials follow the plant, so nothing recorded is lost.
     """
-    keep, skipped = [], {"end_of_trial": 0, "no_after_frame": 0, "not_executed": 0}
-    states = list(states) + ([] if next_state is None else [next_state])
-    push_index = [log.value(s, "push_index.pos") for s in states]
-    seeds = [log.value(s, "scene_seed.pos") for s in states]
-    for i, action in enumerate(actions):
-        if log.push(action).is_end_of_trial:
-            skipped["end_of_trial"] += 1
-        elif i + 1 == len(states):
-            skipped["no_after_frame"] += 1
-        elif seeds[i + 1] != seeds[i] or push_index[i + 1] != push_index[i] + 1:
-            skipped["not_executed"] += 1
-        else:
-            keep.append(i)
-    return keep, skipped
+    scene = [(log.value(s, "scene_variant.pos"), log.value(s, "scene_seed.pos")) for s in states]
+    count = [log.value(s, "push_index.pos") for s in states]
+    starts = [0] + [i for i in range(1, len(states)) if scene[i] != scene[i - 1] or count[i] < count[i - 1]]
+    found, skipped = [], {"end_of_trial": 0, "no_after_frame": 0, "not_executed": 0}
+    for first, last in zip(starts, [*starts[1:], len(states)], strict=True):
+        pushes = []
+        for i in range(first, last):
+            if log.push(actions[i]).is_end_of_trial:
+                skipped["end_of_trial"] += 1
+            elif i + 1 == last:
+                skipped["no_after_frame"] += 1
+            elif count[i + 1] != count[i] + 1:
+                skipped["not_executed"] += 1
+            else:
+                pushes.append(i)
+        found.append(Trial(first, last, pushes))
+    return found, skipped
+
+
+def episode_groups(split: dict[str, list[int]], pushes: list[int]) -> dict[str, list[list[int]]]:
+    """Trials per labelled episode, in split order; every episode gets at least two frames.
+
+    LeRobot 0.6.1 computes the statistics of a 2-D array feature (the label maps) with a different
+    shape for a one-frame episode than for longer ones, and then fails to aggregate them; so a one-push
+    trial shares its episode with a neighbour of the same split. A val or test split with a single push
+    joins train (too small to evaluate on anyway).
+    """
+    split = {name: list(trials) for name, trials in split.items()}
+    for name in ("val", "test"):
+        if 0 < sum(pushes[k] for k in split[name]) < 2:
+            split["train"] += split[name]
+            split[name] = []
+    groups: dict[str, list[list[int]]] = {}
+    for name in SPLITS:
+        groups[name] = []
+        current: list[int] = []
+        for k in split[name]:
+            current.append(k)
+            if sum(pushes[j] for j in current) >= 2:
+                groups[name].append(current)
+                current = []
+        if current:
+            if not groups[name]:
+                raise SchemaError("A labelled dataset needs at least two executed pushes with after-images")
+            groups[name][-1] += current
+    return groups
 
 
 def label_dataset(cfg: LabelConfig) -> dict:
@@ -195,14 +236,19 @@ def label_dataset(cfg: LabelConfig) -> dict:
     if RULE_PLANT[rule] != setup.name:
         raise ValueError(f"Rule {rule!r} labels {RULE_PLANT[rule]}, but this dataset was recorded on {setup.name}")
 
-    split = split_episodes(list(range(source.num_episodes)), seed=cfg.split_seed)
+    found, skipped = trials(log, np.asarray(columns[STATE]), np.asarray(columns["action"]))
+    labelled_trials = [t for t in found if t.pushes]
+    if not labelled_trials:
+        raise SchemaError(f"The dataset at {source_root} holds no executed push with an after-image")
+    split = split_episodes(list(range(len(labelled_trials))), seed=cfg.split_seed)
+    groups = episode_groups(split, [len(t.pushes) for t in labelled_trials])
     features = target_features(source.meta.features, setup, rule, cfg.keep_camera)
     repo_id = cfg.target_repo_id or f"{cfg.source_repo_id}_{rule}"
     partial = target_root.parent / f".{target_root.name}.partial"
     shutil.rmtree(partial, ignore_errors=True)
     partial.parent.mkdir(parents=True, exist_ok=True)
     stats: list[PushStats] = []
-    skipped_total: dict[str, int] = {}
+    episode_index = np.asarray(columns["episode_index"])
     origin, ranges = [], {}
     out = None
     try:
@@ -215,26 +261,33 @@ def label_dataset(cfg: LabelConfig) -> dict:
             use_videos=True,
             depth_encoder=DepthEncoderConfig(extra_options={"x265-params": DEPTH_X265_PARAMS}),
         )
-        plan = [(name, ep) for name in SPLITS for ep in split[name]]
-        with tqdm(total=len(columns), desc=f"labelling ({rule})", unit="frame") as progress:
-            for name, ep in plan:
-                start_episode = len(origin)
-                meta = source.meta.episodes[ep]
-                first, last = int(meta["dataset_from_index"]), int(meta["dataset_to_index"])
-                rows = columns[first:last]
-                following = columns[last][STATE] if last < len(columns) else None
-                keep, skipped = executed_pushes(log, rows[STATE], rows["action"], following)
-                for reason, count in skipped.items():
-                    skipped_total[reason] = skipped_total.get(reason, 0) + count
-                if _label_episode(source, out, log, setup, rule, features, first, keep, ep, stats, source_root):
+        total = sum(len(t.pushes) for t in labelled_trials)
+        with tqdm(total=total, desc=f"labelling ({rule})", unit="push") as progress:
+            for name in SPLITS:
+                ranges[name] = [len(origin), len(origin)]
+                for group in groups[name]:
+                    for k in group:
+                        trial = labelled_trials[k]
+                        _label_trial(source, out, log, setup, rule, features, trial, stats, source_root, progress)
                     out.save_episode()
-                    origin.append(ep)
-                ranges.setdefault(name, [start_episode, start_episode])[1] = len(origin)
-                progress.update(last - first)
+                    origin.append(
+                        [
+                            {
+                                "trial": k,
+                                "source_frames": [labelled_trials[k].first, labelled_trials[k].last],
+                                "source_episodes": sorted(
+                                    {int(e) for e in episode_index[labelled_trials[k].first : labelled_trials[k].last]}
+                                ),
+                                "scene_seed": log.value(columns[labelled_trials[k].first][STATE], "scene_seed.pos"),
+                            }
+                            for k in group
+                        ]
+                    )
+                ranges[name][1] = len(origin)
         out.finalize()
         out.meta.info.splits = {name: f"{a}:{b}" for name, (a, b) in ranges.items() if b > a}
         write_info(out.meta.info, partial)
-        summary = _summary(cfg, repo_id, rule, setup, split, origin, stats, skipped_total)
+        summary = _summary(cfg, repo_id, rule, setup, groups, origin, stats, skipped)
         (partial / LABELS_FILE).write_text(json.dumps(summary, indent=2))
     except BaseException:
         if out is not None:
@@ -255,21 +308,20 @@ def label_dataset(cfg: LabelConfig) -> dict:
     return summary
 
 
-def _label_episode(source, out, log, setup, rule, features, first, keep, ep, stats, root) -> bool:
+def _label_trial(source, out, log, setup, rule, features, trial: Trial, stats, root, progress) -> None:
     previous = None
-    for i in keep:
-        where = f"{root} episode {ep} frame {i}"
-        before_item = previous if previous is not None and previous[0] == i else (i, _read(source, first + i, where))
-        after_item = (i + 1, _read(source, first + i + 1, where))
-        before = frame_maps(before_item[1], setup, where)
-        after = frame_maps(after_item[1], setup, f"{root} episode {ep} frame {i + 1}")
+    for i in trial.pushes:
+        where = f"{root} frame {i}"
+        before_item = previous[1] if previous is not None and previous[0] == i else _read(source, i, where)
+        after_item = _read(source, i + 1, f"{root} frame {i + 1}")
+        before = frame_maps(before_item, setup, where)
+        after = frame_maps(after_item, setup, f"{root} frame {i + 1}")
         label = reveal(rule, before, after, setup.workspace_map)
-        out.add_frame(_output_frame(before_item[1], features, label))
-        push = log.push(before_item[1]["action"].numpy())
-        area = setup.area_cm2(label.revealed)
-        stats.append(PushStats(math.degrees(push.theta), area, int(label.revealed.sum())))
-        previous = after_item
-    return bool(keep)
+        out.add_frame(_output_frame(before_item, features, label))
+        push = log.push(before_item["action"].numpy())
+        stats.append(PushStats(math.degrees(push.theta), setup.area_cm2(label.revealed), int(label.revealed.sum())))
+        previous = (i + 1, after_item)
+        progress.update()
 
 
 def _read(source, index: int, where: str) -> dict:
@@ -295,8 +347,8 @@ def _summary(cfg, repo_id, rule, setup, split, origin, stats: list[PushStats], s
         "plant": setup.name,
         "rule": rule,
         "split_seed": cfg.split_seed,
-        "split_source_episodes": split,
-        "episode_source": origin,
+        "split_trials": {name: [k for g in groups for k in g] for name, groups in split.items()},
+        "episodes": origin,  # per labelled episode, the trials it holds and where they came from
         "pushes": len(stats),
         "skipped_frames": skipped,
         "statistics": {

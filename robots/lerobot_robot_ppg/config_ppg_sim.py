@@ -13,8 +13,9 @@ from ppg_lerobot.sim.simulator import SimConfig, check_sim_config
 class PPGSimRobotConfig(RobotConfig):
     """The simulated plant test-bed as a LeRobot robot: one action is one push.
 
-    A push with a negative length ends the trial: nothing moves, the tool parks, and the next observation
-    shows a fresh plant (the next seed, or the same one again with ``new_plant_each_trial=false``).
+    A push with a negative length ends the trial: the tool parks and, if anything was pushed since the
+    last reset, the next observation shows a fresh plant (the next seed, or the same one again with
+    ``new_plant_each_trial=false``).
     """
 
     plant: str = "vines"  # vines | dracaena

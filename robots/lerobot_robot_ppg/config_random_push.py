@@ -13,14 +13,15 @@ class RandomPushTeleopConfig(TeleoperatorConfig):
     """Self-supervised data collection: uniformly random pushes from the plant's action grid.
 
     Each trial is ``pushes_per_trial`` pushes followed by one end-of-trial action, so that the
-    recorded frame after the last push carries its after-image. Record with
-    ``--dataset.fps=F --dataset.episode_time_s=(pushes_per_trial + 1) / F --dataset.reset_time_s=0``
-    so that a LeRobot episode is exactly one trial.
+    recorded frame after the last push carries its after-image. After ``trials`` trials only
+    end-of-trial actions follow, which move nothing: record for long enough and the recording ends after
+    whole trials. (lerobot-record ends episodes by time; ppg-label groups frames by trial, not episode.)
     """
 
     plant: str = "vines"
     seed: int = 0
     pushes_per_trial: int = 10
+    trials: int | None = None  # then only end-of-trial actions; None: push for as long as recording lasts
     angles_deg: list[float] | None = None  # restrict to some of the plant's angles, e.g. [0, 180]
     excluded_rect: list[float] | None = None  # as the robot's: where no push may start
 
@@ -28,3 +29,5 @@ class RandomPushTeleopConfig(TeleoperatorConfig):
         plant_setup(self.plant, self.excluded_rect)
         if self.pushes_per_trial < 1:
             raise ValueError(f"pushes_per_trial must be at least 1, got {self.pushes_per_trial}")
+        if self.trials is not None and self.trials < 1:
+            raise ValueError(f"trials must be at least 1, got {self.trials}")

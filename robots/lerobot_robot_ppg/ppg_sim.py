@@ -85,10 +85,9 @@ class PPGSimRobot(NothingToCalibrate, Robot):
             return dict(action)
         push = Push.from_action(action)
         if push.is_end_of_trial:
-            # The new plant is built now, in the tick that ends the trial, so the next trial's first
-            # tick is not slowed down by it (lerobot-record ends episodes by time).
             self.sim.park()
-            self.new_plant()
+            if self.push_index:  # a trial without pushes has nothing to reset
+                self.new_plant()
             return push.to_action()
         result = self.sim.push(push)
         self.push_index += 1

@@ -14,7 +14,8 @@ from .devices import NothingToCalibrate
 
 
 class RandomPushTeleop(NothingToCalibrate, Teleoperator):
-    """Emits random grid pushes, and an end-of-trial action after every ``pushes_per_trial``."""
+    """Emits random grid pushes, an end-of-trial action after every ``pushes_per_trial``, and only
+    end-of-trial actions once ``trials`` trials are done."""
 
     config_class = RandomPushTeleopConfig
     name = "ppg_random_push"
@@ -26,6 +27,7 @@ class RandomPushTeleop(NothingToCalibrate, Teleoperator):
         self.angles = None if config.angles_deg is None else tuple(math.radians(a) for a in config.angles_deg)
         self._rng: np.random.Generator | None = None
         self._pushes_in_trial = 0
+        self._trials_done = 0
 
     @property
     def action_features(self) -> dict:
@@ -42,11 +44,14 @@ class RandomPushTeleop(NothingToCalibrate, Teleoperator):
     def connect(self, calibrate: bool = True) -> None:
         self._rng = np.random.default_rng(self.config.seed)
         self._pushes_in_trial = 0
+        self._trials_done = 0
         sample_grid_pushes(self.space, self._rng, 0, self.angles)  # fail now on bad angles
 
     def get_action(self) -> dict:
-        if self._pushes_in_trial == self.config.pushes_per_trial:
+        finished = self.config.trials is not None and self._trials_done >= self.config.trials
+        if finished or self._pushes_in_trial == self.config.pushes_per_trial:
             self._pushes_in_trial = 0
+            self._trials_done += not finished
             return Push.end_of_trial().to_action()
         self._pushes_in_trial += 1
         return sample_grid_pushes(self.space, self._rng, 1, self.angles)[0].to_action()
