@@ -326,7 +326,7 @@ class PlantSim:
         wobble_to = self._next_wobble() if self._plant_mocap is not None else wobble_from
         steps_total = sum(max(1, round(duration / self.model.opt.timestep)) for *_, duration in phases)
         steps = 0
-        held = set()
+        held = np.zeros(self.model.ntree, dtype=bool)
         tool_min, tool_max = waypoints.min(axis=0), waypoints.max(axis=0)
         for a, b, duration in phases:
             n = max(1, round(duration / self.model.opt.timestep))
@@ -337,35 +337,33 @@ class PlantSim:
                 if self._plant_mocap is not None:
                     self._move_plant(wobble_from + (wobble_to - wobble_from) * (steps + i + 1) / steps_total)
                 mujoco.mj_step(self.model, self.data)
-                held |= self._keep_woken_trees_awake()
+                held |= self._hold_newly_woken(held)
             steps += n
         self._wobble = wobble_to
-        # Touched trees stay awake through the settle phase too, so they finish springing back
-        # instead of dozing off on the way.
         steps += self._settle(held)
         return PushResult(executed, steps, self.awake_trees(), tool_min, tool_max)
 
-    def _settle(self, held: set[int]) -> int:
-        """Hold woken trees awake until each has been calm for calm_s, then let everything sleep."""
+    def _settle(self, held: np.ndarray) -> int:
+        """Keep the trees the push woke (``held``) awake until each has been calm for calm_s (at most
+        settle_s), so that they finish springing back instead of dozing off on the way; then let
+        everything sleep."""
         m, d, timeline = self.model, self.data, self.config.timeline
         calm_needed = round(timeline.calm_s / m.opt.timestep)
         calm = np.zeros(m.ntree, dtype=np.int64)
-        held_mask = np.zeros(m.ntree, dtype=bool)
-        held_mask[list(held)] = True
-        seen = held_mask.copy()
+        seen = held.copy()
+        held = held.copy()
         steps = 0
-        while held_mask.any() and steps * m.opt.timestep < timeline.settle_s:
+        while held.any() and steps * m.opt.timestep < timeline.settle_s:
             mujoco.mj_step(m, d)
             steps += 1
-            woken = (d.tree_asleep < 0) & ~seen  # woken by a tree that is still settling
-            m.tree_sleep_policy[woken] = NEVER_SLEEP
-            held_mask |= woken
+            woken = self._hold_newly_woken(seen)  # by a tree that is still settling
+            held |= woken
             seen |= woken
             calm = np.where(self._tree_speeds() < m.opt.sleep_tolerance, calm + 1, 0)
-            released = held_mask & (calm >= calm_needed)
+            released = held & (calm >= calm_needed)
             m.tree_sleep_policy[released] = self._sleep_policy[released]
-            held_mask &= ~released
-        m.tree_sleep_policy[held_mask] = self._sleep_policy[held_mask]
+            held &= ~released
+        m.tree_sleep_policy[held] = self._sleep_policy[held]
         return steps + self._wait_for_sleep(timeline.max_sleep_wait_s)
 
     def _tree_speeds(self) -> np.ndarray:
@@ -377,23 +375,22 @@ class PlantSim:
         """The push timeline with the tool kept clear and every tree awake: what the scene does when
         nothing touches it. Sleep cannot hide drift here, so this measures the simulator's drift."""
         self.data.qvel[:] = -0.0  # bytewise non-zero: wakes every island
-        every_tree = set(range(self.model.ntree))
         self.model.tree_sleep_policy[:] = NEVER_SLEEP
         steps = round(seconds / self.model.opt.timestep)
         self._step(steps)
-        return steps + self._settle(every_tree)
+        return steps + self._settle(np.ones(self.model.ntree, dtype=bool))
 
-    def _keep_woken_trees_awake(self) -> set[int]:
-        """Forbid sleep to every tree the push has woken, until the settle phase ends.
+    def _hold_newly_woken(self, known: np.ndarray) -> np.ndarray:
+        """Forbid sleep to the trees that are awake and not in ``known``; return them.
 
         The mocap tool has no velocity for MuJoCo's sleep test, so a vine pinned against the slowing
         tool would fall asleep bent around it; and a disturbed tangle takes seconds to come to rest, so
         vines pushed by their neighbours would fall asleep on the way and hold strain that the next push
-        releases.
+        releases. What a push wakes is therefore held awake until ``_settle`` finds it calm.
         """
-        woken = np.flatnonzero((self.data.tree_asleep < 0) & (self.model.tree_sleep_policy != NEVER_SLEEP))
+        woken = (self.data.tree_asleep < 0) & ~known
         self.model.tree_sleep_policy[woken] = NEVER_SLEEP
-        return set(woken.tolist())
+        return woken
 
     def _move_plant(self, wobble: np.ndarray) -> None:
         pose = self._plant_pose_world(wobble)
