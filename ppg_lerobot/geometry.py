@@ -154,6 +154,13 @@ class WorkspaceMap:
         y = self.y_max - (np.asarray(row) + 0.5) * self.resolution
         return x, y
 
+    def cells_of(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Integer (row, col) of the cells that workspace points fall in, and which fall inside the map."""
+        col = np.floor((np.asarray(x) - self.x_min) / self.resolution).astype(np.int64)
+        row = np.floor((self.y_max - np.asarray(y)) / self.resolution).astype(np.int64)
+        inside = (col >= 0) & (col < self.cols) & (row >= 0) & (row < self.rows)
+        return row, col, inside
+
     def pixel_grid_xy(self) -> tuple[np.ndarray, np.ndarray]:
         rows, cols = np.mgrid[0 : self.rows, 0 : self.cols]
         return self.xy_of(rows, cols)
@@ -244,9 +251,7 @@ def top_down_lookup(points: np.ndarray, usable: np.ndarray, wmap: WorkspaceMap) 
     flat = points.reshape(-1, 3)
     idx = np.flatnonzero(usable.ravel())
     x, y, z = flat[idx, 0], flat[idx, 1], flat[idx, 2]
-    col = np.floor((x - wmap.x_min) / wmap.resolution).astype(np.int64)
-    row = np.floor((wmap.y_max - y) / wmap.resolution).astype(np.int64)
-    inside = (col >= 0) & (col < wmap.cols) & (row >= 0) & (row < wmap.rows)
+    row, col, inside = wmap.cells_of(x, y)
     idx, z, cell = idx[inside], z[inside], (row * wmap.cols + col)[inside]
     order = np.lexsort((z, cell))  # by cell, then height: the last of each cell is its highest point
     cell_sorted = cell[order]

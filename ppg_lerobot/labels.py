@@ -95,9 +95,7 @@ def revealed_dracaena(
 def splat_heights(points: np.ndarray, wmap: WorkspaceMap) -> np.ndarray:
     """The highest of the points in each map cell; 0 (the ground) where there is none."""
     height = np.zeros(wmap.shape, dtype=np.float32)
-    col = np.floor((points[:, 0] - wmap.x_min) / wmap.resolution).astype(np.int64)
-    row = np.floor((wmap.y_max - points[:, 1]) / wmap.resolution).astype(np.int64)
-    inside = (col >= 0) & (col < wmap.cols) & (row >= 0) & (row < wmap.rows)
+    row, col, inside = wmap.cells_of(points[:, 0], points[:, 1])
     np.maximum.at(height, (row[inside], col[inside]), points[inside, 2].astype(np.float32))
     return height
 
