@@ -100,7 +100,15 @@ def splat_heights(points: np.ndarray, wmap: WorkspaceMap) -> np.ndarray:
     return height
 
 
-RULES = ("vines_all", "vines_5cm", "dracaena")
+RULES = {"vines_all": "vines", "vines_5cm": "vines", "dracaena": "dracaena"}  # rule -> the plant it labels
+
+
+def check_rule(rule: str, plant: str) -> None:
+    """Fail, naming the problem, on an unknown rule or one made for the other plant."""
+    if rule not in RULES:
+        raise ValueError(f"Unknown label rule {rule!r}; choose one of {list(RULES)}")
+    if RULES[rule] != plant:
+        raise ValueError(f"Rule {rule!r} labels {RULES[rule]}, but this dataset was recorded on {plant}")
 
 
 def reveal(rule: str, before: WorkspaceMaps, after: WorkspaceMaps, wmap: WorkspaceMap) -> Label:

@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from ppg_lerobot.features import CAMERA_DEPTH, CAMERA_RGB
 from ppg_lerobot.geometry import WorkspaceMaps
-from ppg_lerobot.labels import RULES, Label, reveal
+from ppg_lerobot.labels import Label, check_rule, reveal
 from ppg_lerobot.plants import PlantSetup
 
 from .schema import (
@@ -54,7 +54,6 @@ OPEN_GOP_HINT = (
     "decoded at later episodes' first frames. Record with "
     f'--dataset.depth_encoder.extra_options=\'{{"x265-params": "{DEPTH_X265_PARAMS}"}}\''
 )
-RULE_PLANT = {"vines_all": "vines", "vines_5cm": "vines", "dracaena": "dracaena"}
 
 
 class DatasetReadError(RuntimeError):
@@ -231,10 +230,7 @@ def label_dataset(cfg: LabelConfig) -> dict:
     columns = source.hf_dataset.with_format("numpy")
     setup = plant_of(log, columns[0][STATE])
     rule = cfg.rule or setup.label_rule
-    if rule not in RULES:
-        raise ValueError(f"Unknown label rule {rule!r}; choose one of {list(RULES)}")
-    if RULE_PLANT[rule] != setup.name:
-        raise ValueError(f"Rule {rule!r} labels {RULE_PLANT[rule]}, but this dataset was recorded on {setup.name}")
+    check_rule(rule, setup.name)
 
     found, skipped = trials(log, np.asarray(columns[STATE]), np.asarray(columns["action"]))
     labelled_trials = [t for t in found if t.pushes]
