@@ -101,20 +101,28 @@ class SimConfig:
     excluded_rect: list[float] | None = None
 
 
+# per plant: the variant's parameters, the scene builder, and the config field that overrides its size
+SCENE_BUILDERS = {
+    "vines": (vines_params, build_vines_scene, "n_vines"),
+    "dracaena": (dracaena_params, build_dracaena_scene, "n_leaves"),
+}
+
+
+def _scene_params(config: SimConfig):
+    if config.plant not in SCENE_BUILDERS:
+        raise ValueError(f"Unknown plant {config.plant!r}; choose one of {sorted(SCENE_BUILDERS)}")
+    params, _, size_field = SCENE_BUILDERS[config.plant]
+    size = getattr(config, size_field)
+    return params(config.variant, **({} if size is None else {size_field: size}))
+
+
 def build_scene(config: SimConfig, seed: int) -> SceneModel:
-    if config.plant == "vines":
-        overrides = {} if config.n_vines is None else {"n_vines": config.n_vines}
-        return build_vines_scene(vines_params(config.variant, **overrides), seed)
-    overrides = {} if config.n_leaves is None else {"n_leaves": config.n_leaves}
-    return build_dracaena_scene(dracaena_params(config.variant, **overrides), seed)
+    return SCENE_BUILDERS[config.plant][1](_scene_params(config), seed)
 
 
 def check_sim_config(config: SimConfig) -> None:
     """Fail early, naming the problem, on an unknown plant or variant."""
-    build_params = {"vines": vines_params, "dracaena": dracaena_params}
-    if config.plant not in build_params:
-        raise ValueError(f"Unknown plant {config.plant!r}; choose one of {sorted(build_params)}")
-    build_params[config.plant](config.variant)
+    _scene_params(config)
     plant_setup(config.plant, config.excluded_rect)
     if config.camera_width < 16 or config.camera_height < 16:
         raise ValueError("Camera images must be at least 16 x 16 pixels")
