@@ -30,3 +30,25 @@ def mean_ci(values, confidence: float = 0.95, n_boot: int = 5000, seed: int = 0)
     tail = (1.0 - confidence) / 2.0
     low, high = np.quantile(means, [tail, 1.0 - tail])
     return MeanCI(float(x.mean()), float(low), float(high), int(x.size))
+
+
+def average_precision(scores, labels) -> float:
+    """Average precision of ``scores`` ranking the true ``labels`` (flat arrays, e.g. all valid pixels of a
+    split): sum over distinct score thresholds of (R_n - R_{n-1}) * P_n, the step-wise definition that
+    scikit-learn's ``average_precision_score`` uses (tied scores form one threshold)."""
+    scores = np.asarray(scores, dtype=np.float64).ravel()
+    labels = np.asarray(labels).ravel().astype(bool)
+    if scores.shape != labels.shape:
+        raise ValueError(f"{scores.size} scores for {labels.size} labels")
+    if not np.all(np.isfinite(scores)):
+        raise ValueError("Scores must be finite")
+    n_positive = int(labels.sum())
+    if n_positive == 0:
+        raise ValueError("Average precision is undefined without a single positive label")
+    order = np.argsort(-scores, kind="stable")
+    scores, labels = scores[order], labels[order]
+    last_of_threshold = np.r_[np.flatnonzero(np.diff(scores)), scores.size - 1]
+    true_positives = np.cumsum(labels)[last_of_threshold]
+    precision = true_positives / (last_of_threshold + 1)
+    recall = true_positives / n_positive
+    return float(np.sum(np.diff(np.r_[0.0, recall]) * precision))

@@ -51,3 +51,55 @@ def write_grid(rows: list[list[np.ndarray]], path: str | Path, gap: int = 4) -> 
     if not cv2.imwrite(str(path), canvas[:, :, ::-1]):
         raise OSError(f"Could not write {path}")
     return path
+
+
+def height_image(height: np.ndarray, valid: np.ndarray, low: float, high: float) -> np.ndarray:
+    """Heights as a colour map (invalid black)."""
+    scaled = ((np.clip(height, low, high) - low) / max(high - low, 1e-9) * 255).astype(np.uint8)
+    out = cv2.applyColorMap(scaled, cv2.COLORMAP_VIRIDIS)[:, :, ::-1].copy()
+    out[~valid] = INVALID_RGB
+    return out
+
+
+def probability_image(probability: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    out = cv2.applyColorMap((np.clip(probability, 0, 1) * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)[
+        :, :, ::-1
+    ].copy()
+    out[~valid] = INVALID_RGB
+    return out
+
+
+def save_prediction_figure(
+    path, crops, predictions: dict[str, np.ndarray], threshold: float, resolution: float
+) -> Path:
+    """Fig. S4 of the paper: per push, the RGB crop with the push, the height map, the ground truth and each
+    model's predicted probability of revealing (its threshold contour in white)."""
+    rows = []
+    for i in range(len(crops.actions)):
+        rgb = (crops.rgb[i].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
+        valid = crops.valid[i].numpy()
+        size = rgb.shape[0]
+        *_, theta, length = crops.actions[i].tolist()
+        start = (size / 2, size / 2)
+        end = (start[0] - length * np.sin(theta) / resolution, start[1] + length * np.cos(theta) / resolution)
+        heights = crops.height[i, 0].numpy()
+        depth_valid = crops.depth_valid[i].numpy()
+        tiles = [
+            labelled(draw_push(rgb, start, end), "RGB + push"),
+            labelled(
+                height_image(heights, depth_valid, *np.percentile(heights[depth_valid], [2, 98]))
+                if depth_valid.any()
+                else np.zeros_like(rgb),
+                "height",
+            ),
+            labelled(revealed_overlay(rgb, crops.revealed[i].numpy(), valid), "ground truth"),
+        ]
+        for name, probability in predictions.items():
+            tile = probability_image(probability[i], valid)
+            contours, _ = cv2.findContours(
+                (probability[i] >= threshold).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
+            )
+            cv2.drawContours(tile, contours, -1, (255, 255, 255), 1)
+            tiles.append(labelled(tile, name))
+        rows.append(tiles)
+    return write_grid(rows, path)

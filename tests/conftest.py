@@ -83,3 +83,27 @@ def recorded_dracaena(tmp_path_factory) -> Path:
     result = lerobot_record(root, plant="dracaena", pushes=3, episodes=1)
     assert result.returncode == 0, result.stderr[-3000:]
     return root
+
+
+# A narrow SRPNet at quarter resolution: the same code paths as the paper's, fast on a CPU.
+TINY_SRPNET = {"widths": [8, 8, 16, 16, 32], "network_size": 50, "action_channels": 16}
+TINY_SRPNET_FLAGS = ["--policy.widths=[8,8,16,16,32]", "--policy.network_size=50", "--policy.action_channels=16"]
+
+
+@pytest.fixture(scope="session")
+def labelled_vines(recorded_vines, tmp_path_factory) -> Path:
+    """``recorded_vines`` labelled with vines_all: 3 episodes of 2 pushes, one per split."""
+    from ppg_datasets.label import LabelConfig, label_dataset
+
+    root = tmp_path_factory.mktemp("labelled") / "vines"
+    label_dataset(LabelConfig("local/ppg_sim_test", str(recorded_vines), str(root), target_repo_id="local/vines_all"))
+    return root
+
+
+@pytest.fixture(scope="session")
+def labelled_dracaena(recorded_dracaena, tmp_path_factory) -> Path:
+    from ppg_datasets.label import LabelConfig, label_dataset
+
+    root = tmp_path_factory.mktemp("labelled") / "dracaena"
+    label_dataset(LabelConfig("local/ppg_sim_test", str(recorded_dracaena), str(root), target_repo_id="local/dracaena"))
+    return root

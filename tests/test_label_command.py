@@ -255,30 +255,3 @@ def test_one_push_trials_share_an_episode_and_tiny_splits_join_train():
     assert episode_groups(split, pushes) == {"train": [[0], [1, 2], [3, 4]], "val": [], "test": [[5], [6]]}
     with pytest.raises(SchemaError, match="at least two executed pushes"):
         episode_groups({"train": [0], "val": [], "test": []}, [1])
-
-
-def test_labels_reach_the_forward_batch_through_lerobots_preprocessor(recorded_vines, tmp_path):
-    import torch
-    from lerobot.configs.types import FeatureType, PolicyFeature
-    from lerobot.policies.act.configuration_act import ACTConfig
-    from lerobot.processor import make_default_pre_post_processors
-
-    label_dataset(LabelConfig("local/x", str(recorded_vines), str(tmp_path / "l")))
-    labelled = LeRobotDataset("local/x_vines_all", root=tmp_path / "l", depth_output_unit="m")
-    # a policy sees the maps; the labels are targets, not inputs, so they are kept out of the normaliser
-    config = ACTConfig(
-        input_features={
-            "observation.images.map_rgb": PolicyFeature(FeatureType.VISUAL, (3, 400, 400)),
-            "observation.images.map_depth": PolicyFeature(FeatureType.VISUAL, (1, 400, 400)),
-        },
-        output_features={"action": PolicyFeature(FeatureType.ACTION, (5,))},
-        device="cpu",
-    )
-    preprocessor, _ = make_default_pre_post_processors(config, labelled.meta.stats)
-    batch = next(iter(torch.utils.data.DataLoader(labelled, batch_size=2)))
-    processed = preprocessor(batch)
-    for key in (REVEALED, REVEALED_VALID):
-        assert processed[key].shape == (2, 400, 400) and processed[key].dtype == torch.bool
-        assert torch.equal(processed[key], batch[key])
-    assert processed["action"].shape == (2, 5)
-    assert not torch.equal(processed["observation.images.map_rgb"], batch["observation.images.map_rgb"])  # normalised

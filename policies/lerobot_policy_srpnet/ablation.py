@@ -1,0 +1,147 @@
+"""``ppg-srpnet-ablation``: train and evaluate SRPNet's seven variants of the paper's Table 1 on one
+labelled dataset; writes the table (markdown and JSON), one checkpoint per variant and a Fig. S4-like PNG.
+
+    ppg-srpnet-ablation --dataset.root=data/ppg_vines_vines_all --output_dir=outputs/ablation/vines_all
+"""
+
+import json
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import draccus
+import numpy as np
+import torch
+
+from ppg_lerobot.training import TrainSettings, predict_split, split_average_precision, train
+from ppg_lerobot.visualize import save_prediction_figure
+
+from .experiment import DatasetArgs, LabelledDataset, ModelArgs, save_checkpoint
+from .hub import AP_FILE
+from .labelled_crops import expand, load_crops
+from .modeling_srpnet import SRPNetPolicy
+
+logger = logging.getLogger(__name__)
+
+# The rows of the paper's Table 1: name, label, config overrides.
+VARIANTS: dict[str, tuple[str, dict]] = {
+    "full": ("SRPNet (full)", {}),
+    "no_action": ("No action", {"use_action": False}),
+    "no_height": ("No height map", {"use_height": False}),
+    "no_rgb": ("No RGB", {"use_rgb": False}),
+    "no_image": ("No RGB, no height map", {"use_rgb": False, "use_height": False}),
+    "no_flip": ("No left/right flips", {"flip_augmentation": False}),
+    "no_jitter": ("No colour jitter", {"color_jitter": 0.0}),
+}
+
+
+@dataclass
+class AblationConfig:
+    dataset: DatasetArgs = field(default_factory=DatasetArgs)
+    output_dir: str = "outputs/ablation"
+    variants: list[str] = field(default_factory=lambda: list(VARIANTS))
+    model: ModelArgs = field(default_factory=ModelArgs)
+    train: TrainSettings = field(default_factory=TrainSettings)
+    figure_pushes: int = 4  # test pushes shown in the Fig. S4-like PNG
+    threads: int | None = None  # torch CPU threads; None keeps torch's default
+
+
+def run_ablation(cfg: AblationConfig) -> dict:
+    unknown = [v for v in cfg.variants if v not in VARIANTS]
+    if unknown:
+        raise ValueError(f"Unknown variants {unknown}; choose from {list(VARIANTS)}")
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    data = LabelledDataset.open(cfg.dataset)
+    base = data.policy_config(**cfg.model.overrides())
+    out = Path(cfg.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    crops = {
+        split: load_crops(data.repo_id, data.root, base, eps, desc=f"decoding {split}")
+        for split, eps in data.episodes.items()
+    }
+    decode_seconds = time.perf_counter() - start
+    results, test_probabilities = {}, {}
+    for name in cfg.variants:
+        label, overrides = VARIANTS[name]
+        config = data.policy_config(**cfg.model.overrides(), **overrides)
+        policy = SRPNetPolicy(config)
+        fit = train(policy, crops["train"], crops["val"], cfg.train, expand, desc=name)
+        probabilities = predict_split(policy.predict_revealed, crops["test"], expand)
+        test_ap = split_average_precision(probabilities, crops["test"])
+        test_probabilities[name] = probabilities
+        policy.config.optimizer_lr = cfg.train.lr
+        save_checkpoint(policy, out / name)
+        ap = {"rule": data.rule, "dataset": data.repo_id, "val_ap": fit.best_val_ap, "test_ap": test_ap}
+        (out / name / AP_FILE).write_text(json.dumps(ap, indent=2))
+        results[name] = {
+            "label": label,
+            "val_ap": fit.best_val_ap,
+            "test_ap": test_ap,
+            "best_step": fit.best_step,
+            "train_seconds": fit.train_seconds,
+            "samples_per_second": fit.samples_per_second,
+            "history": fit.history,
+        }
+        logger.info("%s: val AP %.3f, test AP %.3f (step %d)", label, fit.best_val_ap, test_ap, fit.best_step)
+    summary = {
+        "dataset": data.repo_id,
+        "rule": data.rule,
+        "pushes": {split: len(c.actions) for split, c in crops.items()},
+        "decode_seconds": decode_seconds,
+        "settings": {"train": asdict(cfg.train), "model": cfg.model.overrides()},
+        "results": results,
+    }
+    (out / "results.json").write_text(json.dumps(summary, indent=2))
+    (out / "table1.md").write_text(ablation_table({data.rule: summary}))
+    shown = [v for v in ("no_image", "no_action", "full") if v in test_probabilities]
+    if shown and cfg.figure_pushes:
+        picks = _figure_pushes(crops["test"], cfg.figure_pushes)
+        save_prediction_figure(
+            out / "predictions.png",
+            expand(crops["test"].select(picks)),
+            {v: test_probabilities[v][picks] for v in shown},
+            threshold=base.reveal_threshold,
+            resolution=base.setup.workspace_map.resolution,
+        )
+    return summary
+
+
+def _figure_pushes(crops, count: int) -> list[int]:
+    """The test pushes that reveal the most, spread over the split (deterministic)."""
+    revealed = (crops.revealed & crops.valid).flatten(1).sum(1).numpy()
+    ranked = np.argsort(-revealed, kind="stable")[: max(count * 3, count)]
+    return sorted(ranked[:: max(1, len(ranked) // count)][:count].tolist())
+
+
+def ablation_table(summaries: dict[str, dict]) -> str:
+    """The paper's Table 1 as markdown: test AP (%) per variant (rows) and label rule (columns)."""
+    rules = list(summaries)
+    lines = ["| Method | " + " | ".join(rules) + " |", "|---|" + "---|" * len(rules)]
+    for name, (label, _) in VARIANTS.items():
+        cells = []
+        for rule in rules:
+            result = summaries[rule]["results"].get(name)
+            cells.append("—" if result is None else f"{100 * result['test_ap']:.1f}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(
+        "Test AP in %, at the checkpoint of best validation AP; pushes (train/val/test): "
+        + "; ".join(
+            f"{rule} {s['pushes']['train']}/{s['pushes']['val']}/{s['pushes']['test']}" for rule, s in summaries.items()
+        )
+    )
+    return "\n".join(lines) + "\n"
+
+
+@draccus.wrap()
+def main(cfg: AblationConfig) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    summary = run_ablation(cfg)
+    print(ablation_table({summary["rule"]: summary}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,99 @@
+"""``ppg-srpnet-ap``: the paper's AP protocol for SRPNet checkpoints on a labelled dataset.
+
+AP is computed over the flat set of valid pixels of a whole split. Given a ``lerobot-train`` output
+directory, every checkpoint is scored on the validation split, the best one is kept and its test AP
+reported:
+
+    ppg-srpnet-ap --policy_path=outputs/train/srpnet_vines --dataset.root=data/ppg_vines_vines_all
+"""
+
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import draccus
+import torch
+from draccus.utils import DecodingError
+
+from ppg_lerobot.training import predict_split, split_average_precision
+
+from .experiment import DatasetArgs, LabelledDataset
+from .labelled_crops import expand, load_crops
+from .modeling_srpnet import SRPNetPolicy
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class APConfig:
+    policy_path: str = ""  # a pretrained_model directory, or a lerobot-train output directory
+    dataset: DatasetArgs = field(default_factory=DatasetArgs)
+    output: str | None = None  # write the figures as JSON here
+
+
+def checkpoint_dirs(path: Path) -> list[Path]:
+    """The pretrained_model directories under ``path`` (itself one, or a training run's checkpoints)."""
+    if (path / "config.json").is_file():
+        return [path]
+    found = sorted(p.parent for p in path.glob("checkpoints/*/pretrained_model/config.json"))
+    found = [p for p in found if p.parent.name != "last"]
+    if not found:
+        raise FileNotFoundError(
+            f"No SRPNet checkpoint at {path}: expected config.json or checkpoints/*/pretrained_model"
+        )
+    return found
+
+
+def load_policy(path: Path) -> SRPNetPolicy:
+    try:
+        policy = SRPNetPolicy.from_pretrained(path)
+    except (DecodingError, OSError, TypeError, ValueError, KeyError) as err:
+        raise ValueError(f"Cannot load an SRPNet policy from {path}: {err}") from err
+    return policy.eval()
+
+
+def evaluate(cfg: APConfig) -> dict:
+    if not cfg.policy_path:
+        raise ValueError("Give the checkpoint with --policy_path")
+    data = LabelledDataset.open(cfg.dataset)
+    candidates = checkpoint_dirs(Path(cfg.policy_path))
+    first = load_policy(candidates[0])
+    data.policy_config(plant=first.config.plant)  # the checkpoint's plant must match the dataset's maps
+    crops = {
+        split: load_crops(data.repo_id, data.root, first.config, data.episodes[split], desc=f"decoding {split}")
+        for split in ("val", "test")
+    }
+    scores = []
+    for path in candidates:
+        policy = first if path == candidates[0] else load_policy(path)
+        with torch.inference_mode():
+            val_ap = split_average_precision(predict_split(policy.predict_revealed, crops["val"], expand), crops["val"])
+        scores.append((val_ap, path, policy))
+        logger.info("%s: val AP %.4f", path, val_ap)
+    val_ap, best_path, best = max(scores, key=lambda s: s[0])
+    with torch.inference_mode():
+        test_ap = split_average_precision(predict_split(best.predict_revealed, crops["test"], expand), crops["test"])
+    result = {
+        "rule": data.rule,
+        "dataset": data.repo_id,
+        "checkpoint": str(best_path),
+        "val_ap": val_ap,
+        "test_ap": test_ap,
+        "checkpoints_scored": len(candidates),
+        "pushes": {split: len(c.actions) for split, c in crops.items()},
+    }
+    if cfg.output:
+        Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
+        Path(cfg.output).write_text(json.dumps(result, indent=2))
+    return result
+
+
+@draccus.wrap()
+def main(cfg: APConfig) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    print(json.dumps(evaluate(cfg), indent=2))
+
+
+if __name__ == "__main__":
+    main()

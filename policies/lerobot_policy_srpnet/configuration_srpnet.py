@@ -1,0 +1,132 @@
+"""SRPNet's LeRobot config: model, inputs, the ablation switches of the paper's Table 1, and training."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.configs.types import FeatureType
+from lerobot.optim import AdamConfig
+from ppg_datasets.schema import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY
+
+from ppg_lerobot.actions import ACTION_NAMES
+from ppg_lerobot.model import HeightScaling, ModelInputs, check_crop_fits
+from ppg_lerobot.plants import PLANTS, PlantSetup
+
+# The authors' height channels: vines clip to [-5 cm, 20 cm]; the Dracaena to [0, 1 m] after a 5 x 5 median.
+HEIGHT_SCALING = {"vines": HeightScaling(-0.05, 0.25), "dracaena": HeightScaling(0.0, 1.0, median_blur=5)}
+DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
+
+
+@PreTrainedConfig.register_subclass("srpnet")
+@dataclass
+class SRPNetConfig(PreTrainedConfig):
+    # Plant: vines | dracaena; None infers it from the workspace map's shape.
+    plant: str | None = None
+    crop_size: int = 200  # map pixels around the push start (vines 2 mm/px, Dracaena 3 mm/px)
+    network_size: int = 200  # the crop is average-pooled to this size before the UNet
+    widths: list[int] = field(default_factory=lambda: [64, 64, 128, 256, 512])  # encoder levels
+    action_channels: int = 128  # channels of the action branch at the bottleneck
+    height_head: bool | None = None  # predict the height decrease too; None: for the Dracaena only
+
+    # Ablation switches, one per row of the paper's Table 1 (all on = the full model).
+    use_action: bool = True
+    use_rgb: bool = True
+    use_height: bool = True
+    flip_augmentation: bool = True
+    color_jitter: float = 0.5  # ColorJitter strength on RGB; 0 turns it off
+
+    huber_delta: float = 0.1
+    height_loss_weight: float = 1.0
+    depth_unit: str = "mm"  # how map depth reaches the policy: LeRobot decodes to mm unless told "m"
+    reveal_threshold: float = 0.5  # a pixel counts as revealed at this probability
+
+    # The authors: Adam, lr 1e-5, weight decay 1e-8, batch 64, 100 epochs on a GPU.
+    optimizer_lr: float = 1e-5
+    optimizer_weight_decay: float = 1e-8
+
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {  # SRPNet scales its own inputs (RGB in [0, 1], heights clipped)
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+    push_to_hub: bool = False
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.plant is not None and self.plant not in PLANTS:
+            raise ValueError(f"Unknown plant {self.plant!r}; choose one of {sorted(PLANTS)}")
+        if self.depth_unit not in DEPTH_UNITS:
+            raise ValueError(f"depth_unit must be one of {sorted(DEPTH_UNITS)}, got {self.depth_unit!r}")
+        if self.crop_size <= 0 or self.network_size <= 0 or self.crop_size % self.network_size:
+            raise ValueError(
+                f"crop_size ({self.crop_size}) must be a positive multiple of network_size ({self.network_size})"
+            )
+        if not self.widths or min(self.widths) <= 0:
+            raise ValueError(f"widths must be positive channel counts, got {self.widths}")
+        if not 0.0 <= self.color_jitter <= 1.0:
+            raise ValueError(f"color_jitter must lie in [0, 1], got {self.color_jitter}")
+
+    @property
+    def setup(self) -> PlantSetup:
+        if self.plant is None:
+            raise ValueError("SRPNetConfig.plant is unset and no workspace map feature names it")
+        return PLANTS[self.plant]
+
+    @property
+    def predicts_height_drop(self) -> bool:
+        return self.plant == "dracaena" if self.height_head is None else self.height_head
+
+    @property
+    def model_inputs(self) -> ModelInputs:
+        return ModelInputs(
+            self.crop_size,
+            self.network_size,
+            HEIGHT_SCALING[self.setup.name],
+            self.use_rgb,
+            self.use_height,
+            self.use_action,
+        )
+
+    @property
+    def observation_delta_indices(self) -> None:
+        return None
+
+    @property
+    def action_delta_indices(self) -> None:
+        return None
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+    def get_optimizer_preset(self) -> AdamConfig:
+        return AdamConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay)
+
+    def get_scheduler_preset(self) -> None:
+        return None
+
+    def validate_features(self) -> None:
+        """Check the workspace maps and the push are there, drop the labels from the inputs (they are
+        targets, and LeRobot's normaliser cannot take bool masks), and infer and check the plant."""
+        for key in LABEL_KEYS:
+            self.input_features.pop(key, None)
+        missing = [k for k in (MAP_RGB_KEY, MAP_DEPTH_KEY) if k not in self.input_features]
+        if missing:
+            raise ValueError(f"SRPNet needs the workspace map streams {missing} among its input features")
+        shape = tuple(self.input_features[MAP_RGB_KEY].shape[-2:])
+        plants = [name for name, setup in PLANTS.items() if setup.workspace_map.shape == shape]
+        if not plants:
+            raise ValueError(
+                f"No plant has a {shape} workspace map (known: { {n: s.workspace_map.shape for n, s in PLANTS.items()} })"
+            )
+        if self.plant is None:
+            self.plant = plants[0]
+        elif self.plant not in plants:
+            raise ValueError(f"The policy is for {self.plant} but the maps are {shape}, those of {plants[0]}")
+        check_crop_fits(self.setup.workspace_map, self.setup.action_space, self.crop_size)
+        action = self.output_features.get("action")
+        if action is None or action.type is not FeatureType.ACTION or tuple(action.shape) != (len(ACTION_NAMES),):
+            raise ValueError(f"SRPNet's action is the push {list(ACTION_NAMES)}, got {action}")

@@ -1,0 +1,128 @@
+"""SRPNet as a LeRobot policy: training on labelled interaction logs (``forward``) and loading, saving and
+sharing like any LeRobot policy. The network and its inputs live in ``ppg_lerobot.model``."""
+
+from __future__ import annotations
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from ppg_datasets.schema import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED, REVEALED_VALID
+
+from ppg_lerobot.augmentation import Augmentation
+from ppg_lerobot.geometry import NO_DEPTH_BELOW_M
+from ppg_lerobot.model import Crops, RevealPredictor, crop_maps
+
+from .configuration_srpnet import DEPTH_UNITS, SRPNetConfig
+
+
+class SRPNetPolicy(PreTrainedPolicy):
+    config_class = SRPNetConfig
+    name = "srpnet"
+
+    def __init__(self, config: SRPNetConfig, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        dataset_meta = kwargs.get("dataset_meta")
+        if dataset_meta is not None:
+            check_labelled(dataset_meta.features, config)
+        self.config = config
+        self.model = RevealPredictor(
+            config.setup.action_space, config.model_inputs, tuple(config.widths), config.predicts_height_drop
+        )
+        self.augmentation = Augmentation(config.flip_augmentation, config.color_jitter)
+
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path, *args, **kwargs):
+        try:
+            return super().from_pretrained(pretrained_name_or_path, *args, **kwargs)
+        except RuntimeError as err:  # torch's state-dict mismatch
+            if "size mismatch" not in str(err) and "Missing key" not in str(err) and "Unexpected key" not in str(err):
+                raise
+            raise ValueError(
+                f"The SRPNet weights at {pretrained_name_or_path} do not fit its config.json (was config.json edited, "
+                f"or copied from another run?): {str(err).splitlines()[1].strip() if len(str(err).splitlines()) > 1 else err}"
+            ) from err
+
+    def get_optim_params(self) -> dict:
+        return self.parameters()
+
+    def reset(self):
+        pass
+
+    def crops(self, batch: dict[str, torch.Tensor]) -> Crops:
+        """Cut the crops around each push from a batch of full workspace maps (and labels, when present)."""
+        return crops_from_batch(batch, self.config)
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+        missing = [k for k in (REVEALED, REVEALED_VALID) if k not in batch]
+        if missing:
+            raise KeyError(f"The batch has no labels {missing}: train on a dataset labelled by ppg-label")
+        return self.loss_on_crops(self.crops(batch))
+
+    def loss_on_crops(self, crops: Crops, generator: torch.Generator | None = None) -> tuple[torch.Tensor, dict]:
+        if self.training:
+            crops = self.augmentation(crops, generator)
+        losses = self.model.loss(self.model(crops), crops, self.config.huber_delta, self.config.height_loss_weight)
+        return losses["loss"], {k: v.item() for k, v in losses.items() if k != "loss"}
+
+    @torch.no_grad()
+    def predict_revealed(self, crops: Crops) -> torch.Tensor:
+        """(B, crop, crop) probability that each crop pixel is revealed by its push."""
+        return self.model.revealed_probability(self.model(crops))
+
+    def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
+        return self.select_action(batch, **kwargs)[:, None]
+
+    def select_action(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
+        raise NotImplementedError(
+            "SRPNet predicts where a given push reveals space; choosing pushes with it is the PPG planner "
+            "(CEM over the push grid), which this version does not ship yet"
+        )
+
+
+def check_labelled(features: dict, config: SRPNetConfig) -> None:
+    """Raise a ValueError naming the missing label streams of a dataset SRPNet is to train on."""
+    needed = [REVEALED, REVEALED_VALID] + ([HEIGHT_DROP] if config.predicts_height_drop else [])
+    missing = [k for k in needed if k not in features]
+    if missing:
+        raise ValueError(
+            f"The dataset lacks the label streams {missing}; SRPNet trains on datasets labelled by ppg-label "
+            f"(a {config.plant} height-decrease head needs the 'dracaena' rule)"
+        )
+
+
+def map_height(depth: torch.Tensor, depth_unit: str, depth_plane: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Map depth (B, 1, H, W) in ``depth_unit`` -> height above the surface (m) and where it is valid."""
+    depth_m = depth.float() * DEPTH_UNITS[depth_unit]
+    if not torch.isfinite(depth_m).all():
+        raise ValueError(f"{MAP_DEPTH_KEY} contains non-finite values")
+    valid = depth_m >= NO_DEPTH_BELOW_M
+    if valid.any() and depth_m[valid].max() > 2 * depth_plane:
+        raise ValueError(
+            f"{MAP_DEPTH_KEY} reaches {float(depth_m[valid].max()):.1f} m from a plane {depth_plane} m above the "
+            f"surface: is the depth really in {depth_unit!r}? Set --policy.depth_unit to match "
+            "--dataset.depth_output_unit"
+        )
+    return torch.where(valid, depth_plane - depth_m, 0.0), valid[:, 0]
+
+
+def crops_from_batch(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Crops:
+    for key in (MAP_RGB_KEY, MAP_DEPTH_KEY, "action"):
+        if key not in batch:
+            raise KeyError(f"SRPNet needs {key!r} in its batch (a ppg workspace map and the push)")
+    wmap, size = config.setup.workspace_map, config.crop_size
+    actions = batch["action"].float()
+    height, depth_valid = map_height(batch[MAP_DEPTH_KEY], config.depth_unit, wmap.depth_plane)
+    maps = [batch[MAP_RGB_KEY].float(), height, depth_valid[:, None].float()]
+    labels = [k for k in (REVEALED, REVEALED_VALID, HEIGHT_DROP) if k in batch]
+    maps += [batch[k].float()[:, None] for k in labels]
+    cut = crop_maps(wmap, torch.cat(maps, 1), actions, size)
+    cropped = {key: cut[:, 5 + i] for i, key in enumerate(labels)}
+    return Crops(
+        rgb=cut[:, :3],
+        height=cut[:, 3:4],
+        depth_valid=cut[:, 4] > 0.5,
+        actions=actions,
+        revealed=cropped[REVEALED] > 0.5 if REVEALED in cropped else None,
+        valid=(cropped[REVEALED_VALID] > 0.5) & (cut[:, 4] > 0.5) if REVEALED_VALID in cropped else None,
+        height_drop=cropped.get(HEIGHT_DROP),
+    )

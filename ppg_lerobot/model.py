@@ -1,0 +1,260 @@
+"""SRPNet: a UNet that predicts where a push will reveal space, from a map crop centred at the push start.
+
+Pure torch, no LeRobot: the policy package adapts it. The crop is cut from the workspace map at the
+push start (``crop_maps``), the push is encoded as a vector (``ActionEncoder``), and the network
+predicts per-pixel "revealed" logits (plus, for the Dracaena, the height decrease) over the crop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .actions import ActionSpace
+from .geometry import WorkspaceMap
+
+MAX_PUSH_LENGTH = 0.15  # m; the end point is normalised by it
+
+
+@dataclass(frozen=True)
+class HeightScaling:
+    """Height channel: clip(h, minimum, minimum + span) mapped to [0, 1], invalid pixels 0."""
+
+    minimum: float
+    span: float
+    median_blur: int = 0  # odd kernel size; 0 = none (the authors blur the Dracaena's heights 5 x 5)
+
+
+@dataclass
+class Crops:
+    """A batch of map crops and, when training or evaluating, their labels.
+
+    rgb (B, 3, S, S) in [0, 1]; height (B, 1, S, S) in metres with 0 where ``depth_valid`` is false;
+    actions (B, 5) pushes; revealed / valid (B, S, S) bool; height_drop (B, S, S) metres.
+    """
+
+    rgb: torch.Tensor
+    height: torch.Tensor
+    depth_valid: torch.Tensor
+    actions: torch.Tensor
+    revealed: torch.Tensor | None = None
+    valid: torch.Tensor | None = None
+    height_drop: torch.Tensor | None = None
+
+    def select(self, index) -> Crops:
+        return Crops(**{k: None if v is None else v[index] for k, v in self.__dict__.items()})
+
+    def to(self, device) -> Crops:
+        return Crops(**{k: None if v is None else v.to(device) for k, v in self.__dict__.items()})
+
+
+def crop_origin(wmap: WorkspaceMap, x, y, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Top-left (row, col) of the size x size crops centred at workspace points (x, y)."""
+    x = torch.as_tensor(x, dtype=torch.float64)
+    y = torch.as_tensor(y, dtype=torch.float64)
+    # pixel centres are integers, so a point's pixel-edge coordinate is its centre coordinate + 0.5
+    col = (x - wmap.x_min) / wmap.resolution
+    row = (wmap.y_max - y) / wmap.resolution
+    return torch.round(row - size / 2).long(), torch.round(col - size / 2).long()
+
+
+def check_crop_fits(wmap: WorkspaceMap, space: ActionSpace, size: int) -> None:
+    """Raise ValueError when a crop of ``size`` around some push start of ``space`` leaves the map."""
+    r = space.region
+    rows, cols = crop_origin(wmap, torch.tensor([r.x_min, r.x_max]), torch.tensor([r.y_max, r.y_min]), size)
+    if rows.min() < 0 or cols.min() < 0 or rows.max() + size > wmap.rows or cols.max() + size > wmap.cols:
+        raise ValueError(
+            f"A {size} x {size} px crop around a push start at the edge of the action region "
+            f"x in [{r.x_min}, {r.x_max}], y in [{r.y_min}, {r.y_max}] m leaves the {wmap.rows} x {wmap.cols} "
+            f"workspace map at {wmap.resolution * 1000:g} mm/px; choose a smaller crop_size"
+        )
+
+
+def crop_maps(wmap: WorkspaceMap, maps: torch.Tensor, actions: torch.Tensor, size: int) -> torch.Tensor:
+    """Cut (B, C, size, size) crops of (B, C, H, W) maps centred at each push's start."""
+    rows, cols = crop_origin(wmap, actions[:, 0].cpu(), actions[:, 1].cpu(), size)
+    bad = (rows < 0) | (cols < 0) | (rows + size > maps.shape[-2]) | (cols + size > maps.shape[-1])
+    if bad.any():
+        i = int(bad.nonzero()[0])
+        raise ValueError(
+            f"The {size} px crop around push start ({float(actions[i, 0]):.3f}, {float(actions[i, 1]):.3f}) m "
+            f"leaves the {tuple(maps.shape[-2:])} map"
+        )
+    return torch.stack(
+        [m[..., r : r + size, c : c + size] for m, r, c in zip(maps, rows.tolist(), cols.tolist(), strict=True)]
+    )
+
+
+class ActionEncoder:
+    """The push as the network sees it: one-hot angle, one-hot insertion height (when there are several)
+    and the end point relative to the start, [(d cos t + 0.15) / 0.3, (d sin t + 0.15) / 0.3]."""
+
+    def __init__(self, space: ActionSpace):
+        self.angles = torch.tensor(space.angles, dtype=torch.float32)
+        self.z_levels = torch.tensor(space.z_levels, dtype=torch.float32)
+
+    @property
+    def size(self) -> int:
+        return len(self.angles) + (len(self.z_levels) if len(self.z_levels) > 1 else 0) + 2
+
+    def __call__(self, actions: torch.Tensor) -> torch.Tensor:
+        actions = actions.float()
+        theta, length = actions[:, 3], actions[:, 4].clamp(min=0.0)
+        diff = torch.remainder(theta[:, None] - self.angles.to(actions.device)[None] + math.pi, 2 * math.pi)
+        parts = [F.one_hot((diff - math.pi).abs().argmin(1), len(self.angles)).float()]
+        if len(self.z_levels) > 1:
+            z_index = (actions[:, 2:3] - self.z_levels.to(actions.device)[None]).abs().argmin(1)
+            parts.append(F.one_hot(z_index, len(self.z_levels)).float())
+        end = torch.stack([length * torch.cos(theta), length * torch.sin(theta)], 1)
+        parts.append((end + MAX_PUSH_LENGTH) / (2 * MAX_PUSH_LENGTH))
+        return torch.cat(parts, 1)
+
+
+def mirror_actions(actions: torch.Tensor) -> torch.Tensor:
+    """The pushes of horizontally mirrored crops: theta -> pi - theta (wrapped to [0, 2 pi)), x about the
+    start, so only the direction changes; z and length are unchanged."""
+    mirrored = actions.clone()
+    mirrored[:, 3] = torch.remainder(math.pi - actions[:, 3], 2 * math.pi)
+    return mirrored
+
+
+def median_blur(image: torch.Tensor, kernel: int) -> torch.Tensor:
+    pad = kernel // 2
+    patches = F.pad(image, (pad, pad, pad, pad), mode="replicate").unfold(2, kernel, 1).unfold(3, kernel, 1)
+    return patches.reshape(*patches.shape[:4], -1).median(-1).values
+
+
+def _conv(c_in: int, c_out: int) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(c_in, c_out, 3, padding=1), nn.BatchNorm2d(c_out), nn.ReLU(inplace=True))
+
+
+class SRPNet(nn.Module):
+    """UNet: a 3x3 conv + BN + ReLU per level with 2x max-pooling (encoder), an action branch of
+    transposed convolutions concatenated at the bottleneck, and transposed-conv up-sampling with skip
+    connections (decoder). Outputs 2 "revealed" logits per pixel, plus one height-decrease channel
+    when ``height_head``. Without RGB and height the encoder sees a constant channel, so the prediction
+    depends on the push alone (the paper's "no image" model)."""
+
+    def __init__(
+        self,
+        input_size: int,
+        widths: tuple[int, ...],
+        in_channels: int,
+        action_size: int,
+        action_channels: int = 128,
+        height_head: bool = False,
+    ):
+        super().__init__()
+        self.encoder = nn.ModuleList(
+            _conv(c_in, c_out) for c_in, c_out in zip((in_channels, *widths[:-1]), widths, strict=True)
+        )
+        bottleneck_size = input_size
+        for _ in widths[1:]:
+            bottleneck_size //= 2
+        if bottleneck_size < 1:
+            raise ValueError(f"{len(widths)} levels halve a {input_size} px input below 1 px; use fewer levels")
+        self.action_branch = None
+        if action_size:
+            layers = [nn.Linear(action_size, 64), nn.ReLU(inplace=True), nn.Unflatten(1, (64, 1, 1))]
+            for i in range(max(1, math.ceil(math.log2(bottleneck_size)))):  # 1 x 1 doubled past the bottleneck
+                layers += [nn.ConvTranspose2d(64 if i == 0 else action_channels, action_channels, 2, 2), nn.ReLU(True)]
+            self.action_branch = nn.Sequential(*layers)
+        c = widths[-1] + (action_channels if action_size else 0)
+        self.up, self.decoder = nn.ModuleList(), nn.ModuleList()
+        for skip in reversed(widths[:-1]):
+            self.up.append(nn.ConvTranspose2d(c, skip, 2, stride=2))
+            self.decoder.append(_conv(2 * skip, skip))
+            c = skip
+        self.head = nn.Conv2d(c, 2 + height_head, 1)
+
+    def forward(self, image: torch.Tensor, action: torch.Tensor | None) -> torch.Tensor:
+        skips = []
+        x = image
+        for i, block in enumerate(self.encoder):
+            if i:
+                skips.append(x)
+                x = F.max_pool2d(x, 2)
+            x = block(x)
+        if self.action_branch is not None:
+            x = torch.cat([x, self.action_branch(action)[..., : x.shape[-2], : x.shape[-1]]], 1)
+        for up, block, skip in zip(self.up, self.decoder, reversed(skips), strict=True):
+            x = block(torch.cat([up(x, output_size=skip.shape[-2:]), skip], 1))
+        return self.head(x)
+
+
+@dataclass(frozen=True)
+class ModelInputs:
+    """Which inputs SRPNet sees and at what size; one flag per ablation of the paper's Table 1."""
+
+    crop_size: int  # map pixels cut around the push start
+    network_size: int  # the crop is resized to this before the UNet (equal: full resolution)
+    height_scaling: HeightScaling
+    use_rgb: bool = True
+    use_height: bool = True
+    use_action: bool = True
+
+    @property
+    def channels(self) -> int:
+        return 3 * self.use_rgb + self.use_height or 1
+
+
+class RevealPredictor(nn.Module):
+    """SRPNet with its input encoding: map crops and pushes in, per-pixel logits over the crop out."""
+
+    def __init__(self, space: ActionSpace, inputs: ModelInputs, widths: tuple[int, ...], height_head: bool):
+        super().__init__()
+        if inputs.crop_size % inputs.network_size:
+            raise ValueError(f"crop_size {inputs.crop_size} must be a multiple of network_size {inputs.network_size}")
+        self.inputs = inputs
+        self.height_head = height_head
+        self.encode_action = ActionEncoder(space)
+        action_size = self.encode_action.size if inputs.use_action else 0
+        self.net = SRPNet(inputs.network_size, tuple(widths), inputs.channels, action_size, height_head=height_head)
+
+    def image(self, crops: Crops) -> torch.Tensor:
+        parts = []
+        if self.inputs.use_rgb:
+            parts.append(crops.rgb.float())
+        if self.inputs.use_height:
+            scaling = self.inputs.height_scaling
+            height = crops.height.float()
+            if scaling.median_blur:
+                height = median_blur(height, scaling.median_blur)
+            scaled = ((height - scaling.minimum) / scaling.span).clamp(0.0, 1.0)
+            parts.append(torch.where(crops.depth_valid[:, None], scaled, 0.0))
+        if not parts:
+            parts.append(torch.ones_like(crops.height, dtype=torch.float32))
+        image = torch.cat(parts, 1)
+        factor = self.inputs.crop_size // self.inputs.network_size
+        return F.avg_pool2d(image, factor) if factor > 1 else image
+
+    def forward(self, crops: Crops) -> torch.Tensor:
+        """(B, 2 [+1], crop, crop): revealed logits (and height decrease) at crop resolution."""
+        action = self.encode_action(crops.actions) if self.inputs.use_action else None
+        out = self.net(self.image(crops), action)
+        if self.inputs.network_size != self.inputs.crop_size:
+            out = F.interpolate(out, size=(self.inputs.crop_size,) * 2, mode="bilinear", align_corners=False)
+        return out
+
+    @staticmethod
+    def revealed_probability(out: torch.Tensor) -> torch.Tensor:
+        return out[:, :2].softmax(1)[:, 1]
+
+    def loss(self, out: torch.Tensor, crops: Crops, huber_delta: float, height_weight: float) -> dict:
+        """Per-pixel cross-entropy over valid pixels (sum / number of valid pixels), plus the Huber loss of
+        the height decrease over the same pixels when the model has that head."""
+        valid = crops.valid.float()
+        n_valid = valid.sum().clamp(min=1.0)
+        ce = F.cross_entropy(out[:, :2], crops.revealed.long(), reduction="none")
+        losses = {"ce": (ce * valid).sum() / n_valid}
+        if self.height_head:
+            if crops.height_drop is None:
+                raise ValueError("The model has a height-decrease head but the batch has no height_drop label")
+            huber = F.huber_loss(out[:, 2], crops.height_drop.float(), delta=huber_delta, reduction="none")
+            losses["height"] = (huber * valid).sum() / n_valid
+        losses["loss"] = losses["ce"] + height_weight * losses.get("height", 0.0)
+        return losses

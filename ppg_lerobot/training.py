@@ -1,0 +1,100 @@
+"""Training SRPNet on crops held in memory, with checkpoint selection on validation AP (the authors'
+protocol: Adam, validate every few hundred steps, keep the best validation AP)."""
+
+from __future__ import annotations
+
+import copy
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from .evaluation import average_precision
+from .model import Crops
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    steps: int = 2000
+    batch_size: int = 32
+    lr: float = 1e-3
+    weight_decay: float = 1e-8
+    eval_every: int = 200
+    seed: int = 0
+
+
+@dataclass
+class TrainResult:
+    best_val_ap: float
+    best_step: int
+    train_seconds: float
+    samples_per_second: float
+    history: list[dict] = field(default_factory=list)
+
+
+def predict_split(predict: Callable[[Crops], torch.Tensor], crops: Crops, expand, batch_size: int = 32) -> np.ndarray:
+    """Predicted revealed probabilities of every crop pixel, (N, S, S) float32."""
+    out = [
+        predict(expand(crops.select(slice(i, i + batch_size)))).numpy()
+        for i in range(0, len(crops.actions), batch_size)
+    ]
+    return np.concatenate(out).astype(np.float32)
+
+
+def split_average_precision(probabilities: np.ndarray, crops: Crops) -> float:
+    """The paper's AP: over the flat set of valid pixels of the whole split."""
+    valid = crops.valid.numpy()
+    return average_precision(probabilities[valid], crops.revealed.numpy()[valid])
+
+
+def train(
+    policy: nn.Module,
+    train_crops: Crops,
+    val_crops: Crops,
+    settings: TrainSettings,
+    expand: Callable[[Crops], Crops],
+    desc: str = "training",
+) -> TrainResult:
+    """Train ``policy`` (``loss_on_crops`` / ``predict_revealed``) and leave it at its best validation AP."""
+    torch.manual_seed(settings.seed)
+    generator = torch.Generator().manual_seed(settings.seed)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    n = len(train_crops.actions)
+    best = TrainResult(-1.0, 0, 0.0, 0.0)
+    best_state = None
+    order = torch.randperm(n, generator=generator)
+    cursor, seen, train_time = 0, 0, 0.0
+    progress = tqdm(range(1, settings.steps + 1), desc=desc, unit="step")
+    for step in progress:
+        start = time.perf_counter()
+        if cursor + settings.batch_size > n:
+            order, cursor = torch.randperm(n, generator=generator), 0
+        index = order[cursor : cursor + settings.batch_size]
+        cursor += settings.batch_size
+        policy.train()
+        loss, parts = policy.loss_on_crops(expand(train_crops.select(index)), generator)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        train_time += time.perf_counter() - start
+        seen += len(index)
+        if step % settings.eval_every == 0 or step == settings.steps:
+            policy.eval()
+            val_ap = split_average_precision(predict_split(policy.predict_revealed, val_crops, expand), val_crops)
+            best.history.append({"step": step, "loss": loss.item(), "val_ap": val_ap, **parts})
+            progress.set_postfix(loss=f"{loss.item():.3f}", val_ap=f"{val_ap:.3f}")
+            if val_ap > best.best_val_ap:
+                best.best_val_ap, best.best_step = val_ap, step
+                best_state = copy.deepcopy(policy.state_dict())
+    policy.load_state_dict(best_state)
+    policy.eval()
+    best.train_seconds = train_time
+    best.samples_per_second = seen / max(train_time, 1e-9)
+    return best
