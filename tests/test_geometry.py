@@ -108,6 +108,13 @@ def test_capsule_footprint_covers_the_projected_stick():
     assert 0 < mask.mean() < 0.2
 
 
+def test_a_stick_reaching_the_lens_covers_the_image_instead_of_failing():
+    # the tool's top passing 0.01 mm below the camera once crashed OpenCV (a brush wider than it allows)
+    cam = looking_down(height=1.0, size=64, f=60.0)
+    mask = capsule_footprint(cam, np.array([0.0, 0.0, 0.5]), np.array([0.0, 0.0, 0.99999]), radius=0.02)
+    assert mask.all()
+
+
 def test_camera_calibration_file_roundtrip(tmp_path):
     cam = looking_down()
     path = tmp_path / "camera.json"
