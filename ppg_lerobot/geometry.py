@@ -25,6 +25,7 @@ import numpy as np
 
 # LeRobot depth codecs clip at 0.01 m, so a stored 0 ("no reading") decodes as 0.01 m.
 NO_DEPTH_BELOW_M = 0.02
+NEAR_PLANE_M = 0.01  # robot parts closer to the camera's lens plane are not drawn into its mask
 
 
 @dataclass(frozen=True)
@@ -301,18 +302,19 @@ def capsule_footprint(
     The robot knows its own pose and shape, so this is how it masks itself out of an image.
     """
     mask = np.zeros((camera.height, camera.width), dtype=np.uint8)
-    # a part of the robot close to the lens covers the whole image; OpenCV refuses larger brushes
+    # Parts nearer than 1 cm to the lens plane are left out: their projection runs off to infinity (and
+    # OpenCV refuses such brushes). A robot that close to the lens hides the whole image anyway.
     max_px = int(np.hypot(camera.width, camera.height))
     n = max(2, int(np.linalg.norm(np.asarray(end) - np.asarray(start)) / max(radius, 1e-3)) + 1)
     axis = np.linspace(start, end, n)
     uv, z = camera.project(axis)
     for (u, v), depth in zip(uv, z, strict=True):
-        if depth <= 1e-6:
+        if depth < NEAR_PLANE_M:
             continue
         r_px = min(int(np.ceil(camera.fx * radius / depth)) + margin_px, max_px)
         cv2.circle(mask, (int(round(u)), int(round(v))), r_px, 1, thickness=-1)
     for (u0, v0), (u1, v1), depth in zip(uv[:-1], uv[1:], z[1:], strict=True):
-        if depth <= 1e-6:
+        if depth < NEAR_PLANE_M:
             continue
         width = min(2 * (int(np.ceil(camera.fx * radius / depth)) + margin_px), max_px)
         cv2.line(mask, (int(round(u0)), int(round(v0))), (int(round(u1)), int(round(v1))), 1, thickness=width)
