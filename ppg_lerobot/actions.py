@@ -210,7 +210,7 @@ class ActionSpace:
             problems.append(f"start ({push.x:.3f}, {push.y:.3f}) m is inside the excluded region {self.excluded}")
         if not self.z_levels[0] - tol <= push.z <= self.z_levels[-1] + tol:
             problems.append(f"insertion z {push.z:.3f} m is outside [{self.z_levels[0]}, {self.z_levels[-1]}]")
-        if not self.theta_allowed(push.theta):
+        if not self.theta_allowed(push.theta, tol):
             problems.append(f"angle {push.theta:.3f} rad is outside {self.theta_range}")
         if push.length < 0:
             problems.append(f"length {push.length:.3f} m is negative")

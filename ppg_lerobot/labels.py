@@ -111,6 +111,16 @@ def check_rule(rule: str, plant: str) -> None:
         raise ValueError(f"Rule {rule!r} labels {RULES[rule]}, but this dataset was recorded on {plant}")
 
 
+def visible_space(rule: str, maps: WorkspaceMaps, threshold: float = 0.05) -> np.ndarray:
+    """The space already visible in one observation, which ``rule`` can reveal no further: the board's
+    colour for ``vines_all``; for the height rules, surfaces within ``threshold`` of the board or ground."""
+    if rule == "vines_all":
+        return BLUE_BOARD.mask(maps.rgb) & maps.valid
+    if rule in ("vines_5cm", "dracaena"):
+        return (maps.height <= threshold) & maps.valid
+    raise ValueError(f"Unknown label rule {rule!r}; choose one of {list(RULES)}")
+
+
 def reveal(rule: str, before: WorkspaceMaps, after: WorkspaceMaps, wmap: WorkspaceMap) -> Label:
     """Apply a label rule by its name in the paper's Table 1."""
     if rule == "vines_all":

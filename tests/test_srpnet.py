@@ -16,6 +16,7 @@ from lerobot_policy_srpnet.experiment import DatasetArgs, LabelledDataset, Model
 from lerobot_policy_srpnet.labelled_crops import expand, load_crops
 from ppg_datasets.schema import HEIGHT_DROP, REVEALED, REVEALED_VALID
 
+from ppg_lerobot.actions import Push
 from ppg_lerobot.augmentation import Augmentation, flip_crops
 from ppg_lerobot.evaluation import average_precision
 from ppg_lerobot.model import ActionEncoder, Crops, check_crop_fits, crop_maps
@@ -332,3 +333,20 @@ def test_publishing_a_checkpoint_uploads_it_with_a_card_carrying_its_ap(labelled
     for name, data in files.items():
         (tmp_path / "downloaded" / name).write_bytes(data)
     assert load_policy(tmp_path / "downloaded").config.widths == TINY_SRPNET["widths"]
+
+
+def test_select_action_plans_a_feasible_push_and_keeps_the_revealed_space(labelled_vines):
+    labelled = LeRobotDataset("local/vines_all", root=labelled_vines)
+    policy = SRPNetPolicy(dataset_config(labelled_vines, cem_samples=40))
+    frames = [{k: v[None] for k, v in labelled[i].items() if isinstance(v, torch.Tensor)} for i in range(2)]
+    push = policy.select_action(frames[0])
+    assert push.shape == (1, 5) and VINES.action_space.is_feasible(Push.from_array(push[0].numpy()))
+    start = policy.revealed_space.revealed.copy()
+    assert start.any()
+    policy.select_action(frames[1])
+    assert (policy.revealed_space.revealed >= start).all()
+    policy.reset()
+    assert policy.revealed_space.revealed is None
+    batch = {k: torch.cat([frames[0][k], frames[1][k]]) for k in frames[0]}
+    with pytest.raises(ValueError, match="one trial at a time"):
+        policy.select_action(batch)

@@ -10,12 +10,15 @@ from lerobot.optim import AdamConfig
 from ppg_datasets.schema import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY
 
 from ppg_lerobot.actions import ACTION_NAMES
+from ppg_lerobot.labels import check_rule
 from ppg_lerobot.model import HeightScaling, ModelInputs, check_crop_fits
+from ppg_lerobot.planner import CEMSettings
 from ppg_lerobot.plants import PLANTS, PlantSetup
 
 # The authors' height channels: vines clip to [-5 cm, 20 cm]; the Dracaena to [0, 1 m] after a 5 x 5 median.
 HEIGHT_SCALING = {"vines": HeightScaling(-0.05, 0.25), "dracaena": HeightScaling(0.0, 1.0, median_blur=5)}
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
+PLANNERS = ("cem", "exhaustive")
 
 
 @PreTrainedConfig.register_subclass("srpnet")
@@ -40,6 +43,17 @@ class SRPNetConfig(PreTrainedConfig):
     height_loss_weight: float = 1.0
     depth_unit: str = "mm"  # how map depth reaches the policy: LeRobot decodes to mm unless told "m"
     reveal_threshold: float = 0.5  # a pixel counts as revealed at this probability
+
+    # Planning (select_action): the push that reveals the most new space (Algorithm 1).
+    planner: str = "cem"  # cem (3 x 300 samples, top 20%) | exhaustive (every grid push)
+    cem_iterations: int = 3
+    cem_samples: int = 300
+    cem_elite_fraction: float = 0.2
+    planner_seed: int = 0
+    planner_batch_size: int = 300  # crops scored per network call
+    label_rule: str | None = None  # how C_t grows after each push; None: the plant's rule
+    target_rect: list[float] | None = None  # targeted revealing: [x_min, x_max, y_min, y_max] in metres
+    target_mask: str | None = None  # or a workspace-map mask file (.npy, or an image: nonzero = target)
 
     # The authors: Adam, lr 1e-5, weight decay 1e-8, batch 64, 100 epochs on a GPU.
     optimizer_lr: float = 1e-5
@@ -66,6 +80,12 @@ class SRPNetConfig(PreTrainedConfig):
             )
         if not self.widths or min(self.widths) <= 0:
             raise ValueError(f"widths must be positive channel counts, got {self.widths}")
+        if self.planner not in PLANNERS:
+            raise ValueError(f"planner must be one of {PLANNERS}, got {self.planner!r}")
+        if self.target_rect is not None and len(self.target_rect) != 4:
+            raise ValueError(f"target_rect needs [x_min, x_max, y_min, y_max] in metres, got {self.target_rect}")
+        if self.target_rect is not None and self.target_mask is not None:
+            raise ValueError("Give target_rect or target_mask, not both")
         if not 0.0 <= self.color_jitter <= 1.0:
             raise ValueError(f"color_jitter must lie in [0, 1], got {self.color_jitter}")
 
@@ -89,6 +109,16 @@ class SRPNetConfig(PreTrainedConfig):
             self.use_height,
             self.use_action,
         )
+
+    @property
+    def rule(self) -> str:
+        rule = self.label_rule or self.setup.label_rule
+        check_rule(rule, self.setup.name)
+        return rule
+
+    @property
+    def cem_settings(self) -> CEMSettings:
+        return CEMSettings(self.cem_iterations, self.cem_samples, self.cem_elite_fraction)
 
     @property
     def observation_delta_indices(self) -> None:

@@ -3,13 +3,18 @@ sharing like any LeRobot policy. The network and its inputs live in ``ppg_lerobo
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import cv2
+import numpy as np
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
 from ppg_datasets.schema import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED, REVEALED_VALID
 
 from ppg_lerobot.augmentation import Augmentation
-from ppg_lerobot.geometry import NO_DEPTH_BELOW_M
+from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, WorkspaceMaps
 from ppg_lerobot.model import Crops, RevealPredictor, crop_maps
+from ppg_lerobot.planner import MapState, PlanResult, PushScorer, RevealedSpace, cem, exhaustive
 
 from .configuration_srpnet import DEPTH_UNITS, SRPNetConfig
 
@@ -29,6 +34,7 @@ class SRPNetPolicy(PreTrainedPolicy):
             config.setup.action_space, config.model_inputs, tuple(config.widths), config.predicts_height_drop
         )
         self.augmentation = Augmentation(config.flip_augmentation, config.color_jitter)
+        self.reset()
 
     @classmethod
     def from_pretrained(cls, pretrained_name_or_path, *args, **kwargs):
@@ -46,7 +52,10 @@ class SRPNetPolicy(PreTrainedPolicy):
         return self.parameters()
 
     def reset(self):
-        pass
+        """A new trial: C_t starts again from the next observation, and the planner's random stream too."""
+        self.revealed_space = RevealedSpace(self.config.setup, self.config.rule, target_mask(self.config))
+        self.rng = np.random.default_rng(self.config.planner_seed)
+        self.last_plan: PlanResult | None = None
 
     def crops(self, batch: dict[str, torch.Tensor]) -> Crops:
         """Cut the crops around each push from a batch of full workspace maps (and labels, when present)."""
@@ -72,11 +81,70 @@ class SRPNetPolicy(PreTrainedPolicy):
     def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
         return self.select_action(batch, **kwargs)[:, None]
 
+    @torch.no_grad()
     def select_action(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
-        raise NotImplementedError(
-            "SRPNet predicts where a given push reveals space; choosing pushes with it is the PPG planner "
-            "(CEM over the push grid), which this version does not ship yet"
+        """One step of Algorithm 1: grow C_t by what the last push revealed (this observation against the
+        previous one, by the label rule), then pick the grid push predicted to reveal the most new space."""
+        self.eval()
+        state, maps = observation_maps(batch, self.config)
+        self.revealed_space.observe(maps)
+        scorer = PushScorer(
+            self.config.setup,
+            self.predict_revealed,
+            self.config.crop_size,
+            self.config.reveal_threshold,
+            self.config.planner_batch_size,
         )
+
+        def score(pushes):
+            return scorer(state, pushes, self.revealed_space.revealed)
+
+        space = self.config.setup.action_space
+        if self.config.planner == "exhaustive":
+            self.last_plan = exhaustive(score, space)
+        else:
+            self.last_plan = cem(score, space, self.rng, self.config.cem_settings)
+        return torch.as_tensor(self.last_plan.push, dtype=torch.float32)[None]
+
+
+def target_mask(config: SRPNetConfig) -> np.ndarray | None:
+    """The targeted-revealing region on the workspace map, from a rectangle or a mask file."""
+    wmap = config.setup.workspace_map
+    if config.target_rect is not None:
+        return wmap.rect_mask(*config.target_rect)
+    if config.target_mask is None:
+        return None
+    path = Path(config.target_mask)
+    if not path.is_file():
+        raise FileNotFoundError(f"No target mask file at {path}")
+    mask = np.load(path) if path.suffix == ".npy" else cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if mask is None or mask.shape[:2] != wmap.shape:
+        found = None if mask is None else mask.shape
+        raise ValueError(f"The target mask {path} must be a {wmap.shape} workspace-map image, got {found}")
+    return np.asarray(mask).astype(bool)
+
+
+def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> tuple[MapState, WorkspaceMaps]:
+    """One observation's workspace maps, as tensors for the network and as arrays for the label rule."""
+    for key in (MAP_RGB_KEY, MAP_DEPTH_KEY):
+        if key not in batch:
+            raise KeyError(f"SRPNet plans from the workspace maps; the observation has no {key!r}")
+    rgb, depth = batch[MAP_RGB_KEY], batch[MAP_DEPTH_KEY]
+    if rgb.ndim == 3:
+        rgb, depth = rgb[None], depth[None]
+    if len(rgb) != 1:
+        raise ValueError(f"SRPNet plans one trial at a time; got a batch of {len(rgb)} observations")
+    rgb = rgb.float() / 255 if not rgb.is_floating_point() else rgb.float()
+    height, valid = map_height(
+        depth.reshape(1, 1, *depth.shape[-2:]), config.depth_unit, config.setup.workspace_map.depth_plane
+    )
+    state = MapState(rgb[0].cpu(), height[0].cpu(), valid[0].cpu())
+    maps = WorkspaceMaps(
+        rgb=(state.rgb.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8),
+        height=state.height[0].numpy(),
+        valid=state.depth_valid.numpy(),
+    )
+    return state, maps
 
 
 def check_labelled(features: dict, config: SRPNetConfig) -> None:

@@ -1,0 +1,113 @@
+"""The PPG planner: CEM and exhaustive search over the push grid, and the revealed space C_t."""
+
+import numpy as np
+import pytest
+import torch
+
+from ppg_lerobot.geometry import WorkspaceMaps
+from ppg_lerobot.planner import CEMSettings, GridIndex, MapState, PushScorer, RevealedSpace, cem, exhaustive
+from ppg_lerobot.plants import DRACAENA, VINES
+
+
+def distance_score(target: np.ndarray):
+    """A synthetic score with one optimum: closeness of (x, y, z, theta) to a target push."""
+
+    def score(pushes: np.ndarray) -> np.ndarray:
+        d = np.abs(pushes[:, :2] - target[:2]).sum(1) / 0.02 + np.abs(pushes[:, 2] - target[2]) / 0.05
+        d = d + np.abs(np.angle(np.exp(1j * (pushes[:, 3] - target[3])))) / (np.pi / 4)
+        return np.round(1000 - 10 * d).astype(np.int64)
+
+    return score
+
+
+@pytest.mark.parametrize("setup", [VINES, DRACAENA], ids=lambda s: s.name)
+def test_cem_finds_the_optimum_of_a_synthetic_score(setup):
+    grid = setup.action_space.grid()
+    target = grid[len(grid) // 3]
+    for seed in range(3):
+        result = cem(distance_score(target), setup.action_space, np.random.default_rng(seed), CEMSettings(iterations=5))
+        assert np.allclose(result.push, target), (seed, result.push, target)
+        assert result.evaluated < len(grid)  # it searched, rather than enumerated
+
+
+def test_cem_samples_stay_on_the_feasible_grid_and_keep_their_spread():
+    space = DRACAENA.action_space
+    feasible = {tuple(p) for p in space.grid()}
+    seen = []
+
+    def score(pushes):
+        seen.extend(map(tuple, pushes))
+        return np.zeros(len(pushes), dtype=np.int64)  # flat: elites are arbitrary, spread must not vanish
+
+    cem(score, space, np.random.default_rng(0), CEMSettings(iterations=4, samples=100))
+    assert set(seen) <= feasible
+    assert not any(space.excluded.contains(x, y, -1e-9) for x, y, *_ in seen)
+    assert len(set(seen[-100:])) > 10  # the last iteration still explores
+
+
+def test_grid_index_round_trips_every_push():
+    index = GridIndex(VINES.action_space)
+    for push in VINES.action_space.grid()[::97]:
+        assert np.array_equal(index.pushes[index.key(push)], push)
+
+
+def square_predictor(crops):
+    """Predicts 'revealed' wherever the crop's red channel is bright: a model that sees the image."""
+    return crops.rgb[:, 0].float()
+
+
+def vines_state(bright_box) -> MapState:
+    wmap = VINES.workspace_map
+    rgb = torch.zeros(3, *wmap.shape)
+    r0, r1, c0, c1 = bright_box
+    rgb[0, r0:r1, c0:c1] = 1.0
+    return MapState(rgb, torch.zeros(1, *wmap.shape), torch.ones(wmap.shape, dtype=torch.bool))
+
+
+def test_exhaustive_and_cem_agree_where_one_push_sees_the_most_new_space():
+    state = vines_state((150, 170, 250, 270))  # a 20 x 20 px bright patch right of centre
+    scorer = PushScorer(VINES, square_predictor, crop_size=200)
+    nothing_yet = np.zeros(VINES.workspace_map.shape, dtype=bool)
+
+    def score(pushes):
+        return scorer(state, pushes, nothing_yet)
+
+    best = exhaustive(score, VINES.action_space)
+    assert best.score == 400 and best.evaluated == len(VINES.action_space.grid())
+    found = cem(score, VINES.action_space, np.random.default_rng(0))
+    assert found.score == best.score
+    # what is already revealed no longer counts
+    revealed = nothing_yet.copy()
+    revealed[150:170, 250:260] = True
+    assert scorer(state, best.push[None], revealed)[0] == 200
+
+
+def maps_with_board(board_cols: slice) -> WorkspaceMaps:
+    rgb = np.zeros((*VINES.workspace_map.shape, 3), dtype=np.uint8)
+    rgb[:, :] = (40, 120, 30)  # leaves
+    rgb[:, board_cols] = (30, 60, 200)  # the blue board shows through
+    return WorkspaceMaps(rgb, np.zeros(VINES.workspace_map.shape, np.float32), np.ones(VINES.workspace_map.shape, bool))
+
+
+def test_revealed_space_starts_visible_and_only_grows():
+    space = RevealedSpace(VINES, "vines_all")
+    assert not space.observe(maps_with_board(slice(0, 100))).any()
+    start = space.revealed.copy()
+    assert start[:, :100].all() and not start[:, 100:].any()
+    new = space.observe(maps_with_board(slice(150, 200)))  # the first gap closed, a second one opened
+    assert new[:, 150:200].all() and new.sum() == 400 * 50
+    assert (space.revealed >= start).all() and space.revealed[:, :100].all()  # C_t never shrinks
+    assert not space.observe(maps_with_board(slice(150, 200))).any()  # nothing new: nothing counted
+
+
+def test_targeted_revealing_ignores_space_outside_the_target():
+    target = np.zeros(VINES.workspace_map.shape, dtype=bool)
+    target[:, 300:] = True
+    space = RevealedSpace(VINES, "vines_all", target)
+    space.observe(maps_with_board(slice(0, 10)))
+    assert space.revealed[:, :300].all()  # everything outside the target counts as revealed already
+    state = vines_state((150, 170, 150, 170))  # bright patch outside the target
+    scorer = PushScorer(VINES, square_predictor, crop_size=200)
+    assert exhaustive(lambda p: scorer(state, p, space.revealed), VINES.action_space).score == 0
+    state = vines_state((150, 170, 320, 340))  # inside the target
+    assert exhaustive(lambda p: scorer(state, p, space.revealed), VINES.action_space).score == 400
