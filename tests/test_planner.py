@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from ppg_lerobot.baselines import SpaghettiModel, random_push, spaghetti_mask, tiling_pushes, tiling_sequence
 from ppg_lerobot.geometry import WorkspaceMaps
 from ppg_lerobot.planner import CEMSettings, GridIndex, MapState, PushScorer, RevealedSpace, cem, exhaustive
 from ppg_lerobot.plants import DRACAENA, VINES
@@ -111,3 +112,57 @@ def test_targeted_revealing_ignores_space_outside_the_target():
     assert exhaustive(lambda p: scorer(state, p, space.revealed), VINES.action_space).score == 0
     state = vines_state((150, 170, 320, 340))  # inside the target
     assert exhaustive(lambda p: scorer(state, p, space.revealed), VINES.action_space).score == 400
+
+
+@pytest.mark.parametrize("setup", [VINES, DRACAENA], ids=lambda s: s.name)
+def test_every_baseline_emits_feasible_pushes(setup):
+    space = setup.action_space
+    tiles = tiling_pushes(setup)
+    assert len(tiles) >= 8 and all(space.is_feasible(p) for p in tiles)
+    sequence = tiling_sequence(setup, np.random.default_rng(0))
+    cycle = [next(sequence) for _ in range(2 * len(tiles))]
+    assert sorted(map(tuple, (p.to_array() for p in cycle[: len(tiles)]))) == sorted(
+        map(tuple, (p.to_array() for p in tiles))
+    )  # each cycle is one shuffled pass over the tiles
+    rng = np.random.default_rng(0)
+    randoms = [random_push(setup, rng) for _ in range(200)]
+    assert all(space.is_feasible(p) for p in randoms)
+    if setup.name == "vines":
+        assert {round(p.theta, 6) for p in tiles + randoms} == {0.0, round(np.pi, 6)}  # horizontal only
+    else:
+        for p in tiles + randoms:  # tangential: perpendicular to the radius
+            assert abs(np.cos(p.theta - np.arctan2(p.y, p.x))) < 1e-6
+        assert all(p.length >= 0.1 - 1e-9 for p in tiles)
+        assert {p.z for p in tiles} == {min(space.z_levels)}
+
+
+def pixel(wmap, x, y) -> tuple[int, int]:
+    return tuple(int(round(float(v))) for v in wmap.pixel_of(x, y))
+
+
+def test_the_hanging_spaghetti_model_clears_above_and_below_the_push():
+    from ppg_lerobot.actions import Push
+
+    wmap = VINES.workspace_map
+    mask = spaghetti_mask(VINES, Push(0.0, 0.0, 0.012, 0.0, 0.1))  # 10 cm to the right from the centre
+    assert mask[pixel(wmap, 0.05, -0.1)]  # below the push, between start and end
+    assert mask[pixel(wmap, -0.03, 0.25)]  # high above the (gripper-shifted) start: the triangle
+    assert not mask[pixel(wmap, 0.09, 0.25)]  # high above the end: the vines there stay
+    assert not mask[pixel(wmap, 0.15, -0.1)]  # beyond the end
+
+
+def test_the_radial_model_fills_a_sector_and_ppg_uses_it_like_srpnet():
+    from ppg_lerobot.actions import Push
+
+    tangential = Push(0.2, 0.0, 0.225, np.pi / 2, 0.15)
+    mask = spaghetti_mask(DRACAENA, tangential)
+    wmap = DRACAENA.workspace_map
+    assert mask[pixel(wmap, 0.25, 0.1)] and not mask[pixel(wmap, -0.2, 0.0)]  # the swept sector only
+    radial = Push(0.2, 0.0, 0.225, 0.0, 0.15)  # along the radius: no angle swept, nothing revealed
+    assert not spaghetti_mask(DRACAENA, radial).any()
+    model = SpaghettiModel(DRACAENA, crop_size=200)
+    state = MapState(torch.zeros(3, *wmap.shape), torch.zeros(1, *wmap.shape), torch.ones(wmap.shape, dtype=torch.bool))
+    scorer = PushScorer(DRACAENA, model, crop_size=200)
+    nothing = np.zeros(wmap.shape, dtype=bool)
+    scores = scorer(state, np.stack([tangential.to_array(), radial.to_array()]), nothing)
+    assert scores[0] > 1000 and scores[1] == 0
