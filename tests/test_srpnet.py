@@ -350,3 +350,29 @@ def test_select_action_plans_a_feasible_push_and_keeps_the_revealed_space(labell
     batch = {k: torch.cat([frames[0][k], frames[1][k]]) for k in frames[0]}
     with pytest.raises(ValueError, match="one trial at a time"):
         policy.select_action(batch)
+
+
+def test_lerobot_rollout_runs_the_planner_on_the_simulated_robot(labelled_vines, tmp_path):
+    save_checkpoint(SRPNetPolicy(dataset_config(labelled_vines)), tmp_path / "ckpt")
+    result = subprocess.run(
+        [
+            str(BIN / "lerobot-rollout"),
+            "--robot.type=ppg_sim",
+            "--robot.n_vines=6",
+            "--robot.camera_width=64",
+            "--robot.camera_height=64",
+            f"--policy.path={tmp_path / 'ckpt'}",
+            "--policy.cem_samples=20",
+            "--duration=5",
+            "--fps=1",
+            "--task=reveal the board",
+            "--play_sounds=false",
+            "--return_to_initial_position=false",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stderr.count("SRPNet plans push") >= 2 and "Traceback" not in result.stderr
+    assert "Push clipped" not in result.stderr  # the planner's pushes are feasible as they are

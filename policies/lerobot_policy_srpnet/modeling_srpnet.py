@@ -3,6 +3,7 @@ sharing like any LeRobot policy. The network and its inputs live in ``ppg_lerobo
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import cv2
@@ -17,6 +18,8 @@ from ppg_lerobot.model import Crops, RevealPredictor, crop_maps
 from ppg_lerobot.planner import MapState, PlanResult, PushScorer, RevealedSpace, cem, exhaustive
 
 from .configuration_srpnet import DEPTH_UNITS, SRPNetConfig
+
+logger = logging.getLogger(__name__)
 
 
 class SRPNetPolicy(PreTrainedPolicy):
@@ -104,6 +107,14 @@ class SRPNetPolicy(PreTrainedPolicy):
             self.last_plan = exhaustive(score, space)
         else:
             self.last_plan = cem(score, space, self.rng, self.config.cem_settings)
+        logger.info(
+            "SRPNet plans push %s: %d new revealed px predicted (%s, %d pushes scored, %d px revealed so far)",
+            np.round(self.last_plan.push, 3).tolist(),
+            self.last_plan.score,
+            self.config.planner,
+            self.last_plan.evaluated,
+            int(self.revealed_space.revealed.sum()),
+        )
         return torch.as_tensor(self.last_plan.push, dtype=torch.float32)[None]
 
 

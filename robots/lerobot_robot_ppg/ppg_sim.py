@@ -3,6 +3,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping
 
+import numpy as np
 from lerobot.robots import Robot
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
@@ -91,7 +92,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
             return push.to_action()
         result = self.sim.push(push)
         self.push_index += 1
-        if result.executed != push:
+        if not np.allclose(result.executed.to_array(), push.to_array(), atol=1e-6):  # not float32 rounding
             logger.info("Push clipped to the workspace: %s -> %s", push, result.executed)
         return result.executed.to_action()
 
