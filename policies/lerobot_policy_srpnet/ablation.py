@@ -138,7 +138,7 @@ def ablation_table(summaries: dict[str, dict]) -> str:
 
 @draccus.wrap()
 def main(cfg: AblationConfig) -> None:
-    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # LeRobot configures logging on import
     summary = run_ablation(cfg)
     print(ablation_table({summary["rule"]: summary}))
 

@@ -91,7 +91,7 @@ def evaluate(cfg: APConfig) -> dict:
 
 @draccus.wrap()
 def main(cfg: APConfig) -> None:
-    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # LeRobot configures logging on import
     print(json.dumps(evaluate(cfg), indent=2))
 
 

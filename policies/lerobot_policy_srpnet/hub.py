@@ -111,7 +111,7 @@ class PublishPolicyConfig:
 
 @draccus.wrap()
 def main(cfg: PublishPolicyConfig) -> None:
-    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # LeRobot configures logging on import
     if not cfg.policy_path or not cfg.repo_id:
         raise SystemExit("Give --policy_path=<checkpoint directory> and --repo_id=<user/name>")
     publish(Path(cfg.policy_path), cfg.repo_id, cfg.private, cfg.tags)
