@@ -171,19 +171,25 @@ class SRPNet(nn.Module):
             c = skip
         self.head = nn.Conv2d(c, 2 + height_head, 1)
 
-    def forward(self, image: torch.Tensor, action: torch.Tensor | None) -> torch.Tensor:
-        skips = []
+    def encode(self, image: torch.Tensor) -> list[torch.Tensor]:
+        """The encoder's output of every level, the bottleneck last; it does not depend on the push."""
+        levels = []
         x = image
         for i, block in enumerate(self.encoder):
-            if i:
-                skips.append(x)
-                x = F.max_pool2d(x, 2)
-            x = block(x)
+            x = block(F.max_pool2d(x, 2) if i else x)
+            levels.append(x)
+        return levels
+
+    def decode(self, levels: list[torch.Tensor], action: torch.Tensor | None) -> torch.Tensor:
+        x = levels[-1]
         if self.action_branch is not None:
             x = torch.cat([x, self.action_branch(action)[..., : x.shape[-2], : x.shape[-1]]], 1)
-        for up, block, skip in zip(self.up, self.decoder, reversed(skips), strict=True):
+        for up, block, skip in zip(self.up, self.decoder, reversed(levels[:-1]), strict=True):
             x = block(torch.cat([up(x, output_size=skip.shape[-2:]), skip], 1))
         return self.head(x)
+
+    def forward(self, image: torch.Tensor, action: torch.Tensor | None) -> torch.Tensor:
+        return self.decode(self.encode(image), action)
 
 
 @dataclass(frozen=True)
@@ -234,8 +240,18 @@ class RevealPredictor(nn.Module):
 
     def forward(self, crops: Crops) -> torch.Tensor:
         """(B, 2 [+1], crop, crop): revealed logits (and height decrease) at crop resolution."""
-        action = self.encode_action(crops.actions) if self.inputs.use_action else None
-        out = self.net(self.image(crops), action)
+        return self._at_crop_size(self.net(self.image(crops), self._action(crops.actions)))
+
+    def forward_shared(self, crops: Crops, crop_of: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Logits for many pushes that share few crops: ``crops`` holds one crop per push start and
+        ``crop_of[i]`` names push i's; the encoder runs once per crop, the decoder once per push."""
+        levels = [level[crop_of] for level in self.net.encode(self.image(crops))]
+        return self._at_crop_size(self.net.decode(levels, self._action(actions)))
+
+    def _action(self, actions: torch.Tensor) -> torch.Tensor | None:
+        return self.encode_action(actions) if self.inputs.use_action else None
+
+    def _at_crop_size(self, out: torch.Tensor) -> torch.Tensor:
         if self.inputs.network_size != self.inputs.crop_size:
             out = F.interpolate(out, size=(self.inputs.crop_size,) * 2, mode="bilinear", align_corners=False)
         return out

@@ -30,8 +30,16 @@ class MapState:
     depth_valid: torch.Tensor
 
 
+SharedPredictor = Callable[[Crops, torch.Tensor, torch.Tensor], torch.Tensor]
+
+
 class PushScorer:
-    """Scores pushes by their predicted new revealed pixels; ``predict`` maps Crops to (B, S, S) probabilities."""
+    """Scores pushes by their predicted new revealed pixels.
+
+    ``predict`` maps Crops to (B, S, S) probabilities. ``predict_shared(crops, crop_of, actions)``, when
+    given, is used instead: one crop per push start, so a model can encode each crop once for all the
+    pushes that start there (SRPNet's encoder does not see the push); results are the same.
+    """
 
     def __init__(
         self,
@@ -40,26 +48,40 @@ class PushScorer:
         crop_size: int,
         threshold: float = 0.5,
         batch_size: int = 300,
+        predict_shared: SharedPredictor | None = None,
     ):
         self.setup, self.predict, self.crop_size = setup, predict, crop_size
-        self.threshold, self.batch_size = threshold, batch_size
+        self.threshold, self.batch_size, self.predict_shared = threshold, batch_size, predict_shared
         self.roi = torch.from_numpy(setup.roi_mask)
 
     def __call__(self, state: MapState, pushes: np.ndarray, revealed_so_far: np.ndarray) -> np.ndarray:
         """(N,) predicted new revealed pixels of each push (N, 5)."""
         pushes = np.asarray(pushes, dtype=np.float64).reshape(-1, 5)
-        unique, inverse = np.unique(pushes, axis=0, return_inverse=True)  # CEM samples repeat on the grid
-        wmap = self.setup.workspace_map
+        # CEM samples repeat on the grid; sorting also groups the pushes that share a start
+        unique, inverse = np.unique(pushes, axis=0, return_inverse=True)
         countable = torch.from_numpy(~np.asarray(revealed_so_far, dtype=bool)) & self.roi & state.depth_valid
+        maps = torch.cat([state.rgb, state.height, state.depth_valid[None].float(), countable[None].float()])
         scores = np.empty(len(unique), dtype=np.int64)
         for start in range(0, len(unique), self.batch_size):
             actions = torch.from_numpy(unique[start : start + self.batch_size]).float()
-            n = len(actions)
-            maps = torch.cat([state.rgb, state.height, state.depth_valid[None].float(), countable[None].float()])
-            cut = crop_maps(wmap, maps[None].expand(n, -1, -1, -1), actions, self.crop_size)
-            predicted = self.predict(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, actions)) >= self.threshold
-            scores[start : start + n] = (predicted & (cut[:, 5] > 0.5)).flatten(1).sum(1).numpy()
+            if self.predict_shared is None:
+                cut = self._crops(maps, actions)
+                probability = self.predict(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, actions))
+            else:
+                _, first, crop_of = np.unique(actions[:, :2].numpy(), axis=0, return_index=True, return_inverse=True)
+                crop_of = torch.from_numpy(crop_of.reshape(-1))
+                starts = actions[torch.from_numpy(first)]
+                cut = self._crops(maps, starts)
+                probability = self.predict_shared(
+                    Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, starts), crop_of, actions
+                )
+                cut = cut[crop_of]
+            predicted = probability >= self.threshold
+            scores[start : start + len(actions)] = (predicted & (cut[:, 5] > 0.5)).flatten(1).sum(1).numpy()
         return scores[inverse.reshape(-1)]
+
+    def _crops(self, maps: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return crop_maps(self.setup.workspace_map, maps[None].expand(len(actions), -1, -1, -1), actions, self.crop_size)
 
 
 @dataclass(frozen=True)

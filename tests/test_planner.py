@@ -166,3 +166,32 @@ def test_the_radial_model_fills_a_sector_and_ppg_uses_it_like_srpnet():
     nothing = np.zeros(wmap.shape, dtype=bool)
     scores = scorer(state, np.stack([tangential.to_array(), radial.to_array()]), nothing)
     assert scores[0] > 1000 and scores[1] == 0
+
+
+@pytest.mark.parametrize("setup", [VINES, DRACAENA], ids=lambda s: s.name)
+def test_sharing_the_encoder_across_pushes_changes_no_score(setup):
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot_policy_srpnet import SRPNetConfig, SRPNetPolicy
+
+    rows, cols = setup.workspace_map.shape
+    config = SRPNetConfig(widths=[8, 8, 16, 16, 32], network_size=50, action_channels=16, device="cpu")
+    config.input_features = {
+        "observation.images.map_rgb": PolicyFeature(FeatureType.VISUAL, (3, rows, cols)),
+        "observation.images.map_depth": PolicyFeature(FeatureType.VISUAL, (1, rows, cols)),
+    }
+    config.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
+    torch.manual_seed(0)
+    policy = SRPNetPolicy(config).eval()
+    generator = torch.Generator().manual_seed(1)
+    state = MapState(
+        torch.rand(3, rows, cols, generator=generator),
+        0.3 * torch.rand(1, rows, cols, generator=generator),
+        torch.rand(rows, cols, generator=generator) > 0.1,
+    )
+    pushes = setup.action_space.grid()[:: max(1, len(setup.action_space.grid()) // 150)]
+    revealed = np.zeros(setup.workspace_map.shape, dtype=bool)
+    revealed[:, : cols // 2] = True
+    kwargs = {"crop_size": 200, "threshold": 0.5, "batch_size": 64}
+    naive = PushScorer(setup, policy.predict_revealed, **kwargs)(state, pushes, revealed)
+    shared = PushScorer(setup, policy.predict_revealed, predict_shared=policy.predict_revealed_shared, **kwargs)
+    assert naive.sum() > 0 and np.array_equal(shared(state, pushes, revealed), naive)

@@ -81,6 +81,11 @@ class SRPNetPolicy(PreTrainedPolicy):
         """(B, crop, crop) probability that each crop pixel is revealed by its push."""
         return self.model.revealed_probability(self.model(crops))
 
+    @torch.no_grad()
+    def predict_revealed_shared(self, crops: Crops, crop_of: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """As ``predict_revealed`` for pushes sharing crops (one per start): the encoder runs once per crop."""
+        return self.model.revealed_probability(self.model.forward_shared(crops, crop_of, actions))
+
     def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
         return self.select_action(batch, **kwargs)[:, None]
 
@@ -97,6 +102,7 @@ class SRPNetPolicy(PreTrainedPolicy):
             self.config.crop_size,
             self.config.reveal_threshold,
             self.config.planner_batch_size,
+            predict_shared=self.predict_revealed_shared,
         )
 
         def score(pushes):
