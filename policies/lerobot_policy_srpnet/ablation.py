@@ -90,6 +90,7 @@ def run_ablation(cfg: AblationConfig) -> dict:
         "dataset": data.repo_id,
         "rule": data.rule,
         "pushes": {split: len(c.actions) for split, c in crops.items()},
+        "test_positive_rate": positive_rate(crops["test"]),
         "decode_seconds": decode_seconds,
         "settings": {"train": asdict(cfg.train), "model": cfg.model.overrides()},
         "results": results,
@@ -107,6 +108,11 @@ def run_ablation(cfg: AblationConfig) -> dict:
             resolution=base.setup.workspace_map.resolution,
         )
     return summary
+
+
+def positive_rate(crops) -> float:
+    """The share of valid pixels that are revealed: the AP of a predictor that knows nothing."""
+    return float((crops.revealed & crops.valid).sum() / crops.valid.sum().clamp(min=1))
 
 
 def _figure_pushes(crops, count: int) -> list[int]:
