@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -26,7 +28,7 @@ class HeightScaling:
 
     minimum: float
     span: float
-    median_blur: int = 0  # odd kernel size; 0 = none (the authors blur the Dracaena's heights 5 x 5)
+    median_blur: int = 0  # odd kernel size of a median over the whole map before cropping; 0 = none
 
 
 @dataclass
@@ -122,10 +124,13 @@ def mirror_actions(actions: torch.Tensor) -> torch.Tensor:
     return mirrored
 
 
-def median_blur(image: torch.Tensor, kernel: int) -> torch.Tensor:
-    pad = kernel // 2
-    patches = F.pad(image, (pad, pad, pad, pad), mode="replicate").unfold(2, kernel, 1).unfold(3, kernel, 1)
-    return patches.reshape(*patches.shape[:4], -1).median(-1).values
+def median_blur(height: torch.Tensor, kernel: int) -> torch.Tensor:
+    """5 x 5 (``kernel``) median of each (B, 1, H, W) height map, as the authors blur the Dracaena's heights
+    before cropping. OpenCV on the CPU: it is input preparation, with no gradient."""
+    if not kernel:
+        return height
+    blurred = [cv2.medianBlur(np.ascontiguousarray(h[0].float().cpu().numpy()), kernel) for h in height]
+    return torch.from_numpy(np.stack(blurred)[:, None]).to(height.device)
 
 
 def _conv(c_in: int, c_out: int) -> nn.Sequential:
@@ -228,8 +233,6 @@ class RevealPredictor(nn.Module):
         if self.inputs.use_height:
             scaling = self.inputs.height_scaling
             height = crops.height.float()
-            if scaling.median_blur:
-                height = median_blur(height, scaling.median_blur)
             scaled = ((height - scaling.minimum) / scaling.span).clamp(0.0, 1.0)
             parts.append(torch.where(crops.depth_valid[:, None], scaled, 0.0))
         if not parts:

@@ -14,7 +14,7 @@ from ppg_datasets.schema import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALE
 
 from ppg_lerobot.augmentation import Augmentation
 from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, WorkspaceMaps
-from ppg_lerobot.model import Crops, RevealPredictor, crop_maps
+from ppg_lerobot.model import Crops, RevealPredictor, crop_maps, median_blur
 from ppg_lerobot.planner import MapState, PlanResult, PushScorer, RevealedSpace, cem, exhaustive
 
 from .configuration_srpnet import DEPTH_UNITS, SRPNetConfig
@@ -155,10 +155,11 @@ def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> tu
     height, valid = map_height(
         depth.reshape(1, 1, *depth.shape[-2:]), config.depth_unit, config.setup.workspace_map.depth_plane
     )
-    state = MapState(rgb[0].cpu(), height[0].cpu(), valid[0].cpu())
-    maps = WorkspaceMaps(
+    blurred = median_blur(height, config.model_inputs.height_scaling.median_blur)
+    state = MapState(rgb[0].cpu(), blurred[0].cpu(), valid[0].cpu())
+    maps = WorkspaceMaps(  # the label rule sees the heights as they are
         rgb=(state.rgb.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8),
-        height=state.height[0].numpy(),
+        height=height[0, 0].cpu().numpy(),
         valid=state.depth_valid.numpy(),
     )
     return state, maps
@@ -197,6 +198,7 @@ def crops_from_batch(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Cr
     wmap, size = config.setup.workspace_map, config.crop_size
     actions = batch["action"].float()
     height, depth_valid = map_height(batch[MAP_DEPTH_KEY], config.depth_unit, wmap.depth_plane)
+    height = median_blur(height, config.model_inputs.height_scaling.median_blur)
     maps = [batch[MAP_RGB_KEY].float(), height, depth_valid[:, None].float()]
     labels = [k for k in (REVEALED, REVEALED_VALID, HEIGHT_DROP) if k in batch]
     maps += [batch[k].float()[:, None] for k in labels]
