@@ -64,11 +64,15 @@ def crop_origin(wmap: WorkspaceMap, x, y, size: int) -> tuple[torch.Tensor, torc
     return torch.round(row - size / 2).long(), torch.round(col - size / 2).long()
 
 
+def _leaves_map(rows: torch.Tensor, cols: torch.Tensor, size: int, shape: tuple[int, int]) -> torch.Tensor:
+    return (rows < 0) | (cols < 0) | (rows + size > shape[0]) | (cols + size > shape[1])
+
+
 def check_crop_fits(wmap: WorkspaceMap, space: ActionSpace, size: int) -> None:
     """Raise ValueError when a crop of ``size`` around some push start of ``space`` leaves the map."""
     r = space.region
     rows, cols = crop_origin(wmap, torch.tensor([r.x_min, r.x_max]), torch.tensor([r.y_max, r.y_min]), size)
-    if rows.min() < 0 or cols.min() < 0 or rows.max() + size > wmap.rows or cols.max() + size > wmap.cols:
+    if _leaves_map(rows, cols, size, wmap.shape).any():
         raise ValueError(
             f"A {size} x {size} px crop around a push start at the edge of the action region "
             f"x in [{r.x_min}, {r.x_max}], y in [{r.y_min}, {r.y_max}] m leaves the {wmap.rows} x {wmap.cols} "
@@ -79,7 +83,7 @@ def check_crop_fits(wmap: WorkspaceMap, space: ActionSpace, size: int) -> None:
 def crop_maps(wmap: WorkspaceMap, maps: torch.Tensor, actions: torch.Tensor, size: int) -> torch.Tensor:
     """Cut (B, C, size, size) crops of (B, C, H, W) maps centred at each push's start."""
     rows, cols = crop_origin(wmap, actions[:, 0].cpu(), actions[:, 1].cpu(), size)
-    bad = (rows < 0) | (cols < 0) | (rows + size > maps.shape[-2]) | (cols + size > maps.shape[-1])
+    bad = _leaves_map(rows, cols, size, tuple(maps.shape[-2:]))
     if bad.any():
         i = int(bad.nonzero()[0])
         raise ValueError(

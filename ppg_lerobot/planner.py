@@ -119,9 +119,7 @@ class GridIndex:
     def __init__(self, space: ActionSpace):
         self.space = space
         self.axes = (space.grid_x, space.grid_y, np.asarray(space.z_levels), np.asarray(space.angles))
-        grid = space.grid()
-        self.feasible = {self.key(p) for p in grid}
-        self.pushes = {self.key(p): p for p in grid}
+        self.pushes = {self.key(p): p for p in space.grid()}  # its keys are the feasible grid
 
     def key(self, push: np.ndarray) -> tuple[int, int, int, int]:
         return tuple(int(np.argmin(np.abs(axis - v))) for axis, v in zip(self.axes, push[:4], strict=True))
@@ -140,7 +138,7 @@ def cem(
     """Cross-entropy method over the discrete push grid: uniform first samples, then a per-dimension
     Gaussian fitted to the elites, discretised to the grid; infeasible samples are redrawn."""
     grid = GridIndex(space)
-    keys = list(grid.feasible)
+    keys = list(grid.pushes)
     angle_step = float(np.diff(space.angles).min()) if len(space.angles) > 1 else np.pi
     std_floor = np.array([settings.min_std_cells] * 4)
     n_elite = max(1, round(settings.elite_fraction * settings.samples))
@@ -153,7 +151,7 @@ def cem(
             for _ in range(100):
                 draw = np.floor(rng.normal(mean, std, size=(settings.samples, 4)) + 0.5).astype(int)
                 draw = np.clip(draw, 0, grid.sizes - 1)
-                samples += [k for k in map(tuple, draw.tolist()) if k in grid.feasible]
+                samples += [k for k in map(tuple, draw.tolist()) if k in grid.pushes]
                 if len(samples) >= settings.samples:
                     break
             samples = samples[: settings.samples] or [keys[i] for i in rng.integers(0, len(keys), settings.samples)]
