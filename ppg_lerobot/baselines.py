@@ -13,11 +13,13 @@ import torch
 
 from .actions import Push
 from .model import Crops, crop_maps
+from .planner import PPG, CropModel, PushChooser
 from .plants import PlantSetup
 
 GRIPPER_HALF_WIDTH = 0.045  # m; the vines model shifts the push by it on its trailing side
 PLANT_RADIUS = 0.35  # m; the Dracaena model's plant circle
 MIN_TANGENTIAL_LENGTH = 0.10  # m; shorter tangential tiling pushes are dropped
+SPAGHETTI_CROP = 200  # map px scored around each push start (the masks reach no further)
 
 
 def tiling_pushes(setup: PlantSetup) -> list[Push]:
@@ -109,3 +111,36 @@ class SpaghettiModel:
         masks = np.stack([spaghetti_mask(self.setup, Push.from_array(a)) for a in crops.actions.double().numpy()])
         full = torch.from_numpy(masks).float()[:, None]
         return crop_maps(self.setup.workspace_map, full, crops.actions, self.crop_size)[:, 0]
+
+
+class Tiling(PushChooser):
+    """The tiling baseline: its pushes in a random order, whatever the scene."""
+
+    name = "Tiling"
+
+    def __init__(self, setup: PlantSetup):
+        self.setup = setup
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.sequence = tiling_sequence(self.setup, rng)
+
+    def choose(self, maps, revealed) -> Push:
+        return next(self.sequence)
+
+
+class RandomPushes(PushChooser):
+    """Random horizontal (vines) or tangential (Dracaena) pushes."""
+
+    def __init__(self, setup: PlantSetup):
+        self.setup = setup
+        self.name = "Random horizontal" if setup.name == "vines" else "Random tangential"
+
+    def choose(self, maps, revealed) -> Push:
+        return random_push(self.setup, self.rng)
+
+
+def spaghetti_ppg(setup: PlantSetup, **planner) -> PPG:
+    """PPG with the hand-crafted model in SRPNet's place (``planner``: PPG's search settings)."""
+    label = "PPG w/ hanging spaghetti" if setup.name == "vines" else "PPG w/ radial spaghetti"
+    model = CropModel(setup, SpaghettiModel(setup, SPAGHETTI_CROP), SPAGHETTI_CROP)
+    return PPG(label, setup, model, SPAGHETTI_CROP, **planner)

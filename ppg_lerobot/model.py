@@ -95,6 +95,18 @@ def crop_maps(wmap: WorkspaceMap, maps: torch.Tensor, actions: torch.Tensor, siz
     )
 
 
+def crops_of_map(
+    wmap: WorkspaceMap, planes: torch.Tensor, actions: torch.Tensor, size: int, step: int = 1
+) -> torch.Tensor:
+    """(B, C, size // step, size // step) crops of one (C, H, W) map, centred at each push's start (every
+    ``step``-th pixel): as ``crop_maps``, bounds checked, but gathered from a view of all the map's windows."""
+    rows, cols = crop_origin(wmap, actions[:, 0].cpu(), actions[:, 1].cpu(), size)
+    if _leaves_map(rows, cols, size, tuple(planes.shape[-2:])).any():
+        crop_maps(wmap, planes[None].expand(len(actions), -1, -1, -1), actions, size)  # raises, naming the push
+    windows = planes.unfold(1, size, 1).unfold(2, size, 1)[..., ::step, ::step]  # (C, H', W', n, n), a view
+    return windows[:, rows, cols].transpose(0, 1)
+
+
 class ActionEncoder:
     """The push as the network sees it: one-hot angle, one-hot insertion height (when there are several)
     and the end point relative to the start, [(d cos t + 0.15) / 0.3, (d sin t + 0.15) / 0.3]."""
@@ -135,6 +147,19 @@ def median_blur(height: torch.Tensor, kernel: int) -> torch.Tensor:
         return height
     blurred = [cv2.medianBlur(np.ascontiguousarray(h[0].float().cpu().numpy()), kernel) for h in height]
     return torch.from_numpy(np.stack(blurred)[:, None]).to(height.device)
+
+
+def _transposed(x: torch.Tensor, weight: torch.Tensor, bias, like: torch.Tensor) -> torch.Tensor:
+    """A 2 x 2, stride-2 transposed convolution of x up to the spatial size of ``like``."""
+    padding = tuple(s - 2 * i for s, i in zip(like.shape[-2:], x.shape[-2:], strict=True))
+    return F.conv_transpose2d(x, weight, bias, stride=2, output_padding=padding)
+
+
+def _folded(block: nn.Sequential) -> tuple[torch.Tensor, torch.Tensor]:
+    """The weight and bias of conv + batch norm (running statistics) as one convolution."""
+    conv, norm = block[0], block[1]
+    scale = norm.weight / torch.sqrt(norm.running_var + norm.eps)
+    return conv.weight * scale[:, None, None, None], (conv.bias - norm.running_mean) * scale + norm.bias
 
 
 def _conv(c_in: int, c_out: int) -> nn.Sequential:
@@ -200,6 +225,29 @@ class SRPNet(nn.Module):
     def forward(self, image: torch.Tensor, action: torch.Tensor | None) -> torch.Tensor:
         return self.decode(self.encode(image), action)
 
+    def decode_margin(
+        self, levels: list[torch.Tensor], crop_of: torch.Tensor, action: torch.Tensor | None
+    ) -> torch.Tensor:
+        """``decode`` for pushes i on crops ``crop_of[i]`` (``levels`` per crop), as the (B, 1, n, n)
+        difference of the two revealed logits. Every layer that meets a concatenation is linear in it, so
+        it splits into a per-crop half (bottleneck, skips) and a per-push half (action, up-sampled path);
+        the action branch runs once per distinct encoded push."""
+        x, up = levels[-1], self.up[0]
+        y = _transposed(x, up.weight[: x.shape[1]], up.bias, levels[-2])[crop_of]
+        if self.action_branch is not None:
+            codes, code_of = torch.unique(action, dim=0, return_inverse=True)
+            branch = self.action_branch(codes)[..., : x.shape[-2], : x.shape[-1]]
+            y = y + _transposed(branch, up.weight[x.shape[1] :], None, levels[-2])[code_of]
+        for i, (block, skip) in enumerate(zip(self.decoder, reversed(levels[:-1]), strict=True)):
+            if i:
+                y = _transposed(y, self.up[i].weight, self.up[i].bias, skip)
+            weight, bias = _folded(block)
+            c_up = y.shape[1]
+            own = F.conv2d(y, weight[:, :c_up], bias, padding=1)
+            y = F.relu(own + F.conv2d(skip, weight[:, c_up:], None, padding=1)[crop_of])
+        weight, bias = self.head.weight[:, :, 0, 0], self.head.bias  # a 1 x 1 conv: a weighted channel sum
+        return (torch.einsum("bchw,c->bhw", y, weight[1] - weight[0]) + (bias[1] - bias[0]))[:, None]
+
 
 @dataclass(frozen=True)
 class ModelInputs:
@@ -231,29 +279,55 @@ class RevealPredictor(nn.Module):
         self.net = SRPNet(inputs.network_size, tuple(widths), inputs.channels, action_size, height_head=height_head)
 
     def image(self, crops: Crops) -> torch.Tensor:
+        factor = self.inputs.crop_size // self.inputs.network_size
+        image = self._channels(crops.rgb, crops.height, crops.depth_valid)
+        return F.avg_pool2d(image, factor) if factor > 1 else image
+
+    def _channels(self, rgb: torch.Tensor, height: torch.Tensor, depth_valid: torch.Tensor) -> torch.Tensor:
+        """The network's input channels at map resolution: RGB and the scaled height, or a constant."""
         parts = []
         if self.inputs.use_rgb:
-            parts.append(crops.rgb.float())
+            parts.append(rgb.float())
         if self.inputs.use_height:
             scaling = self.inputs.height_scaling
-            height = crops.height.float()
-            scaled = ((height - scaling.minimum) / scaling.span).clamp(0.0, 1.0)
-            parts.append(torch.where(crops.depth_valid[:, None], scaled, 0.0))
+            scaled = ((height.float() - scaling.minimum) / scaling.span).clamp(0.0, 1.0)
+            parts.append(torch.where(depth_valid[:, None], scaled, 0.0))
         if not parts:
-            parts.append(torch.ones_like(crops.height, dtype=torch.float32))
-        image = torch.cat(parts, 1)
-        factor = self.inputs.crop_size // self.inputs.network_size
-        return F.avg_pool2d(image, factor) if factor > 1 else image
+            parts.append(torch.ones_like(height, dtype=torch.float32))
+        return torch.cat(parts, 1)
 
     def forward(self, crops: Crops) -> torch.Tensor:
         """(B, 2 [+1], crop, crop): revealed logits (and height decrease) at crop resolution."""
         return self._at_crop_size(self.net(self.image(crops), self._action(crops.actions)))
 
-    def forward_shared(self, crops: Crops, crop_of: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Logits for many pushes that share few crops: ``crops`` holds one crop per push start and
-        ``crop_of[i]`` names push i's; the encoder runs once per crop, the decoder once per push."""
-        levels = [level[crop_of] for level in self.net.encode(self.image(crops))]
-        return self._at_crop_size(self.net.decode(levels, self._action(actions)))
+    # Planning: many pushes on one observation. Exact rewrites of ``forward`` (up to float rounding).
+
+    def planning_map(self, rgb: torch.Tensor, height: torch.Tensor, depth_valid: torch.Tensor) -> torch.Tensor:
+        """(C, H', W'): the input channels of a whole map (rgb (3, H, W), height (1, H, W)), averaged over
+        the pooling window at every offset, so that any crop's pooled image is a strided slice of it."""
+        image = self._channels(rgb[None], height[None], depth_valid[None])
+        factor = self.inputs.crop_size // self.inputs.network_size
+        return (F.avg_pool2d(image, factor, stride=1) if factor > 1 else image)[0]
+
+    def images_at(self, wmap: WorkspaceMap, planning_map: torch.Tensor, starts: torch.Tensor) -> torch.Tensor:
+        """(B, C, n, n): the pooled images of the crops around push starts (B, 2)."""
+        step = self.inputs.crop_size // self.inputs.network_size
+        return crops_of_map(wmap, planning_map, starts, self.inputs.crop_size, step).contiguous()
+
+    def revealed_margin(self, images: torch.Tensor, crop_of: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """(B, crop, crop) logit(revealed) - logit(not) of pushes ``actions`` whose crops are
+        ``images[crop_of]``: the probability is >= t exactly where the margin is >= log(t / (1 - t)).
+        The encoder, and the skip half of every decoder convolution, run once per crop."""
+        if self.training:
+            raise RuntimeError("revealed_margin folds batch norm's running statistics: call .eval() first")
+        action = self._action(actions)
+        if not (self.inputs.use_rgb or self.inputs.use_height) and action is not None:
+            # image-blind: every crop is the same constant image, so only distinct pushes need a pass
+            codes, code_of = torch.unique(action, dim=0, return_inverse=True)
+            images, crop_of, action = images[:1], torch.zeros(len(codes), dtype=torch.long), codes
+            return self._at_crop_size(self.net.decode_margin(self.net.encode(images), crop_of, action))[code_of, 0]
+        margin = self.net.decode_margin(self.net.encode(images), crop_of, action)
+        return self._at_crop_size(margin)[:, 0]
 
     def _action(self, actions: torch.Tensor) -> torch.Tensor | None:
         return self.encode_action(actions) if self.inputs.use_action else None

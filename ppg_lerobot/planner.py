@@ -7,16 +7,18 @@ so far, C_t. ``exhaustive`` scores every grid push; ``cem`` runs the cross-entro
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import torch
 
-from .actions import ActionSpace
+from .actions import ActionSpace, Push
 from .geometry import WorkspaceMaps
 from .labels import reveal, visible_space
-from .model import Crops, crop_maps
+from .model import Crops, RevealPredictor, crops_of_map, median_blur
 from .plants import PlantSetup
 
 
@@ -29,59 +31,86 @@ class MapState:
     height: torch.Tensor
     depth_valid: torch.Tensor
 
+    @classmethod
+    def from_maps(cls, maps: WorkspaceMaps, median_blur_kernel: int = 0) -> MapState:
+        """From numpy workspace maps; ``median_blur_kernel`` blurs the heights as a model's inputs expect."""
+        height = median_blur(
+            torch.from_numpy(np.where(maps.valid, maps.height, 0.0)).float()[None, None], median_blur_kernel
+        )
+        rgb = torch.from_numpy(np.ascontiguousarray(maps.rgb)).permute(2, 0, 1).float() / 255
+        return cls(rgb, height[0], torch.from_numpy(np.asarray(maps.valid, dtype=bool)))
 
-SharedPredictor = Callable[[Crops, torch.Tensor, torch.Tensor], torch.Tensor]
+
+class RevealModel(Protocol):
+    """What the planner asks of a model: prepare one observation, then the (B, S, S) crops (centred at each
+    push start, as ``crop_maps`` cuts them) of where each push is predicted to reveal space."""
+
+    def prepare(self, state: MapState) -> object: ...
+
+    def revealed(self, prepared: object, actions: torch.Tensor) -> torch.Tensor: ...
+
+
+class CropModel:
+    """A model that predicts from cut crops (``predict(Crops) -> (B, S, S)`` probabilities), thresholded:
+    the hand-crafted models, and SRPNet run the naive way (one full forward pass per push)."""
+
+    def __init__(self, setup: PlantSetup, predict: Callable[[Crops], torch.Tensor], crop_size: int, threshold=0.5):
+        self.setup, self.predict, self.crop_size, self.threshold = setup, predict, crop_size, threshold
+
+    def prepare(self, state: MapState) -> torch.Tensor:
+        return torch.cat([state.rgb, state.height, state.depth_valid[None].float()])
+
+    def revealed(self, maps: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        cut = crops_of_map(self.setup.workspace_map, maps, actions, self.crop_size)
+        return self.predict(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, actions)) >= self.threshold
+
+
+class NetworkModel:
+    """SRPNet for planning: the input channels are prepared once per map, each distinct crop is encoded
+    once, and the prediction is thresholded on the logit margin. Scores equal ``CropModel`` over
+    ``RevealPredictor.forward`` up to float rounding (tested)."""
+
+    def __init__(self, setup: PlantSetup, predictor: RevealPredictor, threshold: float = 0.5):
+        if not 0.0 < threshold < 1.0:
+            raise ValueError(f"The reveal threshold must lie in (0, 1), got {threshold}")
+        self.setup, self.predictor = setup, predictor
+        self.margin = math.log(threshold / (1.0 - threshold))
+
+    def prepare(self, state: MapState) -> torch.Tensor:
+        return self.predictor.planning_map(state.rgb, state.height, state.depth_valid)
+
+    def revealed(self, planning_map: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        starts, crop_of = torch.unique(actions[:, :2], dim=0, return_inverse=True)
+        images = self.predictor.images_at(self.setup.workspace_map, planning_map, starts)
+        return self.predictor.revealed_margin(images, crop_of, actions) >= self.margin
 
 
 class PushScorer:
-    """Scores pushes by their predicted new revealed pixels.
+    """Scores pushes (N, 5) by the pixels ``model`` predicts revealed in their crops that are inside the
+    region of interest, have depth, and are not yet in C_t. Pushes repeated on the grid are scored once,
+    and a push whose crop holds no such pixel scores 0 without running the model."""
 
-    ``predict`` maps Crops to (B, S, S) probabilities. ``predict_shared(crops, crop_of, actions)``, when
-    given, is used instead: one crop per push start, so a model can encode each crop once for all the
-    pushes that start there (SRPNet's encoder does not see the push); results are the same.
-    """
-
-    def __init__(
-        self,
-        setup: PlantSetup,
-        predict: Callable[[Crops], torch.Tensor],
-        crop_size: int,
-        threshold: float = 0.5,
-        batch_size: int = 300,
-        predict_shared: SharedPredictor | None = None,
-    ):
-        self.setup, self.predict, self.crop_size = setup, predict, crop_size
-        self.threshold, self.batch_size, self.predict_shared = threshold, batch_size, predict_shared
+    def __init__(self, setup: PlantSetup, model: RevealModel, crop_size: int, batch_size: int = 300):
+        self.setup, self.model, self.crop_size, self.batch_size = setup, model, crop_size, batch_size
         self.roi = torch.from_numpy(setup.roi_mask)
 
     def __call__(self, state: MapState, pushes: np.ndarray, revealed_so_far: np.ndarray) -> np.ndarray:
-        """(N,) predicted new revealed pixels of each push (N, 5)."""
+        """(N,) predicted new revealed pixels of each push."""
         pushes = np.asarray(pushes, dtype=np.float64).reshape(-1, 5)
-        # CEM samples repeat on the grid; sorting also groups the pushes that share a start
-        unique, inverse = np.unique(pushes, axis=0, return_inverse=True)
+        unique, inverse = np.unique(pushes, axis=0, return_inverse=True)  # sorted: shared starts are adjacent
         countable = torch.from_numpy(~np.asarray(revealed_so_far, dtype=bool)) & self.roi & state.depth_valid
-        maps = torch.cat([state.rgb, state.height, state.depth_valid[None].float(), countable[None].float()])
-        scores = np.empty(len(unique), dtype=np.int64)
+        prepared = self.model.prepare(state)
+        scores = np.zeros(len(unique), dtype=np.int64)
         for start in range(0, len(unique), self.batch_size):
             actions = torch.from_numpy(unique[start : start + self.batch_size]).float()
-            if self.predict_shared is None:
-                cut = self._crops(maps, actions)
-                probability = self.predict(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, actions))
-            else:
-                _, first, crop_of = np.unique(actions[:, :2].numpy(), axis=0, return_index=True, return_inverse=True)
-                crop_of = torch.from_numpy(crop_of.reshape(-1))
-                starts = actions[torch.from_numpy(first)]
-                cut = self._crops(maps, starts)
-                probability = self.predict_shared(
-                    Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, starts), crop_of, actions
-                )
-                cut = cut[crop_of]
-            predicted = probability >= self.threshold
-            scores[start : start + len(actions)] = (predicted & (cut[:, 5] > 0.5)).flatten(1).sum(1).numpy()
+            counted = crops_of_map(self.setup.workspace_map, countable[None], actions, self.crop_size)[:, 0]
+            active = counted.flatten(1).any(1)
+            if active.any():
+                predicted = self.model.revealed(prepared, actions[active])
+                batch = scores[start : start + len(actions)]
+                counts = (predicted & counted[active]).view(torch.uint8).sum((1, 2), dtype=torch.int32)
+                batch[active.numpy()] = counts.numpy()
         return scores[inverse.reshape(-1)]
-
-    def _crops(self, maps: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        return crop_maps(self.setup.workspace_map, maps[None].expand(len(actions), -1, -1, -1), actions, self.crop_size)
 
 
 @dataclass(frozen=True)
@@ -167,6 +196,55 @@ def cem(
         std[3] += np.deg2rad(settings.theta_std_bonus_deg) / angle_step
     best.evaluated = len(evaluated)
     return best
+
+
+class PushChooser:
+    """Chooses the pushes of one trial from the workspace maps and C_t: PPG with a reveal model, or a
+    baseline that ignores the scene. ``reset`` starts a trial with its own random stream."""
+
+    name: str = ""
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    def choose(self, maps: WorkspaceMaps, revealed: np.ndarray) -> Push:
+        raise NotImplementedError
+
+
+class PPG(PushChooser):
+    """Algorithm 1 with a reveal model: the push predicted to reveal the most space outside C_t.
+    ``median_blur`` is the model's height preparation (the Dracaena SRPNet's 5 x 5 median)."""
+
+    def __init__(
+        self,
+        name: str,
+        setup: PlantSetup,
+        model: RevealModel,
+        crop_size: int,
+        median_blur: int = 0,
+        planner: str = "cem",
+        cem_settings: CEMSettings | None = None,
+        batch_size: int = 300,
+    ):
+        if planner not in ("cem", "exhaustive"):
+            raise ValueError(f"planner must be 'cem' or 'exhaustive', got {planner!r}")
+        self.name, self.setup, self.median_blur = name, setup, median_blur
+        self.scorer = PushScorer(setup, model, crop_size, batch_size)
+        self.planner, self.cem_settings = planner, cem_settings or CEMSettings()
+        self.last_plan: PlanResult | None = None
+
+    def choose(self, maps: WorkspaceMaps, revealed: np.ndarray) -> Push:
+        state = MapState.from_maps(maps, self.median_blur)
+
+        def score(pushes):
+            return self.scorer(state, pushes, revealed)
+
+        space = self.setup.action_space
+        if self.planner == "exhaustive":
+            self.last_plan = exhaustive(score, space)
+        else:
+            self.last_plan = cem(score, space, self.rng, self.cem_settings)
+        return Push.from_array(self.last_plan.push)
 
 
 class RevealedSpace:

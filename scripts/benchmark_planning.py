@@ -18,7 +18,7 @@ import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot_policy_srpnet import SRPNetConfig, SRPNetPolicy
 
-from ppg_lerobot.planner import CEMSettings, MapState, PushScorer, cem, exhaustive
+from ppg_lerobot.planner import CEMSettings, CropModel, MapState, PushScorer, cem, exhaustive
 from ppg_lerobot.plants import PLANTS
 from ppg_lerobot.sim import PlantSim, SimConfig
 
@@ -50,7 +50,10 @@ def observation(plant: str) -> tuple[MapState, np.ndarray]:
 
 
 def naive_scores(policy, setup, state, pushes, revealed) -> np.ndarray:
-    one = PushScorer(setup, policy.predict_revealed, policy.config.crop_size, batch_size=1)
+    crop_size = policy.config.crop_size
+    one = PushScorer(
+        setup, CropModel(setup, policy.predict_revealed, crop_size, policy.config.reveal_threshold), crop_size, 1
+    )
     return np.array([one(state, p[None], revealed)[0] for p in pushes])
 
 
@@ -64,9 +67,7 @@ def benchmark(policy: SRPNetPolicy, repeats: int, naive_exhaustive: bool) -> lis
     setup = policy.config.setup
     space = setup.action_space
     state, revealed = observation(setup.name)
-    scorer = PushScorer(
-        setup, policy.predict_revealed, policy.config.crop_size, predict_shared=policy.predict_revealed_shared
-    )
+    scorer = PushScorer(setup, policy.reveal_model(), policy.config.crop_size)
 
     def score(pushes):
         return scorer(state, pushes, revealed)
