@@ -32,10 +32,8 @@ def mean_ci(values, confidence: float = 0.95, n_boot: int = 5000, seed: int = 0)
     return MeanCI(float(x.mean()), float(low), float(high), int(x.size))
 
 
-def average_precision(scores, labels) -> float:
-    """Average precision of ``scores`` ranking the true ``labels`` (flat arrays, e.g. all valid pixels of a
-    split): sum over distinct score thresholds of (R_n - R_{n-1}) * P_n, the step-wise definition that
-    scikit-learn's ``average_precision_score`` uses (tied scores form one threshold)."""
+def _ranked_steps(scores, labels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Score thresholds from high to low, with the precision and recall of predicting ``score >= each``."""
     scores = np.asarray(scores, dtype=np.float64).ravel()
     labels = np.asarray(labels).ravel().astype(bool)
     if scores.shape != labels.shape:
@@ -44,11 +42,25 @@ def average_precision(scores, labels) -> float:
         raise ValueError("Scores must be finite")
     n_positive = int(labels.sum())
     if n_positive == 0:
-        raise ValueError("Average precision is undefined without a single positive label")
+        raise ValueError("Precision and recall are undefined without a single positive label")
     order = np.argsort(-scores, kind="stable")
     scores, labels = scores[order], labels[order]
     last_of_threshold = np.r_[np.flatnonzero(np.diff(scores)), scores.size - 1]
     true_positives = np.cumsum(labels)[last_of_threshold]
-    precision = true_positives / (last_of_threshold + 1)
-    recall = true_positives / n_positive
+    return scores[last_of_threshold], true_positives / (last_of_threshold + 1), true_positives / n_positive
+
+
+def average_precision(scores, labels) -> float:
+    """Average precision of ``scores`` ranking the true ``labels`` (flat arrays, e.g. all valid pixels of a
+    split): sum over distinct score thresholds of (R_n - R_{n-1}) * P_n, the step-wise definition that
+    scikit-learn's ``average_precision_score`` uses (tied scores form one threshold)."""
+    _, precision, recall = _ranked_steps(scores, labels)
     return float(np.sum(np.diff(np.r_[0.0, recall]) * precision))
+
+
+def best_f1_threshold(scores, labels) -> tuple[float, float]:
+    """The threshold t maximising the F1 score of predicting ``score >= t``, and that F1."""
+    thresholds, precision, recall = _ranked_steps(scores, labels)
+    f1 = 2 * precision * recall / np.maximum(precision + recall, 1e-12)
+    best = int(np.argmax(f1))
+    return float(thresholds[best]), float(f1[best])

@@ -14,7 +14,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from .evaluation import average_precision
+from .evaluation import average_precision, best_f1_threshold
 from .model import Crops
 
 logger = logging.getLogger(__name__)
@@ -46,6 +46,13 @@ def predict_split(predict: Callable[[Crops], torch.Tensor], crops: Crops, expand
         for i in range(0, len(crops.actions), batch_size)
     ]
     return np.concatenate(out).astype(np.float32)
+
+
+def split_threshold(probabilities: np.ndarray, crops: Crops) -> tuple[float, float]:
+    """The F1-best reveal threshold over a split's valid pixels, and its F1: a briefly trained model's
+    probabilities stay below the paper's 0.5, so the planner's threshold is chosen on validation data."""
+    valid = crops.valid.numpy()
+    return best_f1_threshold(probabilities[valid], crops.revealed.numpy()[valid])
 
 
 def split_average_precision(probabilities: np.ndarray, crops: Crops) -> float:

@@ -14,11 +14,10 @@ import draccus
 import numpy as np
 import torch
 
-from ppg_lerobot.training import TrainSettings, predict_split, split_average_precision, train
+from ppg_lerobot.training import TrainSettings, predict_split, split_average_precision, split_threshold, train
 from ppg_lerobot.visualize import save_prediction_figure
 
-from .experiment import DatasetArgs, LabelledDataset, ModelArgs, save_checkpoint
-from .hub import AP_FILE
+from .experiment import AP_FILE, DatasetArgs, LabelledDataset, ModelArgs, save_checkpoint
 from .labelled_crops import expand, load_crops
 from .modeling_srpnet import SRPNetPolicy
 
@@ -72,15 +71,25 @@ def run_ablation(cfg: AblationConfig) -> dict:
         probabilities = predict_split(policy.predict_revealed, crops["test"], expand)
         test_ap = split_average_precision(probabilities, crops["test"])
         test_probabilities[name] = probabilities
+        threshold, val_f1 = split_threshold(predict_split(policy.predict_revealed, crops["val"], expand), crops["val"])
+        policy.config.reveal_threshold = threshold  # the planner's, chosen on val
         policy.config.optimizer_lr = cfg.train.lr
         save_checkpoint(policy, out / name)
-        ap = {"rule": data.rule, "dataset": data.repo_id, "val_ap": fit.best_val_ap, "test_ap": test_ap}
+        ap = {
+            "rule": data.rule,
+            "dataset": data.repo_id,
+            "val_ap": fit.best_val_ap,
+            "test_ap": test_ap,
+            "val_f1_threshold": threshold,
+            "val_f1": val_f1,
+        }
         (out / name / AP_FILE).write_text(json.dumps(ap, indent=2))
         results[name] = {
             "label": label,
             "val_ap": fit.best_val_ap,
             "test_ap": test_ap,
             "best_step": fit.best_step,
+            "val_f1_threshold": threshold,
             "train_seconds": fit.train_seconds,
             "samples_per_second": fit.samples_per_second,
             "history": fit.history,

@@ -5,6 +5,9 @@ directory, every checkpoint is scored on the validation split, the best one is k
 reported:
 
     ppg-srpnet-ap --policy_path=outputs/train/srpnet_vines --dataset.root=data/ppg_vines_vines_all
+
+It also reports the F1-best reveal threshold on val, and with ``--calibrated_output=DIR`` writes the
+best checkpoint there with that threshold as the planner's ``reveal_threshold``.
 """
 
 import json
@@ -16,9 +19,9 @@ import draccus
 import torch
 from draccus.utils import DecodingError
 
-from ppg_lerobot.training import predict_split, split_average_precision
+from ppg_lerobot.training import predict_split, split_average_precision, split_threshold
 
-from .experiment import DatasetArgs, LabelledDataset
+from .experiment import AP_FILE, DatasetArgs, LabelledDataset, save_checkpoint
 from .labelled_crops import expand, load_crops
 from .modeling_srpnet import SRPNetPolicy
 
@@ -30,6 +33,9 @@ class APConfig:
     policy_path: str = ""  # a pretrained_model directory, or a lerobot-train output directory
     dataset: DatasetArgs = field(default_factory=DatasetArgs)
     output: str | None = None  # write the figures as JSON here
+    # Write the best checkpoint here with reveal_threshold set to its F1-best threshold on val (the
+    # planner's threshold; a briefly trained model never reaches the paper's 0.5).
+    calibrated_output: str | None = None
 
 
 def checkpoint_dirs(path: Path) -> list[Path]:
@@ -74,15 +80,23 @@ def evaluate(cfg: APConfig) -> dict:
     val_ap, best_path, best = max(scores, key=lambda s: s[0])
     with torch.inference_mode():
         test_ap = split_average_precision(predict_split(best.predict_revealed, crops["test"], expand), crops["test"])
+        threshold, val_f1 = split_threshold(predict_split(best.predict_revealed, crops["val"], expand), crops["val"])
     result = {
         "rule": data.rule,
         "dataset": data.repo_id,
         "checkpoint": str(best_path),
         "val_ap": val_ap,
         "test_ap": test_ap,
+        "val_f1_threshold": threshold,
+        "val_f1": val_f1,
         "checkpoints_scored": len(candidates),
         "pushes": {split: len(c.actions) for split, c in crops.items()},
     }
+    if cfg.calibrated_output:
+        best.config.reveal_threshold = threshold
+        save_checkpoint(best, Path(cfg.calibrated_output))
+        (Path(cfg.calibrated_output) / AP_FILE).write_text(json.dumps(result, indent=2))
+        logger.info("Wrote %s with reveal_threshold %.3f (val F1 %.3f)", cfg.calibrated_output, threshold, val_f1)
     if cfg.output:
         Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
         Path(cfg.output).write_text(json.dumps(result, indent=2))

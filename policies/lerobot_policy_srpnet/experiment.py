@@ -10,6 +10,8 @@ from ppg_datasets.label import LABELS_FILE
 
 from .configuration_srpnet import SRPNetConfig
 
+AP_FILE = "ap.json"  # beside a checkpoint: the AP it reached, and on which data
+
 
 @dataclass
 class DatasetArgs:

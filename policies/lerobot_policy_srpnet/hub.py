@@ -18,10 +18,10 @@ from huggingface_hub import HfApi, ModelCard, ModelCardData
 from ppg_datasets.hub import CITATION, PAPER, PROJECT_URL
 
 from .average_precision import load_policy
+from .experiment import AP_FILE
 
 logger = logging.getLogger(__name__)
 
-AP_FILE = "ap.json"
 PROCESSOR_FILES = ("policy_preprocessor*", "policy_postprocessor*")
 
 
