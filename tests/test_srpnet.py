@@ -226,6 +226,11 @@ def test_depth_in_the_wrong_unit_is_named(labelled_vines):
     )
     with pytest.raises(ValueError, match="is the depth really in 'm'"):
         SRPNetPolicy(config).forward(batch)
+    from lerobot_policy_srpnet.modeling_srpnet import map_height
+
+    robot_depth = torch.full((1, 1, 4, 4), 0.95)  # metres, as a robot publishes them
+    with pytest.raises(ValueError, match=r"Pass --policy\.depth_unit=m"):
+        map_height(robot_depth, "mm", depth_plane=1.0)
 
 
 def test_save_and_load_round_trip_and_a_mismatched_checkpoint_is_named(labelled_vines, tmp_path):
@@ -363,6 +368,7 @@ def test_lerobot_rollout_runs_the_planner_on_the_simulated_robot(labelled_vines,
             "--robot.camera_height=64",
             f"--policy.path={tmp_path / 'ckpt'}",
             "--policy.cem_samples=20",
+            "--policy.depth_unit=m",  # the robot publishes metres; datasets decode to mm
             "--duration=5",
             "--fps=1",
             "--task=reveal the board",

@@ -19,6 +19,7 @@ from ppg_lerobot.plants import PLANTS, PlantSetup
 HEIGHT_SCALING = {"vines": HeightScaling(-0.05, 0.25), "dracaena": HeightScaling(0.0, 1.0, median_blur=5)}
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
 PLANNERS = ("cem", "exhaustive")
+METHODS = ("srpnet", "spaghetti", "tiling", "random")
 
 
 @PreTrainedConfig.register_subclass("srpnet")
@@ -42,9 +43,13 @@ class SRPNetConfig(PreTrainedConfig):
     huber_delta: float = 0.1
     height_loss_weight: float = 1.0
     depth_unit: str = "mm"  # how map depth reaches the policy: LeRobot decodes to mm unless told "m"
-    reveal_threshold: float = 0.5  # a pixel counts as revealed at this probability
+    reveal_threshold: float = 0.5  # a pixel counts as revealed at this probability (the paper's 0.5;
+    # ppg-srpnet-ablation and ppg-srpnet-ap --calibrated_output set it to the F1-best one on val)
 
     # Planning (select_action): the push that reveals the most new space (Algorithm 1).
+    # What chooses the pushes: srpnet (PPG with this network) or a baseline of the paper: spaghetti (PPG
+    # with the hand-crafted model), tiling, random (horizontal / tangential); baselines ignore the weights.
+    method: str = "srpnet"
     planner: str = "cem"  # cem (3 x 300 samples, top 20%) | exhaustive (every grid push)
     cem_iterations: int = 3
     cem_samples: int = 300
@@ -80,12 +85,16 @@ class SRPNetConfig(PreTrainedConfig):
             )
         if not self.widths or min(self.widths) <= 0:
             raise ValueError(f"widths must be positive channel counts, got {self.widths}")
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.planner not in PLANNERS:
             raise ValueError(f"planner must be one of {PLANNERS}, got {self.planner!r}")
         if self.target_rect is not None and len(self.target_rect) != 4:
             raise ValueError(f"target_rect needs [x_min, x_max, y_min, y_max] in metres, got {self.target_rect}")
         if self.target_rect is not None and self.target_mask is not None:
             raise ValueError("Give target_rect or target_mask, not both")
+        if not 0.0 < self.reveal_threshold < 1.0:
+            raise ValueError(f"reveal_threshold must lie in (0, 1), got {self.reveal_threshold}")
         if not 0.0 <= self.color_jitter <= 1.0:
             raise ValueError(f"color_jitter must lie in [0, 1], got {self.color_jitter}")
 

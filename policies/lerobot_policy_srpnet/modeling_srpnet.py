@@ -13,9 +13,10 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from ppg_datasets.schema import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED, REVEALED_VALID
 
 from ppg_lerobot.augmentation import Augmentation
+from ppg_lerobot.baselines import RandomPushes, Tiling, spaghetti_ppg
 from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, WorkspaceMaps
 from ppg_lerobot.model import Crops, RevealPredictor, crop_maps, median_blur
-from ppg_lerobot.planner import MapState, PlanResult, PushScorer, RevealedSpace, cem, exhaustive
+from ppg_lerobot.planner import PPG, NetworkModel, PushChooser, RevealedSpace
 
 from .configuration_srpnet import DEPTH_UNITS, SRPNetConfig
 
@@ -57,8 +58,9 @@ class SRPNetPolicy(PreTrainedPolicy):
     def reset(self):
         """A new trial: C_t starts again from the next observation, and the planner's random stream too."""
         self.revealed_space = RevealedSpace(self.config.setup, self.config.rule, target_mask(self.config))
-        self.rng = np.random.default_rng(self.config.planner_seed)
-        self.last_plan: PlanResult | None = None
+        if not hasattr(self, "chooser"):
+            self.chooser = self.push_chooser()
+        self.chooser.reset(np.random.default_rng(self.config.planner_seed))
 
     def crops(self, batch: dict[str, torch.Tensor]) -> Crops:
         """Cut the crops around each push from a batch of full workspace maps (and labels, when present)."""
@@ -81,10 +83,29 @@ class SRPNetPolicy(PreTrainedPolicy):
         """(B, crop, crop) probability that each crop pixel is revealed by its push."""
         return self.model.revealed_probability(self.model(crops))
 
-    @torch.no_grad()
-    def predict_revealed_shared(self, crops: Crops, crop_of: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """As ``predict_revealed`` for pushes sharing crops (one per start): the encoder runs once per crop."""
-        return self.model.revealed_probability(self.model.forward_shared(crops, crop_of, actions))
+    def reveal_model(self) -> NetworkModel:
+        """The network as the planner uses it (see ``ppg_lerobot.planner.NetworkModel``)."""
+        return NetworkModel(self.config.setup, self.model.eval(), self.config.reveal_threshold)
+
+    def push_chooser(self, method: str | None = None) -> PushChooser:
+        """What picks the pushes in ``select_action``: PPG with this network, or one of the baselines."""
+        method = method or self.config.method
+        setup, config = self.config.setup, self.config
+        planner = {
+            "planner": config.planner,
+            "cem_settings": config.cem_settings,
+            "batch_size": config.planner_batch_size,
+        }
+        if method == "tiling":
+            return Tiling(setup)
+        if method == "random":
+            return RandomPushes(setup)
+        if method == "spaghetti":
+            return spaghetti_ppg(setup, **planner)
+        image_blind = not (config.use_rgb or config.use_height)
+        label = "PPG w/ SRPNet" + (" (no image)" if image_blind else "")
+        blur = config.model_inputs.height_scaling.median_blur
+        return PPG(label, setup, self.reveal_model(), config.crop_size, blur, **planner)
 
     def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
         return self.select_action(batch, **kwargs)[:, None]
@@ -92,36 +113,26 @@ class SRPNetPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def select_action(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
         """One step of Algorithm 1: grow C_t by what the last push revealed (this observation against the
-        previous one, by the label rule), then pick the grid push predicted to reveal the most new space."""
+        previous one, by the label rule), then pick the grid push predicted to reveal the most new space
+        (or the baseline's next push, with ``method`` set to one)."""
         self.eval()
-        state, maps = observation_maps(batch, self.config)
+        maps = observation_maps(batch, self.config)
         self.revealed_space.observe(maps)
-        scorer = PushScorer(
-            self.config.setup,
-            self.predict_revealed,
-            self.config.crop_size,
-            self.config.reveal_threshold,
-            self.config.planner_batch_size,
-            predict_shared=self.predict_revealed_shared,
+        push = self.chooser.choose(maps, self.revealed_space.revealed)
+        plan = getattr(self.chooser, "last_plan", None)
+        planned = (
+            ""
+            if plan is None
+            else f": {plan.score} new revealed px predicted ({self.config.planner}, {plan.evaluated} pushes scored)"
         )
-
-        def score(pushes):
-            return scorer(state, pushes, self.revealed_space.revealed)
-
-        space = self.config.setup.action_space
-        if self.config.planner == "exhaustive":
-            self.last_plan = exhaustive(score, space)
-        else:
-            self.last_plan = cem(score, space, self.rng, self.config.cem_settings)
         logger.info(
-            "SRPNet plans push %s: %d new revealed px predicted (%s, %d pushes scored, %d px revealed so far)",
-            np.round(self.last_plan.push, 3).tolist(),
-            self.last_plan.score,
-            self.config.planner,
-            self.last_plan.evaluated,
+            "%s plans push %s%s, %d px revealed so far",
+            self.chooser.name,
+            np.round(push.to_array(), 3).tolist(),
+            planned,
             int(self.revealed_space.revealed.sum()),
         )
-        return torch.as_tensor(self.last_plan.push, dtype=torch.float32)[None]
+        return torch.as_tensor(push.to_array(), dtype=torch.float32)[None]
 
 
 def target_mask(config: SRPNetConfig) -> np.ndarray | None:
@@ -141,8 +152,8 @@ def target_mask(config: SRPNetConfig) -> np.ndarray | None:
     return np.asarray(mask).astype(bool)
 
 
-def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> tuple[MapState, WorkspaceMaps]:
-    """One observation's workspace maps, as tensors for the network and as arrays for the label rule."""
+def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> WorkspaceMaps:
+    """One observation's workspace maps, as the planner and the label rule take them."""
     for key in (MAP_RGB_KEY, MAP_DEPTH_KEY):
         if key not in batch:
             raise KeyError(f"SRPNet plans from the workspace maps; the observation has no {key!r}")
@@ -155,14 +166,11 @@ def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> tu
     height, valid = map_height(
         depth.reshape(1, 1, *depth.shape[-2:]), config.depth_unit, config.setup.workspace_map.depth_plane
     )
-    blurred = median_blur(height, config.model_inputs.height_scaling.median_blur)
-    state = MapState(rgb[0].cpu(), blurred[0].cpu(), valid[0].cpu())
-    maps = WorkspaceMaps(  # the label rule sees the heights as they are
-        rgb=(state.rgb.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8),
+    return WorkspaceMaps(
+        rgb=(rgb[0].permute(1, 2, 0).cpu().numpy() * 255).round().astype(np.uint8),
         height=height[0, 0].cpu().numpy(),
-        valid=state.depth_valid.numpy(),
+        valid=valid[0].cpu().numpy(),
     )
-    return state, maps
 
 
 def check_labelled(features: dict, config: SRPNetConfig) -> None:
@@ -182,6 +190,11 @@ def map_height(depth: torch.Tensor, depth_unit: str, depth_plane: float) -> tupl
     if not torch.isfinite(depth_m).all():
         raise ValueError(f"{MAP_DEPTH_KEY} contains non-finite values")
     valid = depth_m >= NO_DEPTH_BELOW_M
+    if not valid.any() and (depth_m > 0).any():  # metres read as mm: every reading under the cut-off
+        raise ValueError(
+            f"{MAP_DEPTH_KEY} has readings but none reaches {NO_DEPTH_BELOW_M} m read as {depth_unit!r}: is the "
+            "depth in metres (a robot's observation, not a decoded dataset)? Pass --policy.depth_unit=m"
+        )
     if valid.any() and depth_m[valid].max() > 2 * depth_plane:
         raise ValueError(
             f"{MAP_DEPTH_KEY} reaches {float(depth_m[valid].max()):.1f} m from a plane {depth_plane} m above the "

@@ -2,7 +2,15 @@
 
 from .config_ppg_sim import PPGSimRobotConfig
 from .config_random_push import RandomPushTeleopConfig
+from .env_ppg_sim import PPGRevealEnv, PPGSimEnvConfig
 from .ppg_sim import PPGSimRobot
 from .random_push import RandomPushTeleop
 
-__all__ = ["PPGSimRobot", "PPGSimRobotConfig", "RandomPushTeleop", "RandomPushTeleopConfig"]
+__all__ = [
+    "PPGRevealEnv",
+    "PPGSimEnvConfig",
+    "PPGSimRobot",
+    "PPGSimRobotConfig",
+    "RandomPushTeleop",
+    "RandomPushTeleopConfig",
+]
