@@ -103,3 +103,34 @@ def save_prediction_figure(
             tiles.append(labelled(tile, name))
         rows.append(tiles)
     return write_grid(rows, path)
+
+
+def plot_revealed_curves(path: str | Path, curves: dict[str, dict[str, np.ndarray]], title: str) -> Path:
+    """The paper's Figs. 5 and 6: one panel per setting, the mean revealed area of each method after
+    every push with its 95% bootstrap CI as a band. ``curves``: {setting: {method: (trials, steps + 1)}}."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .evaluation import mean_ci
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.2 * len(curves), 3.6), squeeze=False)
+    for ax, (setting, methods) in zip(axes[0], curves.items(), strict=True):
+        for method, values in sorted(methods.items()):
+            stats = [mean_ci(values[:, t]) for t in range(values.shape[1])]
+            steps = np.arange(values.shape[1])
+            ax.plot(steps, [s.mean for s in stats], marker="o", markersize=3, label=f"{method} (n={len(values)})")
+            ax.fill_between(steps, [s.low for s in stats], [s.high for s in stats], alpha=0.2)
+        ax.set_title(setting)
+        ax.set_xlabel("pushes")
+        ax.set_ylabel("space revealed (cm$^2$)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"{title}: mean and 95% CI")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

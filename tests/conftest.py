@@ -35,6 +35,11 @@ def dracaena_sim():
     sim.close()
 
 
+def run_command(name: str, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
+    """An installed console command (a LeRobot CLI or one of ours) as a subprocess, output captured."""
+    return subprocess.run([str(BIN / name), *args], capture_output=True, text=True, timeout=timeout)
+
+
 def lerobot_record(root: Path, *options: str, plant: str = "vines", pushes: int = 2, episodes: int = 1):
     """The stock lerobot-record on a tiny simulated plant, with the random-push teleoperator."""
     size = "--robot.n_vines=6" if plant == "vines" else "--robot.n_leaves=8"

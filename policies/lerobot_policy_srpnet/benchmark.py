@@ -1,0 +1,219 @@
+"""``ppg-benchmark``: the paper's online experiments in simulation, every method side by side.
+
+- single push (Table 2): the first push on fresh plants, ``single_step_trials`` per method and plant;
+- exploration (Fig. 5): ``trials`` trials of ``steps`` pushes per setting (vines base, sparse, separated;
+  Dracaena base), cumulative revealed area with 95% bootstrap CIs;
+- targeted revealing (Fig. 6): as exploration on the vines, counting only the space inside ``target_rect``.
+
+Writes ``results.md`` (the tables), ``results.json`` (every trial; ``trials.jsonl`` grows as they
+finish), ``exploration.png`` and ``targeted.png`` to ``output_dir``. SRPNet comes from the project's checkpoints by default:
+
+    ppg-benchmark --output_dir=outputs/benchmark
+"""
+
+import json
+import logging
+import multiprocessing
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import draccus
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from ppg_lerobot.baselines import RandomPushes, Tiling, spaghetti_ppg
+from ppg_lerobot.benchmark import Setting, TrialRunner
+from ppg_lerobot.evaluation import mean_ci
+from ppg_lerobot.planner import PushChooser
+from ppg_lerobot.plants import PLANTS
+from ppg_lerobot.visualize import plot_revealed_curves
+
+from .average_precision import load_policy
+
+logger = logging.getLogger(__name__)
+
+PRETRAINED = Path(__file__).parent / "pretrained"
+SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM = "srpnet", "srpnet_no_image", "spaghetti", "tiling", "random"
+METHODS = (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
+EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET)  # Fig. 5
+TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET)  # Fig. 6: no tiling
+
+
+@dataclass
+class BenchmarkConfig:
+    output_dir: str = "outputs/benchmark"
+    # SRPNet checkpoints per plant (full, and without image); default: the project's own
+    vines_policy: str = str(PRETRAINED / "vines")
+    vines_no_image_policy: str = str(PRETRAINED / "vines_no_image")
+    dracaena_policy: str = str(PRETRAINED / "dracaena")
+    dracaena_no_image_policy: str = str(PRETRAINED / "dracaena_no_image")
+    methods: list[str] = field(default_factory=lambda: list(METHODS))
+    settings: list[str] = field(
+        default_factory=lambda: ["vines/base", "vines/sparse", "vines/separated", "dracaena/base"]
+    )
+    single_step_plants: list[str] = field(default_factory=lambda: ["vines", "dracaena"])
+    single_step_trials: int = 20
+    trials: int = 10
+    steps: int = 10
+    targeted_trials: int = 10
+    targeted_steps: int = 10
+    target_rect: list[float] = field(default_factory=lambda: [-0.10, 0.10, -0.05, 0.15])  # vines, m
+    planner: str = "cem"  # cem | exhaustive
+    seed: int = 90000  # first scene seed; trial i uses seed + i on every method (training used < 10000)
+    workers: int = 2  # processes; each runs torch on one thread
+    n_vines: int | None = None  # smaller scenes, for quick runs
+    n_leaves: int | None = None
+
+
+@dataclass
+class Job:
+    experiment: str  # single_step | exploration | targeted
+    setting: Setting
+    method: str
+    seed: int
+    steps: int
+
+
+def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
+    unknown = [m for m in cfg.methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"Unknown methods {unknown}; choose from {list(METHODS)}")
+    sizes = {"n_vines": cfg.n_vines, "n_leaves": cfg.n_leaves}
+    jobs = []
+
+    def add(experiment, setting, methods, trials, steps):
+        for i in range(trials):
+            jobs.extend(Job(experiment, setting, m, cfg.seed + i, steps) for m in methods if m in cfg.methods)
+
+    for plant in cfg.single_step_plants:
+        add("single_step", Setting(plant, **sizes), METHODS, cfg.single_step_trials, 1)
+    for name in cfg.settings:
+        plant, _, variant = name.partition("/")
+        if plant not in PLANTS:
+            raise ValueError(f"Unknown setting {name!r}: write plant/variant, e.g. vines/sparse")
+        add("exploration", Setting(plant, variant or "base", **sizes), EXPLORATION_METHODS, cfg.trials, cfg.steps)
+    if cfg.targeted_trials:
+        add(
+            "targeted",
+            Setting("vines", "base", cfg.target_rect, **sizes),
+            TARGETED_METHODS,
+            cfg.targeted_trials,
+            cfg.targeted_steps,
+        )
+    return jobs
+
+
+class MethodBook:
+    """Builds each method once per plant, in the worker process."""
+
+    def __init__(self, cfg: BenchmarkConfig):
+        self.cfg, self.methods = cfg, {}
+
+    def get(self, plant: str, method: str) -> PushChooser:
+        key = (plant, method)
+        if key not in self.methods:
+            self.methods[key] = self._build(plant, method)
+        return self.methods[key]
+
+    def _build(self, plant: str, method: str) -> PushChooser:
+        setup = PLANTS[plant]
+        if method == TILING:
+            return Tiling(setup)
+        if method == RANDOM:
+            return RandomPushes(setup)
+        if method == SPAGHETTI:
+            return spaghetti_ppg(setup, planner=self.cfg.planner)
+        path = getattr(self.cfg, f"{plant}_{'no_image_' if method == SRPNET_NO_IMAGE else ''}policy")
+        policy = load_policy(Path(path))
+        if policy.config.plant != plant:
+            raise ValueError(f"{path} is an SRPNet for {policy.config.plant}, not {plant}")
+        policy.config.planner = self.cfg.planner
+        return policy.push_chooser("srpnet")
+
+
+_worker: tuple[MethodBook, TrialRunner] | None = None
+
+
+def _init_worker(cfg: BenchmarkConfig) -> None:
+    global _worker
+    torch.set_num_threads(1)
+    logging.getLogger().setLevel(logging.WARNING)
+    _worker = (MethodBook(cfg), TrialRunner())
+
+
+def _run(job: Job) -> tuple[str, dict]:
+    book, runner = _worker
+    method = book.get(job.setting.plant, job.method)
+    rule = PLANTS[job.setting.plant].label_rule
+    with torch.inference_mode():
+        trial = runner.run(job.setting, method, job.seed, job.steps, rule)
+    return job.experiment, {**asdict(trial), "key": job.method}
+
+
+def run_benchmark(cfg: BenchmarkConfig) -> dict:
+    jobs = jobs_of(cfg)
+    out = Path(cfg.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    trials: dict[str, list[dict]] = {"single_step": [], "exploration": [], "targeted": []}
+    context = multiprocessing.get_context("spawn")  # MuJoCo's EGL renderer does not survive fork
+    log = out / "trials.jsonl"  # every finished trial at once, so an interrupted run keeps them
+    with context.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg,)) as pool, log.open("w") as sink:
+        for experiment, trial in tqdm(pool.imap_unordered(_run, jobs), total=len(jobs), desc="trials", unit="trial"):
+            trials[experiment].append(trial)
+            sink.write(json.dumps({"experiment": experiment, **trial}) + "\n")
+            sink.flush()
+    for records in trials.values():
+        records.sort(key=lambda t: (t["setting"], t["key"], t["seed"]))
+    summary = {"config": asdict(cfg), "trials": trials}
+    (out / "results.json").write_text(json.dumps(summary, indent=1))
+    (out / "results.md").write_text(results_table(trials))
+    for experiment, title in (("exploration", "Exploration"), ("targeted", "Targeted revealing")):
+        if trials[experiment]:
+            plot_revealed_curves(out / f"{experiment}.png", curves(trials[experiment]), title)
+    return summary
+
+
+def curves(records: list[dict]) -> dict[str, dict[str, np.ndarray]]:
+    """{setting: {method label: (trials, steps + 1) revealed cm^2}}."""
+    grouped: dict[str, dict[str, list]] = {}
+    for t in records:
+        grouped.setdefault(t["setting"], {}).setdefault(t["method"], []).append(t["revealed_cm2"])
+    return {s: {m: np.array(v) for m, v in methods.items()} for s, methods in grouped.items()}
+
+
+def results_table(trials: dict[str, list[dict]]) -> str:
+    lines = []
+    for experiment, title in (
+        ("single_step", "Single push: area revealed by the first push (cm^2), mean [95% CI]"),
+        ("exploration", "Exploration: cumulative area revealed (cm^2) after the last push, mean [95% CI]"),
+        ("targeted", "Targeted revealing: area revealed inside the target (cm^2) after the last push, mean [95% CI]"),
+    ):
+        if not trials[experiment]:
+            continue
+        lines += [f"### {title}", "", "| setting | method | trials | area | planning s/push |", "|---|---|---|---|---|"]
+        for setting, methods in curves(trials[experiment]).items():
+            for method, values in sorted(methods.items(), key=lambda kv: -kv[1][:, -1].mean()):
+                planning = [
+                    s
+                    for t in trials[experiment]
+                    if t["setting"] == setting and t["method"] == method
+                    for s in t["planning_s"]
+                ]
+                ci = mean_ci(values[:, -1])
+                lines.append(
+                    f"| {setting} | {method} | {ci.n} | {ci.mean:.1f} [{ci.low:.1f}, {ci.high:.1f}] | {np.mean(planning):.2f} |"
+                )
+        lines.append("")
+    return "\n".join(lines)
+
+
+@draccus.wrap()
+def main(cfg: BenchmarkConfig) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
+    run_benchmark(cfg)
+    print((Path(cfg.output_dir) / "results.md").read_text())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,85 @@
+"""The paper's online experiments in simulation (Sec. 5.2, Table 2, Figs. 5 and 6): trials of pushes on
+fresh simulated plants, each method choosing its pushes, the revealed area measured after every push.
+
+A trial measures what the paper measures: the space revealed so far, by the plant's label rule on the
+observations (``RevealedSpace``: C_t minus C_0), inside the region of interest (and the target, when
+targeted). Every method sees the same scene seeds, so the comparison is paired.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .planner import PushChooser, RevealedSpace
+from .sim import PlantSim, SimConfig
+
+
+@dataclass
+class Setting:
+    """Where trials run: a plant and variant, and optionally a target region (targeted revealing)."""
+
+    plant: str
+    variant: str = "base"
+    target_rect: list[float] | None = None
+    n_vines: int | None = None
+    n_leaves: int | None = None
+
+    @property
+    def name(self) -> str:
+        return f"{self.plant}/{self.variant}" + ("/targeted" if self.target_rect else "")
+
+    def sim_config(self, seed: int) -> SimConfig:
+        return SimConfig(
+            plant=self.plant, variant=self.variant, seed=seed, n_vines=self.n_vines, n_leaves=self.n_leaves
+        )
+
+
+@dataclass
+class Trial:
+    setting: str
+    method: str
+    seed: int
+    revealed_cm2: list[float]  # after 0, 1, ..., steps pushes
+    pushes: list[list[float]] = field(default_factory=list)
+    planning_s: list[float] = field(default_factory=list)
+
+
+class TrialRunner:
+    """Runs trials in one process, keeping one simulator per setting."""
+
+    def __init__(self):
+        self.sims: dict[str, PlantSim] = {}
+
+    def run(self, setting: Setting, method: PushChooser, seed: int, steps: int, rule: str) -> Trial:
+        sim = self.sims.get(setting.name)
+        if sim is None:
+            sim = self.sims[setting.name] = PlantSim(setting.sim_config(seed))
+        else:
+            sim.reset(seed)
+        setup = sim.setup
+        target = None if setting.target_rect is None else setup.workspace_map.rect_mask(*setting.target_rect)
+        space = RevealedSpace(setup, rule, target)
+        maps = sim.observe().maps
+        space.observe(maps)
+        start = space.revealed.copy()
+        counted = setup.roi_mask if target is None else setup.roi_mask & target
+        method.reset(np.random.default_rng(seed))
+        trial = Trial(setting.name, method.name, seed, [0.0])
+        for _ in range(steps):
+            t0 = time.perf_counter()
+            push = method.choose(maps, space.revealed)
+            trial.planning_s.append(time.perf_counter() - t0)
+            executed = sim.push(push).executed
+            maps = sim.observe().maps
+            space.observe(maps)
+            trial.revealed_cm2.append(setup.area_cm2(space.revealed & ~start & counted))
+            trial.pushes.append(executed.to_array().round(4).tolist())
+        return trial
+
+    def close(self) -> None:
+        for sim in self.sims.values():
+            sim.close()
+        self.sims.clear()
