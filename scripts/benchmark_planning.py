@@ -6,55 +6,47 @@ like the naive one is a test (tests/test_planner.py).
 
     python scripts/benchmark_planning.py [--checkpoint outputs/ablation/vines_all/full] [--repeats 2]
 
-Without a checkpoint, each plant gets the CPU network (widths 16..128 at 100 px) with random weights:
-timing does not depend on what the network learnt.
+By default it times the project's SRPNet checkpoints, on a fresh full-size plant with C_0 (the space
+visible at the start) already revealed, as in a trial's first step.
 """
 
 import argparse
 import time
+from pathlib import Path
 
+import lerobot_policy_srpnet
 import numpy as np
 import torch
-from lerobot.configs.types import FeatureType, PolicyFeature
-from lerobot_policy_srpnet import SRPNetConfig, SRPNetPolicy
+from lerobot_policy_srpnet import SRPNetPolicy
 
-from ppg_lerobot.planner import CEMSettings, CropModel, MapState, PushScorer, cem, exhaustive
-from ppg_lerobot.plants import PLANTS
+from ppg_lerobot.model import Crops, crop_maps
+from ppg_lerobot.planner import CEMSettings, MapState, PushScorer, RevealedSpace, cem, exhaustive
 from ppg_lerobot.sim import PlantSim, SimConfig
 
-CPU_NETWORK = {"widths": [16, 16, 32, 64, 128], "network_size": 100, "action_channels": 32}
+PRETRAINED = Path(lerobot_policy_srpnet.__file__).parent / "pretrained"
 
 
-def cpu_policy(plant: str) -> SRPNetPolicy:
-    rows, cols = PLANTS[plant].workspace_map.shape
-    config = SRPNetConfig(plant=plant, device="cpu", **CPU_NETWORK)
-    config.input_features = {
-        "observation.images.map_rgb": PolicyFeature(FeatureType.VISUAL, (3, rows, cols)),
-        "observation.images.map_depth": PolicyFeature(FeatureType.VISUAL, (1, rows, cols)),
-    }
-    config.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
-    torch.manual_seed(0)
-    return SRPNetPolicy(config).eval()
-
-
-def observation(plant: str) -> tuple[MapState, np.ndarray]:
-    sim = PlantSim(SimConfig(plant=plant, seed=0))
+def observation(policy: SRPNetPolicy) -> tuple[MapState, np.ndarray]:
+    """A fresh simulated plant (seed 0, full size) and C_0, the space visible on it."""
+    setup = policy.config.setup
+    sim = PlantSim(SimConfig(plant=setup.name, seed=0))
     maps = sim.observe().maps
     sim.close()
-    state = MapState(
-        torch.from_numpy(maps.rgb).permute(2, 0, 1).float() / 255,
-        torch.from_numpy(maps.height)[None],
-        torch.from_numpy(maps.valid),
-    )
-    return state, np.zeros(maps.valid.shape, dtype=bool)
+    start = RevealedSpace(setup, policy.config.rule)
+    start.observe(maps)
+    return MapState.from_maps(maps, policy.config.model_inputs.height_scaling.median_blur), start.revealed
 
 
 def naive_scores(policy, setup, state, pushes, revealed) -> np.ndarray:
-    crop_size = policy.config.crop_size
-    one = PushScorer(
-        setup, CropModel(setup, policy.predict_revealed, crop_size, policy.config.reveal_threshold), crop_size, 1
-    )
-    return np.array([one(state, p[None], revealed)[0] for p in pushes])
+    """The naive algorithm: for every candidate, cut its crop and run the whole UNet on it alone."""
+    countable = torch.from_numpy(~revealed & setup.roi_mask) & state.depth_valid
+    maps = torch.cat([state.rgb, state.height, state.depth_valid[None].float(), countable[None].float()])[None]
+    scores = []
+    for push in torch.from_numpy(np.asarray(pushes)).float():
+        cut = crop_maps(setup.workspace_map, maps, push[None], policy.config.crop_size)
+        probability = policy.predict_revealed(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, push[None]))
+        scores.append(int(((probability >= policy.config.reveal_threshold) & (cut[:, 5] > 0.5)).sum()))
+    return np.array(scores)
 
 
 def timed(fn):
@@ -66,7 +58,7 @@ def timed(fn):
 def benchmark(policy: SRPNetPolicy, repeats: int, naive_exhaustive: bool) -> list[tuple]:
     setup = policy.config.setup
     space = setup.action_space
-    state, revealed = observation(setup.name)
+    state, revealed = observation(policy)
     scorer = PushScorer(setup, policy.reveal_model(), policy.config.crop_size)
 
     def score(pushes):
@@ -101,11 +93,15 @@ def benchmark(policy: SRPNetPolicy, repeats: int, naive_exhaustive: bool) -> lis
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--checkpoint", action="append", default=[], help="an SRPNet checkpoint (repeatable)")
+    parser.add_argument("--checkpoint", action="append", default=[], help="SRPNet checkpoints (default: the project's)")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--naive-exhaustive", action="store_true", help="also time naive exhaustive (slow)")
     args = parser.parse_args()
-    policies = [SRPNetPolicy.from_pretrained(p).eval() for p in args.checkpoint] or [cpu_policy(p) for p in PLANTS]
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    paths = args.checkpoint or [PRETRAINED / "vines", PRETRAINED / "dracaena"]
+    policies = [SRPNetPolicy.from_pretrained(p).eval() for p in paths]
     rows = [row for policy in policies for row in benchmark(policy, args.repeats, args.naive_exhaustive)]
     print(
         f"\n{torch.get_num_threads()} torch threads; network widths {list(policies[0].config.widths)} at "

@@ -163,8 +163,9 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
             trials[experiment].append(trial)
             sink.write(json.dumps({"experiment": experiment, **trial}) + "\n")
             sink.flush()
-    for records in trials.values():
-        records.sort(key=lambda t: (t["setting"], t["key"], t["seed"]))
+    order = {name: i for i, name in enumerate(dict.fromkeys(job.setting.name for job in jobs))}
+    for records in trials.values():  # settings in the order asked for, then method and seed
+        records.sort(key=lambda t: (order[t["setting"]], t["key"], t["seed"]))
     summary = {"config": asdict(cfg), "trials": trials}
     (out / "results.json").write_text(json.dumps(summary, indent=1))
     (out / "results.md").write_text(results_table(trials))

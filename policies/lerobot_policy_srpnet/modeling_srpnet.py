@@ -161,7 +161,10 @@ def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Wo
     if rgb.ndim == 3:
         rgb, depth = rgb[None], depth[None]
     if len(rgb) != 1:
-        raise ValueError(f"SRPNet plans one trial at a time; got a batch of {len(rgb)} observations")
+        raise ValueError(
+            f"SRPNet plans one trial at a time; got a batch of {len(rgb)} observations "
+            "(run lerobot-eval with --eval.batch_size=1)"
+        )
     rgb = rgb.float() / 255 if not rgb.is_floating_point() else rgb.float()
     height, valid = map_height(
         depth.reshape(1, 1, *depth.shape[-2:]), config.depth_unit, config.setup.workspace_map.depth_plane
