@@ -90,7 +90,7 @@ class PushScorer:
     region of interest, have depth, and are not yet in C_t. Pushes repeated on the grid are scored once,
     and a push whose crop holds no such pixel scores 0 without running the model."""
 
-    def __init__(self, setup: PlantSetup, model: RevealModel, crop_size: int, batch_size: int = 300):
+    def __init__(self, setup: PlantSetup, model: RevealModel, crop_size: int, batch_size: int = 32):
         self.setup, self.model, self.crop_size, self.batch_size = setup, model, crop_size, batch_size
         self.roi = torch.from_numpy(setup.roi_mask)
 
@@ -224,7 +224,7 @@ class PPG(PushChooser):
         median_blur: int = 0,
         planner: str = "cem",
         cem_settings: CEMSettings | None = None,
-        batch_size: int = 300,
+        batch_size: int = 32,
     ):
         if planner not in ("cem", "exhaustive"):
             raise ValueError(f"planner must be 'cem' or 'exhaustive', got {planner!r}")
