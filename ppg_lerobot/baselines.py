@@ -143,4 +143,4 @@ def spaghetti_ppg(setup: PlantSetup, **planner) -> PPG:
     """PPG with the hand-crafted model in SRPNet's place (``planner``: PPG's search settings)."""
     label = "PPG w/ hanging spaghetti" if setup.name == "vines" else "PPG w/ radial spaghetti"
     model = CropModel(setup, SpaghettiModel(setup, SPAGHETTI_CROP), SPAGHETTI_CROP)
-    return PPG(label, setup, model, SPAGHETTI_CROP, **planner)
+    return PPG(label, setup, model, **planner)

@@ -42,8 +42,11 @@ class MapState:
 
 
 class RevealModel(Protocol):
-    """What the planner asks of a model: prepare one observation, then the (B, S, S) crops (centred at each
-    push start, as ``crop_maps`` cuts them) of where each push is predicted to reveal space."""
+    """What the planner asks of a model: prepare one observation, then the (B, S, S) crops (S =
+    ``crop_size``, centred at each push start, as ``crop_maps`` cuts them) of where each push is predicted
+    to reveal space."""
+
+    crop_size: int
 
     def prepare(self, state: MapState) -> object: ...
 
@@ -76,6 +79,10 @@ class NetworkModel:
         self.setup, self.predictor = setup, predictor
         self.margin = math.log(threshold / (1.0 - threshold))
 
+    @property
+    def crop_size(self) -> int:
+        return self.predictor.inputs.crop_size
+
     def prepare(self, state: MapState) -> torch.Tensor:
         return self.predictor.planning_map(state.rgb, state.height, state.depth_valid)
 
@@ -90,8 +97,8 @@ class PushScorer:
     region of interest, have depth, and are not yet in C_t. Pushes repeated on the grid are scored once,
     and a push whose crop holds no such pixel scores 0 without running the model."""
 
-    def __init__(self, setup: PlantSetup, model: RevealModel, crop_size: int, batch_size: int = 32):
-        self.setup, self.model, self.crop_size, self.batch_size = setup, model, crop_size, batch_size
+    def __init__(self, setup: PlantSetup, model: RevealModel, batch_size: int = 32):
+        self.setup, self.model, self.batch_size = setup, model, batch_size
         self.roi = torch.from_numpy(setup.roi_mask)
 
     def __call__(self, state: MapState, pushes: np.ndarray, revealed_so_far: np.ndarray) -> np.ndarray:
@@ -103,7 +110,7 @@ class PushScorer:
         scores = np.zeros(len(unique), dtype=np.int64)
         for start in range(0, len(unique), self.batch_size):
             actions = torch.from_numpy(unique[start : start + self.batch_size]).float()
-            counted = crops_of_map(self.setup.workspace_map, countable[None], actions, self.crop_size)[:, 0]
+            counted = crops_of_map(self.setup.workspace_map, countable[None], actions, self.model.crop_size)[:, 0]
             active = counted.flatten(1).any(1)
             if active.any():
                 predicted = self.model.revealed(prepared, actions[active])
@@ -220,7 +227,6 @@ class PPG(PushChooser):
         name: str,
         setup: PlantSetup,
         model: RevealModel,
-        crop_size: int,
         median_blur: int = 0,
         planner: str = "cem",
         cem_settings: CEMSettings | None = None,
@@ -229,7 +235,7 @@ class PPG(PushChooser):
         if planner not in ("cem", "exhaustive"):
             raise ValueError(f"planner must be 'cem' or 'exhaustive', got {planner!r}")
         self.name, self.setup, self.median_blur = name, setup, median_blur
-        self.scorer = PushScorer(setup, model, crop_size, batch_size)
+        self.scorer = PushScorer(setup, model, batch_size)
         self.planner, self.cem_settings = planner, cem_settings or CEMSettings()
         self.last_plan: PlanResult | None = None
 

@@ -59,7 +59,7 @@ def benchmark(policy: SRPNetPolicy, repeats: int, naive_exhaustive: bool) -> lis
     setup = policy.config.setup
     space = setup.action_space
     state, revealed = observation(policy)
-    scorer = PushScorer(setup, policy.reveal_model(), policy.config.crop_size)
+    scorer = PushScorer(setup, policy.reveal_model())
 
     def score(pushes):
         return scorer(state, pushes, revealed)

@@ -77,7 +77,7 @@ def vines_state(bright_box) -> MapState:
 
 def test_exhaustive_and_cem_agree_where_one_push_sees_the_most_new_space():
     state = vines_state((150, 170, 250, 270))  # a 20 x 20 px bright patch right of centre
-    scorer = PushScorer(VINES, CropModel(VINES, square_predictor, 200), crop_size=200)
+    scorer = PushScorer(VINES, CropModel(VINES, square_predictor, 200))
     nothing_yet = np.zeros(VINES.workspace_map.shape, dtype=bool)
 
     def score(pushes):
@@ -118,7 +118,7 @@ def test_targeted_revealing_ignores_space_outside_the_target():
     space.observe(maps_with_board(slice(0, 10)))
     assert space.revealed[:, :300].all()  # everything outside the target counts as revealed already
     state = vines_state((150, 170, 150, 170))  # bright patch outside the target
-    scorer = PushScorer(VINES, CropModel(VINES, square_predictor, 200), crop_size=200)
+    scorer = PushScorer(VINES, CropModel(VINES, square_predictor, 200))
     assert exhaustive(lambda p: scorer(state, p, space.revealed), VINES.action_space).score == 0
     state = vines_state((150, 170, 320, 340))  # inside the target
     assert exhaustive(lambda p: scorer(state, p, space.revealed), VINES.action_space).score == 400
@@ -172,7 +172,7 @@ def test_the_radial_model_fills_a_sector_and_ppg_uses_it_like_srpnet():
     assert not spaghetti_mask(DRACAENA, radial).any()
     model = SpaghettiModel(DRACAENA, crop_size=200)
     state = MapState(torch.zeros(3, *wmap.shape), torch.zeros(1, *wmap.shape), torch.ones(wmap.shape, dtype=torch.bool))
-    scorer = PushScorer(DRACAENA, CropModel(DRACAENA, model, 200), crop_size=200)
+    scorer = PushScorer(DRACAENA, CropModel(DRACAENA, model, 200))
     nothing = np.zeros(wmap.shape, dtype=bool)
     scores = scorer(state, np.stack([tangential.to_array(), radial.to_array()]), nothing)
     assert scores[0] > 1000 and scores[1] == 0
@@ -202,8 +202,8 @@ def test_the_fast_planning_path_scores_as_one_forward_pass_per_push(setup):
     revealed = np.zeros(setup.workspace_map.shape, dtype=bool)
     revealed[:, : cols * 3 // 4] = True
     naive_model = CropModel(setup, policy.predict_revealed, 200, threshold=0.5)
-    naive = PushScorer(setup, naive_model, crop_size=200, batch_size=64)(state, pushes, revealed)
-    fast = PushScorer(setup, NetworkModel(setup, policy.model, 0.5), crop_size=200, batch_size=64)
+    naive = PushScorer(setup, naive_model, batch_size=64)(state, pushes, revealed)
+    fast = PushScorer(setup, NetworkModel(setup, policy.model, 0.5), batch_size=64)
     scores = fast(state, pushes, revealed)
     assert naive.sum() > 0 and (naive == 0).any()  # some crops lie wholly in C_t
     # the same decisions, up to float rounding of pixels at the threshold itself

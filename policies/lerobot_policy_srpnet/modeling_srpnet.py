@@ -105,7 +105,7 @@ class SRPNetPolicy(PreTrainedPolicy):
         image_blind = not (config.use_rgb or config.use_height)
         label = "PPG w/ SRPNet" + (" (no image)" if image_blind else "")
         blur = config.model_inputs.height_scaling.median_blur
-        return PPG(label, setup, self.reveal_model(), config.crop_size, blur, **planner)
+        return PPG(label, setup, self.reveal_model(), blur, **planner)
 
     def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
         return self.select_action(batch, **kwargs)[:, None]
