@@ -139,6 +139,21 @@ class RandomPushes(PushChooser):
         return random_push(self.setup, self.rng)
 
 
+BASELINES = ("spaghetti", "tiling", "random")
+
+
+def baseline_chooser(name: str, setup: PlantSetup, **planner) -> PushChooser:
+    """A baseline by name: ``spaghetti`` (PPG with the hand-crafted model; ``planner``: PPG's search
+    settings), ``tiling`` or ``random``."""
+    if name == "tiling":
+        return Tiling(setup)
+    if name == "random":
+        return RandomPushes(setup)
+    if name == "spaghetti":
+        return spaghetti_ppg(setup, **planner)
+    raise ValueError(f"Unknown baseline {name!r}; choose one of {BASELINES}")
+
+
 def spaghetti_ppg(setup: PlantSetup, **planner) -> PPG:
     """PPG with the hand-crafted model in SRPNet's place (``planner``: PPG's search settings)."""
     label = "PPG w/ hanging spaghetti" if setup.name == "vines" else "PPG w/ radial spaghetti"

@@ -205,11 +205,15 @@ def cem(
     return best
 
 
+PLANNERS = ("cem", "exhaustive")
+
+
 class PushChooser:
     """Chooses the pushes of one trial from the workspace maps and C_t: PPG with a reveal model, or a
     baseline that ignores the scene. ``reset`` starts a trial with its own random stream."""
 
     name: str = ""
+    last_plan: PlanResult | None = None  # the search behind the last push, for choosers that plan
 
     def reset(self, rng: np.random.Generator) -> None:
         self.rng = rng
@@ -232,12 +236,11 @@ class PPG(PushChooser):
         cem_settings: CEMSettings | None = None,
         batch_size: int = 32,
     ):
-        if planner not in ("cem", "exhaustive"):
-            raise ValueError(f"planner must be 'cem' or 'exhaustive', got {planner!r}")
+        if planner not in PLANNERS:
+            raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}")
         self.name, self.setup, self.median_blur = name, setup, median_blur
         self.scorer = PushScorer(setup, model, batch_size)
         self.planner, self.cem_settings = planner, cem_settings or CEMSettings()
-        self.last_plan: PlanResult | None = None
 
     def choose(self, maps: WorkspaceMaps, revealed: np.ndarray) -> Push:
         state = MapState.from_maps(maps, self.median_blur)

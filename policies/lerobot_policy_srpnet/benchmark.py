@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from ppg_lerobot.baselines import RandomPushes, Tiling, spaghetti_ppg
+from ppg_lerobot.baselines import BASELINES, baseline_chooser
 from ppg_lerobot.benchmark import Setting, TrialRunner
 from ppg_lerobot.evaluation import mean_ci
 from ppg_lerobot.planner import PushChooser
@@ -117,13 +117,8 @@ class MethodBook:
         return self.methods[key]
 
     def _build(self, plant: str, method: str) -> PushChooser:
-        setup = PLANTS[plant]
-        if method == TILING:
-            return Tiling(setup)
-        if method == RANDOM:
-            return RandomPushes(setup)
-        if method == SPAGHETTI:
-            return spaghetti_ppg(setup, planner=self.cfg.planner)
+        if method in BASELINES:
+            return baseline_chooser(method, PLANTS[plant], planner=self.cfg.planner)
         path = getattr(self.cfg, f"{plant}_{'no_image_' if method == SRPNET_NO_IMAGE else ''}policy")
         policy = load_policy(Path(path))
         if policy.config.plant != plant:

@@ -10,16 +10,16 @@ from lerobot.optim import AdamConfig
 from ppg_datasets.schema import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY
 
 from ppg_lerobot.actions import ACTION_NAMES
+from ppg_lerobot.baselines import BASELINES
 from ppg_lerobot.labels import check_rule
 from ppg_lerobot.model import HeightScaling, ModelInputs, check_crop_fits
-from ppg_lerobot.planner import CEMSettings
+from ppg_lerobot.planner import PLANNERS, CEMSettings
 from ppg_lerobot.plants import PLANTS, PlantSetup
 
 # The authors' height channels: vines clip to [-5 cm, 20 cm]; the Dracaena to [0, 1 m] after a 5 x 5 median.
 HEIGHT_SCALING = {"vines": HeightScaling(-0.05, 0.25), "dracaena": HeightScaling(0.0, 1.0, median_blur=5)}
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
-PLANNERS = ("cem", "exhaustive")
-METHODS = ("srpnet", "spaghetti", "tiling", "random")
+METHODS = ("srpnet", *BASELINES)
 
 
 @PreTrainedConfig.register_subclass("srpnet")

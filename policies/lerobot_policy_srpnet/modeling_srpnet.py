@@ -13,7 +13,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from ppg_datasets.schema import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED, REVEALED_VALID
 
 from ppg_lerobot.augmentation import Augmentation
-from ppg_lerobot.baselines import RandomPushes, Tiling, spaghetti_ppg
+from ppg_lerobot.baselines import baseline_chooser
 from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, WorkspaceMaps
 from ppg_lerobot.model import Crops, RevealPredictor, crop_maps, median_blur
 from ppg_lerobot.planner import PPG, NetworkModel, PushChooser, RevealedSpace
@@ -38,6 +38,7 @@ class SRPNetPolicy(PreTrainedPolicy):
             config.setup.action_space, config.model_inputs, tuple(config.widths), config.predicts_height_drop
         )
         self.augmentation = Augmentation(config.flip_augmentation, config.color_jitter)
+        self.chooser = self.push_chooser()
         self.reset()
 
     @classmethod
@@ -58,8 +59,6 @@ class SRPNetPolicy(PreTrainedPolicy):
     def reset(self):
         """A new trial: C_t starts again from the next observation, and the planner's random stream too."""
         self.revealed_space = RevealedSpace(self.config.setup, self.config.rule, target_mask(self.config))
-        if not hasattr(self, "chooser"):
-            self.chooser = self.push_chooser()
         self.chooser.reset(np.random.default_rng(self.config.planner_seed))
 
     def crops(self, batch: dict[str, torch.Tensor]) -> Crops:
@@ -84,8 +83,8 @@ class SRPNetPolicy(PreTrainedPolicy):
         return self.model.revealed_probability(self.model(crops))
 
     def reveal_model(self) -> NetworkModel:
-        """The network as the planner uses it (see ``ppg_lerobot.planner.NetworkModel``)."""
-        return NetworkModel(self.config.setup, self.model.eval(), self.config.reveal_threshold)
+        """The network as the planner uses it (see ``ppg_lerobot.planner.NetworkModel``; plans in eval mode)."""
+        return NetworkModel(self.config.setup, self.model, self.config.reveal_threshold)
 
     def push_chooser(self, method: str | None = None) -> PushChooser:
         """What picks the pushes in ``select_action``: PPG with this network, or one of the baselines."""
@@ -96,12 +95,8 @@ class SRPNetPolicy(PreTrainedPolicy):
             "cem_settings": config.cem_settings,
             "batch_size": config.planner_batch_size,
         }
-        if method == "tiling":
-            return Tiling(setup)
-        if method == "random":
-            return RandomPushes(setup)
-        if method == "spaghetti":
-            return spaghetti_ppg(setup, **planner)
+        if method != "srpnet":
+            return baseline_chooser(method, setup, **planner)
         image_blind = not (config.use_rgb or config.use_height)
         label = "PPG w/ SRPNet" + (" (no image)" if image_blind else "")
         blur = config.model_inputs.height_scaling.median_blur
@@ -119,7 +114,7 @@ class SRPNetPolicy(PreTrainedPolicy):
         maps = observation_maps(batch, self.config)
         self.revealed_space.observe(maps)
         push = self.chooser.choose(maps, self.revealed_space.revealed)
-        plan = getattr(self.chooser, "last_plan", None)
+        plan = self.chooser.last_plan
         planned = (
             ""
             if plan is None
