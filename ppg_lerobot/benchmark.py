@@ -13,7 +13,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .geometry import WorkspaceMaps
 from .planner import PushChooser, RevealedSpace
+from .plants import PlantSetup
 from .sim import PlantSim, SimConfig
 
 
@@ -35,6 +37,32 @@ class Setting:
         return SimConfig(
             plant=self.plant, variant=self.variant, seed=seed, n_vines=self.n_vines, n_leaves=self.n_leaves
         )
+
+
+class RevealedArea:
+    """What a trial measures: the area (cm^2) revealed since its start, by ``rule`` on the observations,
+    inside the region of interest and, when given, the target rectangle [x_min, x_max, y_min, y_max] m."""
+
+    def __init__(self, setup: PlantSetup, rule: str, target_rect: list[float] | None = None):
+        self.setup, self.rule = setup, rule
+        self.target = None if target_rect is None else setup.workspace_map.rect_mask(*target_rect)
+
+    def start(self, maps: WorkspaceMaps) -> None:
+        self.space = RevealedSpace(self.setup, self.rule, self.target)
+        self.space.observe(maps)
+        self.total_cm2 = 0.0
+
+    @property
+    def revealed(self) -> np.ndarray:
+        """C_t, as the planner needs it."""
+        return self.space.revealed
+
+    def observe(self, maps: WorkspaceMaps) -> float:
+        """The area the last push newly revealed; ``total_cm2`` sums them."""
+        new = self.space.observe(maps)
+        cm2 = self.setup.area_cm2(new if self.target is None else new & self.target)
+        self.total_cm2 += cm2
+        return cm2
 
 
 @dataclass
@@ -59,23 +87,19 @@ class TrialRunner:
             sim = self.sims[setting.name] = PlantSim(setting.sim_config(seed))
         else:
             sim.reset(seed)
-        setup = sim.setup
-        target = None if setting.target_rect is None else setup.workspace_map.rect_mask(*setting.target_rect)
-        space = RevealedSpace(setup, rule, target)
+        area = RevealedArea(sim.setup, rule, setting.target_rect)
         maps = sim.observe().maps
-        space.observe(maps)
-        start = space.revealed.copy()
-        counted = setup.roi_mask if target is None else setup.roi_mask & target
+        area.start(maps)
         method.reset(np.random.default_rng(seed))
         trial = Trial(setting.name, method.name, seed, [0.0])
         for _ in range(steps):
             t0 = time.perf_counter()
-            push = method.choose(maps, space.revealed)
+            push = method.choose(maps, area.revealed)
             trial.planning_s.append(time.perf_counter() - t0)
             executed = sim.push(push).executed
             maps = sim.observe().maps
-            space.observe(maps)
-            trial.revealed_cm2.append(setup.area_cm2(space.revealed & ~start & counted))
+            area.observe(maps)
+            trial.revealed_cm2.append(area.total_cm2)
             trial.pushes.append(executed.to_array().round(4).tolist())
         return trial
 

@@ -21,9 +21,10 @@ from lerobot.processor import ObservationProcessorStep, PolicyProcessorPipeline
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE, OBS_STR
 
 from ppg_lerobot.actions import Push
+from ppg_lerobot.benchmark import RevealedArea
 from ppg_lerobot.features import MAP_DEPTH, MAP_RGB, STATE_KEYS, SceneState
+from ppg_lerobot.geometry import WorkspaceMaps
 from ppg_lerobot.labels import check_rule
-from ppg_lerobot.planner import RevealedSpace
 from ppg_lerobot.plants import plant_setup
 from ppg_lerobot.sim import VARIANTS, PlantSim, SimConfig
 
@@ -50,8 +51,7 @@ class PPGRevealEnv(gym.Env):
         self.sim_config = SimConfig(plant=plant, variant=variant, n_vines=n_vines, n_leaves=n_leaves)
         self.variant_index = VARIANTS[plant].index(variant)
         wmap = self.setup.workspace_map
-        self.target = None if target_rect is None else wmap.rect_mask(*target_rect)
-        self.counted = self.setup.roi_mask if self.target is None else self.setup.roi_mask & self.target
+        self.area = RevealedArea(self.setup, self.rule, target_rect)
         self.render_mode = render_mode
         self.observation_space = gym.spaces.Dict(
             {
@@ -68,7 +68,6 @@ class PPGRevealEnv(gym.Env):
         )
         self.sim: PlantSim | None = None
         self.task_description = self.task = f"reveal the space behind the {plant}"
-        self.revealed_cm2 = 0.0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -77,24 +76,22 @@ class PPGRevealEnv(gym.Env):
             self.sim = PlantSim(replace(self.sim_config, seed=scene_seed))
         else:
             self.sim.reset(scene_seed)
-        self.pushes, self.revealed_cm2 = 0, 0.0
-        self.revealed_space = RevealedSpace(self.setup, self.rule, self.target)
-        observation = self._observe()
+        self.pushes = 0
+        observation, maps = self._observe()
+        self.area.start(maps)
         return observation, {"revealed_cm2": 0.0, "is_success": False}
 
     def step(self, action):
         push = Push.from_array(np.asarray(action, dtype=np.float64).reshape(-1)[:5])  # refuses NaN, names it
         executed = self.sim.push(push).executed
         self.pushes += 1
-        observation = self._observe()
-        reward = self.setup.area_cm2(self.last_new & self.counted)
-        self.revealed_cm2 += reward
-        info = {"revealed_cm2": self.revealed_cm2, "executed": executed.to_array(), "is_success": False}
+        observation, maps = self._observe()
+        reward = self.area.observe(maps)
+        info = {"revealed_cm2": self.area.total_cm2, "executed": executed.to_array(), "is_success": False}
         return observation, reward, False, False, info
 
-    def _observe(self) -> dict:
+    def _observe(self) -> tuple[dict, WorkspaceMaps]:
         seen = self.sim.observe()
-        self.last_new = self.revealed_space.observe(seen.maps)
         self.last_rgb = seen.maps.rgb
         state = SceneState(seen.tool_position, self.setup.plant_index, self.variant_index, self.sim.seed, self.pushes)
         depth = self.setup.workspace_map.height_to_depth(seen.maps.height, seen.maps.valid) * DEPTH_UNIT_MM
@@ -102,7 +99,7 @@ class PPGRevealEnv(gym.Env):
             "pixels": {MAP_RGB: seen.maps.rgb},
             MAP_DEPTH: depth[..., None].astype(np.float32),
             "agent_pos": np.array(list(state.to_dict().values()), dtype=np.float32),
-        }
+        }, seen.maps
 
     def render(self) -> np.ndarray:
         return self.last_rgb
