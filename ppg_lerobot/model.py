@@ -320,14 +320,13 @@ class RevealPredictor(nn.Module):
         The encoder, and the skip half of every decoder convolution, run once per crop."""
         if self.training:
             raise RuntimeError("revealed_margin folds batch norm's running statistics: call .eval() first")
-        action = self._action(actions)
+        action, push_of = self._action(actions), None
         if not (self.inputs.use_rgb or self.inputs.use_height) and action is not None:
             # image-blind: every crop is the same constant image, so only distinct pushes need a pass
-            codes, code_of = torch.unique(action, dim=0, return_inverse=True)
-            images, crop_of, action = images[:1], torch.zeros(len(codes), dtype=torch.long), codes
-            return self._at_crop_size(self.net.decode_margin(self.net.encode(images), crop_of, action))[code_of, 0]
-        margin = self.net.decode_margin(self.net.encode(images), crop_of, action)
-        return self._at_crop_size(margin)[:, 0]
+            action, push_of = torch.unique(action, dim=0, return_inverse=True)
+            images, crop_of = images[:1], torch.zeros(len(action), dtype=torch.long)
+        margin = self._at_crop_size(self.net.decode_margin(self.net.encode(images), crop_of, action))[:, 0]
+        return margin if push_of is None else margin[push_of]
 
     def _action(self, actions: torch.Tensor) -> torch.Tensor | None:
         return self.encode_action(actions) if self.inputs.use_action else None

@@ -51,14 +51,18 @@ def predict_split(predict: Callable[[Crops], torch.Tensor], crops: Crops, expand
 def split_threshold(probabilities: np.ndarray, crops: Crops) -> tuple[float, float]:
     """The F1-best reveal threshold over a split's valid pixels, and its F1: a briefly trained model's
     probabilities stay below the paper's 0.5, so the planner's threshold is chosen on validation data."""
-    valid = crops.valid.numpy()
-    return best_f1_threshold(probabilities[valid], crops.revealed.numpy()[valid])
+    return best_f1_threshold(*_valid_pixels(probabilities, crops))
 
 
 def split_average_precision(probabilities: np.ndarray, crops: Crops) -> float:
     """The paper's AP: over the flat set of valid pixels of the whole split."""
+    return average_precision(*_valid_pixels(probabilities, crops))
+
+
+def _valid_pixels(probabilities: np.ndarray, crops: Crops) -> tuple[np.ndarray, np.ndarray]:
+    """A split's predictions and labels over its valid pixels, flat."""
     valid = crops.valid.numpy()
-    return average_precision(probabilities[valid], crops.revealed.numpy()[valid])
+    return probabilities[valid], crops.revealed.numpy()[valid]
 
 
 def train(

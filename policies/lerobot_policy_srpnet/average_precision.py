@@ -70,17 +70,19 @@ def evaluate(cfg: APConfig) -> dict:
         split: load_crops(data.repo_id, data.root, first.config, data.episodes[split], desc=f"decoding {split}")
         for split in ("val", "test")
     }
-    scores = []
+    best = None  # (val AP, path, policy, its val predictions): only the best one's are kept
     for path in candidates:
         policy = first if path == candidates[0] else load_policy(path)
         with torch.inference_mode():
-            val_ap = split_average_precision(predict_split(policy.predict_revealed, crops["val"], expand), crops["val"])
-        scores.append((val_ap, path, policy))
+            val_probabilities = predict_split(policy.predict_revealed, crops["val"], expand)
+        val_ap = split_average_precision(val_probabilities, crops["val"])
+        if best is None or val_ap > best[0]:
+            best = (val_ap, path, policy, val_probabilities)
         logger.info("%s: val AP %.4f", path, val_ap)
-    val_ap, best_path, best = max(scores, key=lambda s: s[0])
+    val_ap, best_path, best, val_probabilities = best
     with torch.inference_mode():
         test_ap = split_average_precision(predict_split(best.predict_revealed, crops["test"], expand), crops["test"])
-        threshold, val_f1 = split_threshold(predict_split(best.predict_revealed, crops["val"], expand), crops["val"])
+    threshold, val_f1 = split_threshold(val_probabilities, crops["val"])
     result = {
         "rule": data.rule,
         "dataset": data.repo_id,
