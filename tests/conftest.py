@@ -1,3 +1,5 @@
+import contextlib
+import dataclasses
 import os
 import subprocess
 import sys
@@ -7,6 +9,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
 
 import pytest
 
+from ppg_lerobot.actions import Push
 from ppg_lerobot.sim import PlantSim, SimConfig
 
 BIN = Path(sys.executable).parent
@@ -40,6 +43,23 @@ def run_command(name: str, *args: str, timeout: int = 600) -> subprocess.Complet
     return subprocess.run([str(BIN / name), *args], capture_output=True, text=True, timeout=timeout)
 
 
+def record_dataset_flags(repo_id: str, root: Path, episodes: int, episode_time_s: float) -> list[str]:
+    """lerobot-record's dataset options for a local, offline recording at one push per second."""
+    return [
+        f"--dataset.repo_id={repo_id}",
+        f"--dataset.root={root}",
+        f"--dataset.num_episodes={episodes}",
+        "--dataset.fps=1",
+        f"--dataset.episode_time_s={episode_time_s}",
+        "--dataset.reset_time_s=0",
+        "--dataset.push_to_hub=false",
+        "--dataset.no_stamp=true",
+        "--dataset.single_task=reveal what is behind the leaves",
+        "--play_sounds=false",
+        DEPTH_ENCODER_OPTION,
+    ]
+
+
 def lerobot_record(root: Path, *options: str, plant: str = "vines", pushes: int = 2, episodes: int = 1):
     """The stock lerobot-record on a tiny simulated plant, with the random-push teleoperator."""
     size = "--robot.n_vines=6" if plant == "vines" else "--robot.n_leaves=8"
@@ -54,17 +74,7 @@ def lerobot_record(root: Path, *options: str, plant: str = "vines", pushes: int 
             "--teleop.type=ppg_random_push",
             f"--teleop.plant={plant}",
             f"--teleop.pushes_per_trial={pushes}",
-            "--dataset.repo_id=local/ppg_sim_test",
-            f"--dataset.root={root}",
-            f"--dataset.num_episodes={episodes}",
-            "--dataset.fps=1",
-            f"--dataset.episode_time_s={pushes + 1}",
-            "--dataset.reset_time_s=0",
-            "--dataset.push_to_hub=false",
-            "--dataset.no_stamp=true",
-            "--dataset.single_task=reveal what is behind the leaves",
-            "--play_sounds=false",
-            DEPTH_ENCODER_OPTION,
+            *record_dataset_flags("local/ppg_sim_test", root, episodes, episode_time_s=pushes + 1),
             *options,
         ],
         capture_output=True,
@@ -112,3 +122,66 @@ def labelled_dracaena(recorded_dracaena, tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("labelled") / "dracaena"
     label_dataset(LabelConfig("local/ppg_sim_test", str(recorded_dracaena), str(root), target_repo_id="local/dracaena"))
     return root
+
+
+# ---- the Franka: franky-sim on loopback, and a replayed camera ----------------------------------------
+CALIBRATIONS = Path(__file__).resolve().parents[1] / "robots" / "calibration"
+_next_host = iter(range(2, 250))
+
+
+@contextlib.contextmanager
+def franky_sim_server():
+    """franky-sim's FR3 behind the libfranka protocol, in its own process on a fresh loopback address
+    (libfranka always uses port 1337, so every server needs its own address)."""
+    host = f"127.0.{os.getpid() % 200 + 20}.{next(_next_host)}"
+    server = subprocess.Popen(
+        [str(BIN / "franky-sim"), "--simulator", "mujoco", "--hostname", host],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        for line in server.stdout:
+            if "Connect to the server" in line:
+                break
+        else:
+            raise RuntimeError(f"franky-sim did not start on {host} (exit code {server.wait()})")
+        yield host, server
+    finally:
+        server.kill()
+        server.wait()
+
+
+@pytest.fixture
+def franky_sim():
+    with franky_sim_server() as running:
+        yield running
+
+
+def replay_setup(directory: Path, plant: str, frames: int = 2, camera_size: int = 128) -> tuple[Path, Path, list]:
+    """A recording of the real simulator's camera and the example franky-sim calibration with that
+    camera's pose: returns (recording dir, calibration file, the simulator's workspace maps per frame)."""
+    from lerobot_robot_ppg.rgbd_camera import Intrinsics, RGBDFrame, save_recording
+
+    from ppg_lerobot.arm import ArmCalibration
+
+    config = SMALL_VINES if plant == "vines" else SMALL_DRACAENA
+    sim = PlantSim(dataclasses.replace(config, camera_width=camera_size, camera_height=camera_size))
+    try:
+        camera = sim.camera
+        recorded, maps = [], []
+        for _ in range(frames):
+            seen = sim.observe()
+            recorded.append(RGBDFrame(seen.camera_rgb, seen.camera_depth))
+            maps.append(seen.maps)
+            sim.push(sim.setup.action_space.clip(Push(0.0, 0.05, 0.3, 0.0, 0.1)))
+    finally:
+        sim.close()
+    recording = directory / f"{plant}_recording"
+    save_recording(
+        recording, Intrinsics(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy), recorded
+    )
+    example = ArmCalibration.load(CALIBRATIONS / f"franky_sim_{plant}.json")
+    calibration = directory / f"{plant}_calibration.json"
+    dataclasses.replace(example, workspace_from_camera=camera.workspace_from_camera).save(calibration)
+    return recording, calibration, maps

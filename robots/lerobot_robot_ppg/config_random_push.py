@@ -24,6 +24,8 @@ class RandomPushTeleopConfig(TeleoperatorConfig):
     trials: int | None = None  # then only end-of-trial actions; None: push for as long as recording lasts
     angles_deg: list[float] | None = None  # restrict to some of the plant's angles, e.g. [0, 180]
     excluded_rect: list[float] | None = None  # as the robot's: where no push may start
+    # A Franka's calibration file: push only inside its safety envelope, as the robot will
+    calibration_path: str | None = None
 
     def __post_init__(self):
         plant_setup(self.plant, self.excluded_rect)

@@ -6,6 +6,7 @@ import numpy as np
 from lerobot.teleoperators import Teleoperator
 
 from ppg_lerobot.actions import Push, sample_grid_pushes
+from ppg_lerobot.arm import ArmCalibration
 from ppg_lerobot.features import action_features
 from ppg_lerobot.plants import plant_setup
 
@@ -23,7 +24,10 @@ class RandomPushTeleop(NothingToCalibrate, Teleoperator):
     def __init__(self, config: RandomPushTeleopConfig):
         super().__init__(config)
         self.config = config
-        self.space = plant_setup(config.plant, config.excluded_rect).action_space
+        setup = plant_setup(config.plant, config.excluded_rect)
+        if config.calibration_path:
+            setup = ArmCalibration.load(config.calibration_path).restrict(setup)
+        self.space = setup.action_space
         self.angles = None if config.angles_deg is None else tuple(math.radians(a) for a in config.angles_deg)
         self._rng: np.random.Generator | None = None
         self._pushes_in_trial = 0

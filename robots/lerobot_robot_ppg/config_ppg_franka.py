@@ -1,0 +1,45 @@
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.cameras import CameraConfig
+from lerobot.robots import RobotConfig
+
+from ppg_lerobot.plants import plant_setup
+
+from .config_rgbd_camera import RealSenseRGBDCameraConfig
+
+
+@RobotConfig.register_subclass("ppg_franka")
+@dataclass
+class PPGFrankaRobotConfig(RobotConfig):
+    """A Franka arm (franky-control) with an RGB-D camera: one action is one push, as on ``ppg_sim``.
+
+    ``calibration_path`` is the set-up's calibration file (``ppg_lerobot.arm``): workspace frame <-> robot
+    base, the safety envelope, the home position and the camera pose. See robots/README.md.
+    """
+
+    robot_ip: str = "172.16.0.2"
+    plant: str = "vines"  # vines | dracaena
+    calibration_path: str = ""
+    camera: CameraConfig = field(default_factory=RealSenseRGBDCameraConfig)
+    # franky's relative dynamics factors for the whole primitive, and the insert + push segments' share
+    velocity_factor: float = 0.2
+    acceleration_factor: float = 0.1
+    jerk_factor: float = 0.1
+    push_speed_factor: float = 0.5
+    waypoint_tolerance_m: float = 0.005  # a waypoint missed by more is a fault
+    realtime: bool = True  # false only for franky-sim or bench tests on a kernel without PREEMPT_RT
+    excluded_rect: list[float] | None = None  # as on ppg_sim: where no push may start
+    publish_camera: bool = True  # also publish the raw camera RGB-D, not only the workspace maps
+    tool_radius: float = 0.03  # the tool's footprint, masked out of the camera image (m)
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not self.calibration_path:
+            raise ValueError("The Franka robot needs --robot.calibration_path=<calibration JSON>; see robots/README.md")
+        plant_setup(self.plant, self.excluded_rect)
+        if not 0.0 < self.push_speed_factor <= 1.0:
+            raise ValueError(f"push_speed_factor must be in (0, 1], got {self.push_speed_factor}")
+        if self.waypoint_tolerance_m <= 0:
+            raise ValueError(f"waypoint_tolerance_m must be positive, got {self.waypoint_tolerance_m}")

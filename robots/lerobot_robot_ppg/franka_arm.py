@@ -1,0 +1,174 @@
+"""The Franka arm through franky-control: tool-tip waypoint motions behind the safety envelope.
+
+Every motion goes through ``FrankaArm.move_tip_through``, which checks all its targets (and the tool's
+current position) against the calibration's envelope before anything is sent. franky's blocking
+``CartesianWaypointMotion`` stops at every waypoint, so the path between two targets is the straight
+segment between them and stays in the (convex) envelope.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ppg_lerobot.arm import ArmCalibration
+
+logger = logging.getLogger(__name__)
+
+
+class ArmFault(RuntimeError):
+    """A motion failed on the arm (a reflex, a lost connection, a waypoint not reached)."""
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """franky's relative dynamics factors, each in (0, 1] of the arm's limits."""
+
+    velocity: float = 0.2
+    acceleration: float = 0.1
+    jerk: float = 0.1
+
+    def __post_init__(self):
+        for name in ("velocity", "acceleration", "jerk"):
+            value = getattr(self, name)
+            if not 0.0 < value <= 1.0:
+                raise ValueError(f"The {name} factor must be in (0, 1], got {value}")
+
+
+@dataclass
+class MotionReport:
+    duration_s: float
+    waypoint_errors_m: np.ndarray  # the measured tool tip's closest approach to each waypoint
+    trace: np.ndarray  # (T, 3) measured tool-tip positions at 1 kHz, workspace frame
+
+
+def import_franky():
+    try:
+        import franky
+    except ImportError as err:
+        raise ImportError("The Franka robot needs franky-control: pip install 'lerobot_robot_ppg[franka]'") from err
+    return franky
+
+
+class FrankaArm:
+    def __init__(
+        self, robot_ip: str, calibration: ArmCalibration, dynamics: Dynamics, realtime: bool, tolerance_m: float
+    ):
+        self.robot_ip = robot_ip
+        self.calibration = calibration
+        self.dynamics = dynamics
+        self.realtime = realtime
+        self.tolerance_m = tolerance_m
+        self._robot = None
+
+    @property
+    def is_connected(self) -> bool:
+        return self._robot is not None
+
+    def connect(self, check_envelope: bool = True) -> None:
+        """Open the connection; ``check_envelope=False`` only to read poses (calibration)."""
+        self._robot = self._open()
+        tip = self.tip()
+        if check_envelope:
+            self.calibration.envelope.check(
+                tip, "The tool tip (guide the arm into the envelope before connecting): point"
+            )
+        logger.info("Franka at %s connected; tool tip at %s m (workspace frame)", self.robot_ip, np.round(tip, 4))
+
+    def _open(self):
+        franky = import_franky()
+        mode = franky.RealtimeConfig.Enforce if self.realtime else franky.RealtimeConfig.Ignore
+        try:
+            robot = franky.Robot(self.robot_ip, realtime_config=mode)
+            robot.recover_from_errors()
+        except franky.RealtimeException as err:
+            raise ConnectionError(
+                f"{err}. A real arm needs a PREEMPT_RT kernel; pass --robot.realtime=false only for franky-sim"
+            ) from err
+        except (franky.Exception, RuntimeError) as err:
+            raise ConnectionError(f"Could not connect to the Franka at {self.robot_ip}: {err}") from err
+        d = self.dynamics
+        robot.relative_dynamics_factor = franky.RelativeDynamicsFactor(d.velocity, d.acceleration, d.jerk)
+        return robot
+
+    def tip(self) -> np.ndarray:
+        """The measured tool tip in the workspace frame."""
+        pose = self._robot.current_cartesian_state.pose.end_effector_pose
+        return self.calibration.tip_of(np.asarray(pose.matrix))
+
+    def move_tip_through(
+        self, points: np.ndarray, factors: Sequence[float] | None = None, from_outside: bool = False
+    ) -> MotionReport:
+        """One blocking motion of the tool tip through workspace-frame ``points`` (N, 3); ``factors``
+        scale the dynamics of the way to each point. ``from_outside`` lets a recovery start outside."""
+        franky = import_franky()
+        points = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        envelope = self.calibration.envelope
+        envelope.check(points, "Tool tip target")  # the gate: before anything is sent
+        if not from_outside:
+            envelope.check(self.tip(), "The current tool tip")
+        factors = [1.0] * len(points) if factors is None else list(factors)
+        waypoints = [
+            franky.CartesianWaypoint(
+                franky.Affine(pose), relative_dynamics_factor=franky.RelativeDynamicsFactor(*_values(f))
+            )
+            for pose, f in zip(self.calibration.ee_targets(points), factors, strict=True)
+        ]
+        motion = franky.CartesianWaypointMotion(waypoints)
+        measured: list[np.ndarray] = []
+        motion.register_callback(lambda state, *_: measured.append(np.asarray(state.O_T_EE.matrix)))
+        start = time.monotonic()
+        self._robot.move(motion)
+        duration = time.monotonic() - start
+        trace = self.calibration.tip_of(np.stack(measured)) if measured else self.tip()[None]
+        errors = np.array([np.min(np.linalg.norm(trace - p, axis=1)) for p in points])
+        final = float(np.linalg.norm(self.tip() - points[-1]))
+        worst = int(np.argmax(errors))
+        if errors[worst] > self.tolerance_m or final > self.tolerance_m:
+            raise ArmFault(
+                f"The arm did not reach waypoint {worst} {np.round(points[worst], 4).tolist()} m within "
+                f"{self.tolerance_m * 1000:.1f} mm (closest {errors[worst] * 1000:.1f} mm, final error "
+                f"{final * 1000:.1f} mm): out of reach, blocked, or stopped by a reflex"
+            )
+        return MotionReport(duration, errors, trace)
+
+    def recover(self, clearance_z: float, cause: BaseException) -> str:
+        """Clear the arm's errors (reconnecting when the connection died) and retract the tool tip
+        straight up to clearance height; returns what was done, raises ``ArmFault`` if impossible."""
+        franky = import_franky()
+        if isinstance(cause, franky.NetworkException) or not self._recover_in_place(franky):
+            self._robot = None  # libfranka's connection does not survive a network fault
+            try:
+                self._robot = self._open()
+            except ConnectionError as err:
+                raise ArmFault(f"automatic recovery failed, the arm is unreachable ({err})") from err
+        tip = self.tip()
+        envelope = self.calibration.envelope
+        target = np.clip([tip[0], tip[1], max(tip[2], clearance_z)], envelope.low, envelope.high)
+        try:
+            self.move_tip_through(target[None], [0.5], from_outside=True)
+        except (franky.Exception, RuntimeError) as err:
+            raise ArmFault(
+                f"recovered from the error, but the retract to {np.round(target, 3).tolist()} failed: {err}"
+            ) from err
+        return f"recovered from the error and retracted the tool to {np.round(target, 3).tolist()} m"
+
+    def _recover_in_place(self, franky) -> bool:
+        try:
+            self._robot.recover_from_errors()
+            return True
+        except (franky.Exception, RuntimeError):
+            return False
+
+    def disconnect(self) -> None:
+        self._robot = None
+
+
+def _values(factor: float) -> tuple[float, float, float]:
+    # a waypoint's factor multiplies the robot-wide one; franky wants each in (0, 1]
+    f = min(1.0, max(1e-3, float(factor)))
+    return f, f, f

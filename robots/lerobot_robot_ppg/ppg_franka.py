@@ -1,0 +1,170 @@
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+
+import numpy as np
+from lerobot.robots import Robot
+from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
+
+from ppg_lerobot.actions import ACTION_NAMES, Push
+from ppg_lerobot.arm import ArmCalibration, UnsafeMotion
+from ppg_lerobot.features import STATE_KEYS, SceneState, action_features, observation_features, to_observation
+from ppg_lerobot.geometry import CameraModel, board_lookup, capsule_footprint, make_workspace_maps
+from ppg_lerobot.plants import plant_setup
+
+from .config_ppg_franka import PPGFrankaRobotConfig
+from .devices import NothingToCalibrate
+from .franka_arm import ArmFault, Dynamics, FrankaArm, MotionReport, import_franky
+from .rgbd_camera import RealSenseRGBDCamera, ReplayRGBDCamera, RGBDCamera
+
+logger = logging.getLogger(__name__)
+
+CAMERAS = {"ppg_realsense": RealSenseRGBDCamera, "ppg_replay": ReplayRGBDCamera}
+TOOL_MASK_LENGTH_M = 0.30  # how much of the tool (from the tip along +z) is masked out of the image
+
+
+class PushFailed(RuntimeError):
+    """A push did not complete on the arm; it is not recorded as executed."""
+
+
+class PPGFrankaRobot(NothingToCalibrate, Robot):
+    """A Franka arm pushing a real plant, seen by an RGB-D camera; the same features as ``ppg_sim``.
+
+    ``send_action`` runs the whole primitive as one blocking franky waypoint motion: from home to above
+    the start, insert, push, retract, and back home (out of the camera's view), every target checked
+    against the calibration's safety envelope first. A push outside the (envelope-restricted) action
+    space is clipped to the nearest feasible one, and ``send_action`` returns what was executed.
+    """
+
+    config_class = PPGFrankaRobotConfig
+    name = "ppg_franka"
+
+    def __init__(self, config: PPGFrankaRobotConfig):
+        super().__init__(config)
+        self.config = config
+        self.calibration = ArmCalibration.load(config.calibration_path)
+        if self.calibration.workspace_from_camera is None:
+            raise ValueError(f"{config.calibration_path} has no workspace_from_camera; calibrate the camera first")
+        self.setup = self.calibration.restrict(plant_setup(config.plant, config.excluded_rect))
+        camera_class = CAMERAS.get(config.camera.type)
+        if camera_class is None:
+            raise ValueError(f"--robot.camera.type must be one of {sorted(CAMERAS)}, got {config.camera.type!r}")
+        self.camera: RGBDCamera = camera_class(config.camera)
+        self.cameras = {"camera": self.camera}
+        dynamics = Dynamics(config.velocity_factor, config.acceleration_factor, config.jerk_factor)
+        self.arm = FrankaArm(config.robot_ip, self.calibration, dynamics, config.realtime, config.waypoint_tolerance_m)
+        self.camera_model: CameraModel | None = None
+        self._board = None
+        self.trial = 0
+        self.push_index = 0
+        self.last_report: MotionReport | None = None
+
+    @property
+    def observation_features(self) -> dict:
+        wmap, camera = self.setup.workspace_map, self.camera
+        return observation_features(wmap, camera.height, camera.width, self.config.publish_camera)
+
+    @property
+    def action_features(self) -> dict:
+        return action_features()
+
+    @property
+    def is_connected(self) -> bool:
+        return self.arm.is_connected and self.camera.is_connected
+
+    @check_if_already_connected
+    def connect(self, calibrate: bool = True) -> None:
+        self.camera.connect()
+        self.camera_model = self.camera.intrinsics.camera_model(self.calibration.workspace_from_camera)
+        if self.setup.workspace_map.projection == "board":
+            self._board = board_lookup(self.camera_model, self.setup.workspace_map)
+        self.arm.connect()
+        self._go_home()
+        self.trial, self.push_index = 0, 0
+
+    def _go_home(self) -> None:
+        """Up to clearance height where the tool is, then home: never sweeps through the plant."""
+        tip = self.arm.tip()
+        up = [tip[0], tip[1], max(tip[2], self.setup.clearance_z)]
+        self.arm.move_tip_through(np.array([up, self.calibration.home]))
+
+    @check_if_not_connected
+    def get_observation(self) -> dict:
+        frame = self.camera.read_rgbd()
+        tip = self.arm.tip()
+        occluded = capsule_footprint(
+            self.camera_model, tip, tip + np.array([0.0, 0.0, TOOL_MASK_LENGTH_M]), self.config.tool_radius
+        )
+        maps, _ = make_workspace_maps(
+            frame.rgb, frame.depth, self.camera_model, self.setup.workspace_map, occluded, self._board
+        )
+        state = SceneState(
+            tool_position=tip,
+            plant_index=self.setup.plant_index,
+            variant_index=0,
+            scene_seed=self.trial,
+            push_index=self.push_index,
+        )
+        raw = (frame.rgb, frame.depth) if self.config.publish_camera else (None, None)
+        return to_observation(maps, self.setup.workspace_map, state, *raw)
+
+    @check_if_not_connected
+    def send_action(self, action: Mapping) -> dict:
+        if action and not any(k in action for k in ACTION_NAMES) and set(action) <= set(STATE_KEYS):
+            # lerobot-rollout's return-to-initial-position sends state dicts: go home
+            self._run(None, lambda: self._go_home())
+            return dict(action)
+        push = Push.from_action(action)
+        if push.is_end_of_trial:
+            self._run(None, lambda: self._go_home())
+            if self.push_index:
+                self.trial += 1
+                self.push_index = 0
+                logger.info("Trial %d ended; reset the plant now if the next trial needs a fresh one", self.trial)
+            return push.to_action()
+        executed = self.setup.action_space.clip(push)
+        if not np.allclose(executed.to_array(), push.to_array(), atol=1e-6):
+            logger.info("Push clipped to the workspace: %s -> %s", push, executed)
+        logger.info("Pushing %s", executed)
+        self.last_report = self._run(executed, lambda: self.execute(executed))
+        self.push_index += 1
+        errors = ", ".join(f"{e * 1000:.2f}" for e in self.last_report.waypoint_errors_m)
+        logger.info("Push executed in %.2f s; waypoint errors %s mm", self.last_report.duration_s, errors)
+        return executed.to_action()
+
+    def execute(self, push: Push) -> MotionReport:
+        """The primitive of a feasible push, from home and back home, as one blocking motion."""
+        waypoints = self.calibration.primitive(push, self.setup)
+        slow = self.config.push_speed_factor
+        points = np.vstack([waypoints, self.calibration.home])
+        # above start, insert (slow), push (slow), retract, home
+        return self.arm.move_tip_through(points, [1.0, slow, slow, 1.0, 1.0])
+
+    def _run(self, push: Push | None, motion):
+        """Run a motion; on a fault recover, retract, and raise an error that says what happened."""
+        franky = import_franky()
+        try:
+            return motion()
+        except UnsafeMotion:
+            raise
+        except (ArmFault, franky.Exception, RuntimeError) as err:
+            what = f"The push {push}" if push is not None else "A move home"
+            try:
+                outcome = self.arm.recover(self.setup.clearance_z, err)
+            except ArmFault as recovery_error:
+                outcome = str(recovery_error)
+            raise PushFailed(
+                f"{what} failed on the Franka at {self.config.robot_ip}: {err}. Then {outcome}. "
+                "The push was not recorded as executed; episodes saved before it are kept."
+            ) from err
+
+    @check_if_not_connected
+    def disconnect(self) -> None:
+        try:
+            if self.arm.is_connected:
+                self._go_home()
+        except Exception as err:  # disconnecting after a fault must not hide the fault
+            logger.warning("Could not move the Franka home while disconnecting: %s", err)
+        self.arm.disconnect()
+        self.camera.disconnect()

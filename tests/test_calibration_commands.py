@@ -1,0 +1,105 @@
+"""The calibration commands, as subprocesses: the arm's workspace frame and the camera's pose."""
+
+import json
+
+import numpy as np
+from conftest import CALIBRATIONS, replay_setup, run_command
+from lerobot_robot_ppg.rgbd_camera import open_recording
+
+from ppg_lerobot.arm import ArmCalibration
+
+MARKS = [[0.0, 0.0], [0.15, 0.0], [0.0, 0.15], [-0.15, -0.1], [0.12, 0.14]]
+# spread over the image: a PnP pose's depth is only as good as the marks' spread in pixels
+CAMERA_MARKS = [[-0.35, -0.35], [0.35, -0.35], [0.35, 0.35], [-0.35, 0.35], [0.1, 0.0]]
+
+
+def arm_flags(example: ArmCalibration, output) -> list[str]:
+    return [
+        f"--output={output}",
+        f"--plant={example.plant}",
+        f"--points={json.dumps(MARKS)}",
+        f"--envelope_min={example.envelope.low.tolist()}",
+        f"--envelope_max={example.envelope.high.tolist()}",
+        f"--home={example.home.tolist()}",
+    ]
+
+
+def test_arm_calibration_from_touched_points_recovers_the_frame(tmp_path):
+    example = ArmCalibration.load(CALIBRATIONS / "franky_sim_vines.json")
+    surface = np.array([[*m, 0.0] for m in MARKS])
+    touched = surface @ example.base_from_workspace[:3, :3].T + example.base_from_workspace[:3, 3]
+    touched += np.random.default_rng(1).normal(0, 0.0003, touched.shape)
+    output = tmp_path / "vines.json"
+    result = run_command("ppg-franka-calibrate", *arm_flags(example, output), f"--base_points={touched.tolist()}")
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "Fit RMS" in result.stderr
+    fitted = ArmCalibration.load(output)
+    np.testing.assert_allclose(fitted.base_from_workspace, example.base_from_workspace, atol=2e-3)
+    # a mis-touched mark is refused, and the file is left as it was
+    touched[2] += [0.0, 0.02, 0.0]
+    before = output.read_text()
+    result = run_command("ppg-franka-calibrate", *arm_flags(example, output), f"--base_points={touched.tolist()}")
+    assert result.returncode != 0 and "re-touch the marks" in result.stderr
+    assert output.read_text() == before
+
+
+def test_arm_calibration_touching_with_the_arm_refuses_untouched_marks(tmp_path, franky_sim):
+    """Interactive mode on franky-sim: nobody moves the arm between the prompts, so every mark reads the
+    same tip position, and the fit must refuse it rather than write a calibration."""
+    import subprocess
+
+    from conftest import BIN
+
+    host, _ = franky_sim
+    example = ArmCalibration.load(CALIBRATIONS / "franky_sim_vines.json")
+    command = [
+        str(BIN / "ppg-franka-calibrate"),
+        *arm_flags(example, tmp_path / "x.json"),
+        f"--robot_ip={host}",
+        "--realtime=false",
+    ]
+    result = subprocess.run(command, input="\n" * len(MARKS), capture_output=True, text=True, timeout=120)
+    assert result.returncode != 0
+    assert result.stderr.count("  tip at [") == len(MARKS)  # read from the arm, once per mark
+    assert "target points are (nearly) collinear or coincide" in result.stderr
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_camera_pose_from_marked_pixels(tmp_path):
+    recording, calibration, _ = replay_setup(tmp_path, "vines", frames=1, camera_size=480)
+    truth = ArmCalibration.load(calibration).workspace_from_camera
+    intrinsics, _ = open_recording(recording)
+    model = intrinsics.camera_model(truth)
+    pixels, _ = model.project(np.array([[*m, 0.0] for m in CAMERA_MARKS]))
+    pixels += np.random.default_rng(2).normal(0, 0.2, pixels.shape)  # clicking is not exact
+    example = ArmCalibration.load(CALIBRATIONS / "franky_sim_vines.json")
+    example.save(tmp_path / "target.json")
+    result = run_command(
+        "ppg-camera-calibrate",
+        f"--calibration={tmp_path / 'target.json'}",
+        f"--recording={recording}",
+        f"--points={json.dumps(CAMERA_MARKS)}",
+        f"--pixels={pixels.tolist()}",
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    pose = ArmCalibration.load(tmp_path / "target.json").workspace_from_camera
+    assert np.linalg.norm(pose[:3, 3] - truth[:3, 3]) < 0.02  # at a 1 m stand-off, 0.2 px clicks on a 480 px image
+    assert np.degrees(np.arccos(np.clip((np.trace(pose[:3, :3].T @ truth[:3, :3]) - 1) / 2, -1, 1))) < 1.0
+    # the rest of the file is untouched
+    np.testing.assert_array_equal(
+        ArmCalibration.load(tmp_path / "target.json").base_from_workspace, example.base_from_workspace
+    )
+
+
+def test_camera_capture_writes_a_replayable_recording(tmp_path):
+    recording, _, _ = replay_setup(tmp_path, "dracaena", frames=1)
+    result = run_command(
+        "ppg-camera-capture",
+        "--camera.type=ppg_replay",
+        f"--camera.path={recording}",
+        f"--output_dir={tmp_path / 'copy'}",
+        "--frames=2",
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    intrinsics, frames = open_recording(tmp_path / "copy")
+    assert len(frames) == 2 and intrinsics == open_recording(recording)[0]

@@ -1,0 +1,369 @@
+"""The Franka robot plugin: calibration, the safety envelope, and franky-control driving franky-sim's FR3
+over the real libfranka protocol on loopback (the simulator is started by the tests)."""
+
+import math
+import os
+import signal
+import threading
+from typing import ClassVar
+
+import franky
+import numpy as np
+import pytest
+from conftest import CALIBRATIONS, replay_setup
+from lerobot_robot_ppg import PPGFrankaRobot, PPGFrankaRobotConfig, ReplayRGBDCameraConfig
+from lerobot_robot_ppg.ppg_franka import PushFailed
+
+from ppg_lerobot.actions import ACTION_NAMES, Push
+from ppg_lerobot.arm import ArmCalibration, Envelope, UnsafeMotion, fit_rigid_transform
+from ppg_lerobot.features import maps_from_observation
+from ppg_lerobot.plants import plant_setup
+
+FAST = {"velocity_factor": 0.5, "acceleration_factor": 0.3, "jerk_factor": 0.3}
+WAYPOINT_TOLERANCE_M = 0.001  # what the tests demand of franky-sim's tracking (the robot's fault limit is 5 mm)
+
+
+def make_robot(tmp_path, plant, host, **options) -> PPGFrankaRobot:
+    recording, calibration, _ = replay_setup(tmp_path, plant)
+    config = PPGFrankaRobotConfig(
+        robot_ip=host,
+        plant=plant,
+        calibration_path=str(calibration),
+        camera=ReplayRGBDCameraConfig(path=str(recording)),
+        realtime=False,
+        **{**FAST, **options},
+    )
+    return PPGFrankaRobot(config)
+
+
+# ---- calibration -----------------------------------------------------------------------------------
+def test_calibration_files_round_trip_and_bad_files_are_named(tmp_path):
+    example = ArmCalibration.load(CALIBRATIONS / "franky_sim_vines.json")
+    example.save(tmp_path / "copy.json")
+    again = ArmCalibration.load(tmp_path / "copy.json")
+    np.testing.assert_array_equal(again.base_from_workspace, example.base_from_workspace)
+    assert again.envelope.to_dict() == example.envelope.to_dict()
+    data = example.to_dict()
+
+    def refused(text: str, match: str):
+        path = tmp_path / "bad.json"
+        path.write_text(text)
+        with pytest.raises(ValueError, match=match):
+            ArmCalibration.load(path)
+
+    import json
+
+    refused(json.dumps(data)[:40], "not valid JSON")  # truncated
+    refused(json.dumps({k: v for k, v in data.items() if k != "envelope"}), r"missing \['envelope'\]")
+    sheared = np.array(data["base_from_workspace"])
+    sheared[0, 1] = 0.3
+    refused(json.dumps({**data, "base_from_workspace": sheared.tolist()}), "not orthonormal")
+    refused(json.dumps({**data, "home": [0.0, 0.0, 0.9]}), "home position 0 .* outside the safety envelope")
+    refused(json.dumps({**data, "envelope": {"min": [0, 0, 0], "max": [0.1, -0.1, 0.1]}}), "envelope is empty")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        ArmCalibration.load(tmp_path / "nowhere.json")
+    with pytest.raises(ValueError, match="calibration is for 'vines'"):
+        example.restrict(plant_setup("dracaena"))
+
+
+def test_fit_rigid_transform_recovers_the_board_frame():
+    rng = np.random.default_rng(0)
+    truth = ArmCalibration.load(CALIBRATIONS / "franky_sim_vines.json").base_from_workspace
+    board = np.array([[0, 0, 0], [0.2, 0, 0], [0, 0.2, 0], [-0.2, -0.1, 0], [0.15, 0.18, 0]], dtype=float)
+    touched = board @ truth[:3, :3].T + truth[:3, 3] + rng.normal(0, 0.0005, board.shape)  # 0.5 mm jitter
+    fitted, rms = fit_rigid_transform(board, touched)
+    assert rms < 0.001
+    probe = np.array([0.2, 0.2, 0.1])
+    assert np.linalg.norm((fitted - truth)[:3, :3] @ probe + (fitted - truth)[:3, 3]) < 0.002
+    with pytest.raises(ValueError, match="collinear"):
+        fit_rigid_transform(np.array([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0]]), touched[:3])
+
+
+def test_envelope_restricts_the_action_space_to_whole_cells():
+    calibration = ArmCalibration.load(CALIBRATIONS / "franky_sim_dracaena.json")
+    narrow = ArmCalibration(
+        "dracaena", calibration.base_from_workspace, Envelope([-0.105, -0.2, 0.2], [0.25, 0.2, 0.75]), calibration.home
+    )
+    setup = narrow.restrict(plant_setup("dracaena"))
+    assert setup.action_space.region.x_min == pytest.approx(-0.09)  # whole 2 cm cells of the paper's grid
+    assert setup.action_space.region.x_max == pytest.approx(0.25)
+    for push in setup.action_space.grid():
+        narrow.primitive(Push.from_array(push), setup)  # every grid push fits the envelope
+    with pytest.raises(UnsafeMotion, match=r"push waypoint 0 .* outside the safety envelope"):
+        narrow.primitive(Push(-0.2, 0.0, 0.3, 0.0, 0.1), setup)
+    with pytest.raises(ValueError, match="must hold the insertion heights"):
+        ArmCalibration(
+            "dracaena", calibration.base_from_workspace, Envelope([-1, -1, 0.3], [1, 1, 0.75]), calibration.home
+        ).restrict(plant_setup("dracaena"))
+
+
+# ---- franky-sim: accuracy, observations, faults ------------------------------------------------------
+@pytest.mark.parametrize("plant", ["vines", "dracaena"])
+def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant):
+    host, _ = franky_sim
+    robot = make_robot(tmp_path, plant, host)
+    robot.connect()
+    try:
+        np.testing.assert_allclose(robot.arm.tip(), robot.calibration.home, atol=WAYPOINT_TOLERANCE_M)
+        observation = robot.get_observation()
+        assert set(observation) == set(robot.observation_features)
+        maps = maps_from_observation(observation, robot.setup.workspace_map)
+        _, _, sim_maps = replay_setup(tmp_path / "again", plant)
+        assert (maps.valid == sim_maps[0].valid).mean() > 0.9  # all but the tool's footprint at home
+        z = robot.setup.action_space.z_levels[0]
+        times = []
+        for push in (Push(0.1, 0.0, z, math.pi / 3, 0.12), Push(-0.18, -0.16, z, 0.0, 0.15)):
+            executed = robot.send_action(push.to_action())
+            assert Push.from_action(executed) == push
+            report = robot.last_report
+            assert report.waypoint_errors_m.shape == (5,)
+            assert np.all(report.waypoint_errors_m < WAYPOINT_TOLERANCE_M), report.waypoint_errors_m
+            assert np.all(robot.calibration.envelope.contains(report.trace, tol=WAYPOINT_TOLERANCE_M))
+            times.append(report.duration_s)
+            print(
+                f"{plant}: push {push} in {report.duration_s:.2f} s, waypoint errors (mm) "
+                f"{np.round(report.waypoint_errors_m * 1000, 3).tolist()}"
+            )
+        assert robot.push_index == 2
+        np.testing.assert_allclose(robot.arm.tip(), robot.calibration.home, atol=WAYPOINT_TOLERANCE_M)
+    finally:
+        robot.disconnect()
+
+
+def test_a_fault_mid_push_recovers_retracts_and_is_not_counted(tmp_path, franky_sim):
+    host, server = franky_sim
+    robot = make_robot(tmp_path, "dracaena", host)
+    robot.connect()
+    push = Push(0.1, 0.0, 0.225, 0.0, 0.15)
+    # Freezing the simulator mid-push drops libfranka's 1 kHz packets: the driver raises, as on a
+    # communication fault of a real arm.
+    threading.Timer(1.2, os.kill, (server.pid, signal.SIGSTOP)).start()
+    threading.Timer(3.0, os.kill, (server.pid, signal.SIGCONT)).start()
+    with pytest.raises(PushFailed, match=r"failed on the Franka .*recovered from the error and retracted") as failure:
+        robot.send_action(push.to_action())
+    assert "not recorded as executed" in str(failure.value)
+    assert robot.push_index == 0
+    assert robot.arm.tip()[2] >= robot.setup.clearance_z - WAYPOINT_TOLERANCE_M  # retracted above the plant
+    # (franky-sim's arm tracks later motions of the new session poorly after such a freeze, so the test
+    # stops at the retract; see the issue-6 note.)
+    robot.arm.disconnect()
+
+
+def test_losing_the_arm_mid_push_is_a_clear_error(tmp_path, franky_sim):
+    host, server = franky_sim
+    robot = make_robot(tmp_path, "vines", host)
+    robot.connect()
+    threading.Timer(1.0, server.kill).start()
+    with pytest.raises(PushFailed, match=r"automatic recovery failed, the arm is unreachable"):
+        robot.send_action(Push(0.0, 0.0, 0.012, 0.0, 0.15).to_action())
+    assert not robot.is_connected
+
+
+def test_robot_config_errors_are_named(tmp_path):
+    with pytest.raises(ValueError, match=r"needs --robot\.calibration_path"):
+        PPGFrankaRobotConfig()
+    no_camera = ArmCalibration.load(CALIBRATIONS / "franky_sim_vines.json").to_dict()
+    del no_camera["workspace_from_camera"]
+    path = tmp_path / "cal.json"
+    ArmCalibration.from_dict(no_camera).save(path)
+    with pytest.raises(ValueError, match="no workspace_from_camera"):
+        PPGFrankaRobot(PPGFrankaRobotConfig(calibration_path=str(path)))
+
+
+# ---- the envelope under fuzzing ----------------------------------------------------------------------
+def fuzzed_actions(rng: np.random.Generator, n: int):
+    """NaN, infinite, huge, negative, out-of-grid and plausible values, malformed dicts among them."""
+    specials = [math.nan, math.inf, -math.inf, 1e12, -1e12, 1e3, -1e3, -1.0, -0.01, 0.0, 3.0, -3.0, 40.0]
+    for i in range(n):
+        kind = i % 50
+        if kind == 0:
+            yield {k: v for k, v in zip(ACTION_NAMES, rng.normal(0, 0.2, 5), strict=True) if rng.random() < 0.7}
+        elif kind == 1:
+            yield {**Push(0.0, 0.0, 0.0, 0.0, 0.1).to_action(), ACTION_NAMES[rng.integers(5)]: "far"}
+        elif kind == 2:
+            yield {"tool_x.pos": 0.3, "tool_y.pos": 0.0}  # a state dict (lerobot-rollout's return home)
+        else:
+            values = rng.uniform(-1.5, 1.5, 5) * rng.choice([0.1, 1.0, 10.0], 5)
+            special = rng.random(5) < 0.2
+            values[special] = rng.choice(specials, int(special.sum()))
+            yield dict(zip(ACTION_NAMES, values.tolist(), strict=True))
+
+
+class RecordingArm:
+    """franky.Robot at the driver boundary: records every Cartesian target it is sent and reports the
+    arm at it, so that 10,000 actions run in seconds. Everything above it is the real plugin."""
+
+    def __init__(self, host, realtime_config=None):
+        self.targets: list[np.ndarray] = []
+        self.pose = franky.Affine(np.asarray(TARGETS_START))
+        self.relative_dynamics_factor = None
+        RecordingArm.last = self
+
+    def recover_from_errors(self):
+        return True
+
+    @property
+    def current_cartesian_state(self):
+        return franky.CartesianState(franky.RobotPose(self.pose))
+
+    def move(self, motion):
+        for waypoint in motion.waypoints:
+            self.pose = waypoint.target.pose.end_effector_pose
+            self.targets.append(np.asarray(self.pose.matrix))
+            for callback in RecordingMotion.callbacks:
+                callback(type("State", (), {"O_T_EE": self.pose})(), None, None, None, None)
+        RecordingMotion.callbacks.clear()
+
+
+class RecordingMotion(franky.CartesianWaypointMotion):
+    callbacks: ClassVar[list] = []
+
+    def register_callback(self, callback):
+        RecordingMotion.callbacks.append(callback)
+        super().register_callback(callback)
+
+
+TARGETS_START = np.eye(4)
+
+
+@pytest.mark.parametrize("plant", ["vines", "dracaena"])
+def test_ten_thousand_fuzzed_actions_never_send_a_target_outside_the_envelope(tmp_path, monkeypatch, plant):
+    global TARGETS_START
+    calibration = ArmCalibration.load(CALIBRATIONS / f"franky_sim_{plant}.json")
+    # a tighter envelope than the plant's action space, so clipping and the envelope both matter
+    low, high = calibration.envelope.low.copy(), calibration.envelope.high.copy()
+    low[:2], high[:2] = low[:2] + 0.05, high[:2] - 0.03
+    tight = ArmCalibration(
+        plant,
+        calibration.base_from_workspace,
+        Envelope(low, high),
+        calibration.home,
+        workspace_from_camera=calibration.workspace_from_camera,
+    )
+    TARGETS_START = tight.ee_targets(tight.home)[0]
+    monkeypatch.setattr(franky, "Robot", RecordingArm)
+    monkeypatch.setattr(franky, "CartesianWaypointMotion", RecordingMotion)
+    robot = make_robot(tmp_path, plant, "127.0.0.1")
+    tight.save(robot.config.calibration_path)
+    robot = PPGFrankaRobot(robot.config)
+    robot.connect()
+    outcomes = {"executed": 0, "refused": 0, "ended": 0}
+    for action in fuzzed_actions(np.random.default_rng(7), 10_000):
+        try:
+            executed = robot.send_action(action)
+        except ValueError as err:
+            assert "Push" in str(err) or "push" in str(err)
+            outcomes["refused"] += 1
+            continue
+        outcomes["ended" if "push_length.pos" not in executed or executed["push_length.pos"] < 0 else "executed"] += 1
+    targets = np.stack(RecordingArm.last.targets)
+    tips = tight.tip_of(targets)  # back from the EE poses the arm received, independently of the plugin
+    escapes = int((~tight.envelope.contains(tips, tol=1e-9)).sum())
+    print(
+        f"{plant}: {sum(outcomes.values())} fuzzed actions {outcomes}, {len(targets)} targets sent, {escapes} escapes"
+    )
+    assert sum(outcomes.values()) == 10_000
+    assert escapes == 0
+    assert outcomes["executed"] > 1000 and outcomes["refused"] > 1000 and outcomes["ended"] > 100
+    assert len(targets) >= 5 * outcomes["executed"]
+
+
+# ---- lerobot-record on franky-sim --------------------------------------------------------------------
+def test_killing_the_arm_under_lerobot_record_keeps_the_finished_episodes(tmp_path, franky_sim):
+    import subprocess
+    import time
+
+    from conftest import BIN, record_dataset_flags
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    host, server = franky_sim
+    recording, calibration, _ = replay_setup(tmp_path, "dracaena")
+    root = tmp_path / "dataset"
+    command = [
+        str(BIN / "lerobot-record"),
+        "--robot.type=ppg_franka",
+        f"--robot.robot_ip={host}",
+        "--robot.plant=dracaena",
+        f"--robot.calibration_path={calibration}",
+        "--robot.camera.type=ppg_replay",
+        f"--robot.camera.path={recording}",
+        "--robot.realtime=false",
+        *(f"--robot.{k}={v}" for k, v in FAST.items()),
+        "--teleop.type=ppg_random_push",
+        "--teleop.plant=dracaena",
+        f"--teleop.calibration_path={calibration}",
+        "--teleop.pushes_per_trial=2",
+        *record_dataset_flags("local/franka_test", root, episodes=5, episode_time_s=5),
+    ]
+    record = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    output = []
+    deadline = time.monotonic() + 300
+    second_episode = False
+    for line in record.stdout:
+        output.append(line)
+        second_episode |= "Recording episode 1" in line
+        if second_episode and "Pushing Push" in line:
+            time.sleep(0.8)  # well inside the ~2.5 s primitive
+            server.kill()
+            break
+        assert time.monotonic() < deadline, "".join(output[-30:])
+    output.extend(record.stdout)
+    record.wait(timeout=120)
+    log = "".join(output)
+    assert record.returncode != 0, log[-3000:]
+    assert "PushFailed" in log and "the arm is unreachable" in log and "not recorded as executed" in log, log[-3000:]
+    dataset = LeRobotDataset("local/franka_test", root=root)
+    assert dataset.num_episodes == 1  # the finished episode; the one cut short is not in the dataset
+    frame = dataset[0]
+    assert frame["observation.images.map_depth"].shape[-2:] == (386, 400)
+    assert set(dataset.meta.features) >= {"action", "observation.state", "observation.images.camera_rgb"}
+
+
+def test_lerobot_rollout_runs_srpnet_on_franky_sim(tmp_path, franky_sim):
+    from conftest import run_command
+
+    host, _ = franky_sim
+    recording, calibration, _ = replay_setup(tmp_path, "vines")
+    checkpoint = CALIBRATIONS.parents[1] / "policies" / "lerobot_policy_srpnet" / "pretrained" / "vines"
+    result = run_command(
+        "lerobot-rollout",
+        "--robot.type=ppg_franka",
+        f"--robot.robot_ip={host}",
+        "--robot.plant=vines",
+        f"--robot.calibration_path={calibration}",
+        "--robot.camera.type=ppg_replay",
+        f"--robot.camera.path={recording}",
+        "--robot.realtime=false",
+        *(f"--robot.{k}={v}" for k, v in FAST.items()),
+        f"--policy.path={checkpoint}",
+        "--policy.cem_samples=20",
+        "--policy.depth_unit=m",
+        "--duration=6",
+        "--fps=1",
+        "--task=reveal the board",
+        "--play_sounds=false",
+        "--return_to_initial_position=false",
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stderr.count("SRPNet plans push") >= 1 and "Traceback" not in result.stderr, result.stderr[-3000:]
+    assert result.stderr.count("Push executed in") >= 1
+
+
+def test_random_push_teleop_stays_inside_a_calibrated_envelope(tmp_path):
+    from lerobot_robot_ppg import RandomPushTeleop, RandomPushTeleopConfig
+
+    calibration = ArmCalibration.load(CALIBRATIONS / "franky_sim_dracaena.json")
+    tight = ArmCalibration(
+        "dracaena", calibration.base_from_workspace, Envelope([-0.1, -0.1, 0.2], [0.2, 0.1, 0.75]), calibration.home
+    )
+    tight.save(tmp_path / "tight.json")
+    teleop = RandomPushTeleop(RandomPushTeleopConfig(plant="dracaena", calibration_path=str(tmp_path / "tight.json")))
+    teleop.connect()
+    setup = tight.restrict(plant_setup("dracaena"))
+    pushes = [Push.from_action(teleop.get_action()) for _ in range(300)]
+    starts = np.array([[p.x, p.y] for p in pushes if not p.is_end_of_trial])
+    assert len(starts) > 250 and starts[:, 0].min() >= -0.1 and starts[:, 0].max() <= 0.2
+    for push in pushes:
+        if not push.is_end_of_trial:
+            tight.primitive(push, setup)  # raises if any waypoint leaves the envelope
