@@ -28,9 +28,18 @@ NO_DEPTH_BELOW_M = 0.02
 NEAR_PLANE_M = 0.01  # robot parts closer to the camera's lens plane are not drawn into its mask
 
 
+INTRINSIC_KEYS = ("width", "height", "fx", "fy", "cx", "cy")
+
+
+def _require_keys(data: dict, keys: tuple[str, ...], what: str) -> None:
+    missing = [k for k in keys if k not in data]
+    if missing:
+        raise ValueError(f"{what} missing {missing}")
+
+
 @dataclass(frozen=True)
-class CameraModel:
-    """A pinhole camera with its pose in the workspace frame."""
+class Intrinsics:
+    """A pinhole camera's image size and projection (OpenCV convention)."""
 
     width: int
     height: int
@@ -38,6 +47,32 @@ class CameraModel:
     fy: float
     cx: float
     cy: float
+
+    @property
+    def matrix(self) -> np.ndarray:
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+    @property
+    def pinhole(self) -> Intrinsics:
+        """These intrinsics alone (of a CameraModel: without its pose)."""
+        return Intrinsics(**Intrinsics.to_dict(self))
+
+    def camera_model(self, workspace_from_camera: np.ndarray) -> CameraModel:
+        return CameraModel(**Intrinsics.to_dict(self), workspace_from_camera=workspace_from_camera)
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in INTRINSIC_KEYS}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Intrinsics:
+        _require_keys(data, INTRINSIC_KEYS, "Camera intrinsics are")
+        return Intrinsics(int(data["width"]), int(data["height"]), *(float(data[k]) for k in INTRINSIC_KEYS[2:]))
+
+
+@dataclass(frozen=True)
+class CameraModel(Intrinsics):
+    """A pinhole camera with its pose in the workspace frame."""
+
     workspace_from_camera: np.ndarray = field(repr=False)
 
     def __post_init__(self):
@@ -45,10 +80,6 @@ class CameraModel:
         if pose.shape != (4, 4) or not np.allclose(pose[3], [0, 0, 0, 1]):
             raise ValueError("workspace_from_camera must be a 4x4 homogeneous transform")
         object.__setattr__(self, "workspace_from_camera", pose)
-
-    @property
-    def intrinsics(self) -> np.ndarray:
-        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
 
     @property
     def camera_from_workspace(self) -> np.ndarray:
@@ -70,28 +101,12 @@ class CameraModel:
         return transform_points(self.workspace_from_camera, cam.reshape(-1, 3)).reshape(self.height, self.width, 3)
 
     def to_dict(self) -> dict:
-        return {
-            "width": self.width,
-            "height": self.height,
-            "fx": self.fx,
-            "fy": self.fy,
-            "cx": self.cx,
-            "cy": self.cy,
-            "workspace_from_camera": self.workspace_from_camera.tolist(),
-        }
+        return {**Intrinsics.to_dict(self), "workspace_from_camera": self.workspace_from_camera.tolist()}
 
     @classmethod
     def from_dict(cls, data: dict) -> CameraModel:
-        keys = ("width", "height", "fx", "fy", "cx", "cy", "workspace_from_camera")
-        missing = [k for k in keys if k not in data]
-        if missing:
-            raise ValueError(f"Camera calibration is missing {missing}")
-        return cls(
-            int(data["width"]),
-            int(data["height"]),
-            *(float(data[k]) for k in ("fx", "fy", "cx", "cy")),
-            np.asarray(data["workspace_from_camera"], dtype=np.float64),
-        )
+        _require_keys(data, (*INTRINSIC_KEYS, "workspace_from_camera"), "Camera calibration is")
+        return Intrinsics.from_dict(data).camera_model(np.asarray(data["workspace_from_camera"], dtype=np.float64))
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(self.to_dict(), indent=2))

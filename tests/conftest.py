@@ -161,7 +161,7 @@ def franky_sim():
 def replay_setup(directory: Path, plant: str, frames: int = 2, camera_size: int = 128) -> tuple[Path, Path, list]:
     """A recording of the real simulator's camera and the example franky-sim calibration with that
     camera's pose: returns (recording dir, calibration file, the simulator's workspace maps per frame)."""
-    from lerobot_robot_ppg.rgbd_camera import Intrinsics, RGBDFrame, save_recording
+    from lerobot_robot_ppg.rgbd_camera import RGBDFrame, save_recording
 
     from ppg_lerobot.arm import ArmCalibration
 
@@ -178,9 +178,7 @@ def replay_setup(directory: Path, plant: str, frames: int = 2, camera_size: int 
     finally:
         sim.close()
     recording = directory / f"{plant}_recording"
-    save_recording(
-        recording, Intrinsics(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy), recorded
-    )
+    save_recording(recording, camera.pinhole, recorded)
     example = ArmCalibration.load(CALIBRATIONS / f"franky_sim_{plant}.json")
     calibration = directory / f"{plant}_calibration.json"
     dataclasses.replace(example, workspace_from_camera=camera.workspace_from_camera).save(calibration)

@@ -129,7 +129,7 @@ def camera_pose(points: np.ndarray, pixels: np.ndarray, intrinsics) -> tuple[np.
         raise ValueError(
             f"Need at least 4 marks with one [u, v] pixel each, got {len(points)} marks, pixels {pixels.shape}"
         )
-    k = np.array([[intrinsics.fx, 0, intrinsics.cx], [0, intrinsics.fy, intrinsics.cy], [0, 0, 1.0]])
+    k = intrinsics.matrix
     ok, rvec, tvec = cv2.solvePnP(points, pixels, k, None, flags=cv2.SOLVEPNP_IPPE)
     if not ok:
         raise ValueError("PnP found no camera pose for these marks")

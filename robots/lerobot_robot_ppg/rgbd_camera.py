@@ -9,38 +9,18 @@ from __future__ import annotations
 
 import json
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 from lerobot.cameras import Camera
 
-from ppg_lerobot.geometry import CameraModel
+from ppg_lerobot.geometry import Intrinsics
 
 from .config_rgbd_camera import RealSenseRGBDCameraConfig, ReplayRGBDCameraConfig
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class Intrinsics:
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-
-    def camera_model(self, workspace_from_camera: np.ndarray) -> CameraModel:
-        return CameraModel(self.width, self.height, self.fx, self.fy, self.cx, self.cy, workspace_from_camera)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Intrinsics:
-        missing = [k for k in ("width", "height", "fx", "fy", "cx", "cy") if k not in data]
-        if missing:
-            raise ValueError(f"Camera intrinsics are missing {missing}")
-        return cls(int(data["width"]), int(data["height"]), *(float(data[k]) for k in ("fx", "fy", "cx", "cy")))
 
 
 @dataclass
@@ -191,7 +171,7 @@ class ReplayRGBDCamera(RGBDCamera):
 def save_recording(path: str | Path, intrinsics: Intrinsics, frames: list[RGBDFrame]) -> None:
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
-    (path / "intrinsics.json").write_text(json.dumps(asdict(intrinsics), indent=2) + "\n")
+    (path / "intrinsics.json").write_text(json.dumps(intrinsics.to_dict(), indent=2) + "\n")
     for i, frame in enumerate(frames):
         millimetres = np.clip(np.rint(np.asarray(frame.depth, dtype=np.float64) * 1000.0), 0, 65535).astype(np.uint16)
         cv2.imwrite(str(path / f"{i:06d}_rgb.png"), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
