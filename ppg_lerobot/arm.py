@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .actions import Push, Rect, push_waypoints
+from .geometry import transform_points
 from .plants import PlantSetup
 
 ROTATION_TOLERANCE = 1e-6  # how far from orthonormal a calibrated rotation may be
@@ -114,7 +115,7 @@ class ArmCalibration:
         """Tool-tip positions (N, 3) in the workspace frame -> (N, 4, 4) EE poses in the base frame."""
         tips = np.atleast_2d(np.asarray(tip_points, dtype=np.float64))
         rotation = self.ee_rotation
-        tips_base = tips @ self.base_from_workspace[:3, :3].T + self.base_from_workspace[:3, 3]
+        tips_base = transform_points(self.base_from_workspace, tips)
         poses = np.tile(np.eye(4), (len(tips), 1, 1))
         poses[:, :3, :3] = rotation
         poses[:, :3, 3] = tips_base - rotation @ self.tip_in_ee
@@ -124,8 +125,7 @@ class ArmCalibration:
         """The tool tip (workspace frame) of EE poses (4, 4) or (N, 4, 4) in the base frame."""
         poses = np.asarray(base_from_ee, dtype=np.float64).reshape(-1, 4, 4)
         tips_base = poses[:, :3, :3] @ self.tip_in_ee + poses[:, :3, 3]
-        ws = self.workspace_from_base
-        tips = tips_base @ ws[:3, :3].T + ws[:3, 3]
+        tips = transform_points(self.workspace_from_base, tips_base)
         return tips[0] if np.ndim(base_from_ee) == 2 else tips
 
     # ---- the action space the envelope allows ------------------------------------------------------
@@ -200,8 +200,9 @@ class ArmCalibration:
             raise ValueError(f"Arm calibration {path}: {err}") from err
 
 
-def fit_rigid_transform(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, float]:
-    """The rigid transform T (4x4) minimising |T source - target| (Kabsch), and its RMS residual (m).
+def fit_rigid_transform(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rigid transform T (4x4) minimising |T source - target| (Kabsch), and each point's residual
+    distance |T source_i - target_i| (m).
 
     ``source`` and ``target`` are matching (N, 3) points, N >= 3 and not all on one line.
     """
@@ -221,8 +222,11 @@ def fit_rigid_transform(source: np.ndarray, target: np.ndarray) -> tuple[np.ndar
     transform = np.eye(4)
     transform[:3, :3] = rotation
     transform[:3, 3] = dst.mean(0) - rotation @ src.mean(0)
-    residual = dst - (src @ rotation.T + transform[:3, 3])
-    return transform, float(np.sqrt(np.mean(np.sum(residual**2, axis=1))))
+    return transform, np.linalg.norm(transform_points(transform, src) - dst, axis=1)
+
+
+def rms(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(values))))
 
 
 def _rigid(matrix, name: str) -> np.ndarray:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .geometry import WorkspaceMap, WorkspaceMaps
+from .geometry import WorkspaceMap, WorkspaceMaps, transform_points
 from .registration import DEFAULT_REGISTRATION, Registration, RegistrationParams, plant_points, register
 
 
@@ -84,7 +84,7 @@ def revealed_dracaena(
     valid = _pair_valid(before, after)
     plant_before = plant_points(before, wmap, params.min_plant_height)
     registration = register(plant_before, plant_points(after, wmap, params.min_plant_height), params)
-    moved = plant_before @ registration.transform[:3, :3].T + registration.transform[:3, 3]
+    moved = transform_points(registration.transform, plant_before)
     aligned_before = splat_heights(moved, wmap)
     aligned_drop = cv2.medianBlur((aligned_before - after.height).astype(np.float32), 5)
     raw_drop = cv2.medianBlur((before.height - after.height).astype(np.float32), 5)

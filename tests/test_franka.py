@@ -15,7 +15,7 @@ from lerobot_robot_ppg import PPGFrankaRobot, PPGFrankaRobotConfig, ReplayRGBDCa
 from lerobot_robot_ppg.ppg_franka import PushFailed
 
 from ppg_lerobot.actions import ACTION_NAMES, Push
-from ppg_lerobot.arm import ArmCalibration, Envelope, UnsafeMotion, fit_rigid_transform
+from ppg_lerobot.arm import ArmCalibration, Envelope, UnsafeMotion, fit_rigid_transform, rms
 from ppg_lerobot.features import maps_from_observation
 from ppg_lerobot.plants import plant_setup
 
@@ -71,8 +71,8 @@ def test_fit_rigid_transform_recovers_the_board_frame():
     truth = ArmCalibration.load(CALIBRATIONS / "franky_sim_vines.json").base_from_workspace
     board = np.array([[0, 0, 0], [0.2, 0, 0], [0, 0.2, 0], [-0.2, -0.1, 0], [0.15, 0.18, 0]], dtype=float)
     touched = board @ truth[:3, :3].T + truth[:3, 3] + rng.normal(0, 0.0005, board.shape)  # 0.5 mm jitter
-    fitted, rms = fit_rigid_transform(board, touched)
-    assert rms < 0.001
+    fitted, residuals = fit_rigid_transform(board, touched)
+    assert rms(residuals) < 0.001
     probe = np.array([0.2, 0.2, 0.1])
     assert np.linalg.norm((fitted - truth)[:3, :3] @ probe + (fitted - truth)[:3, 3]) < 0.002
     with pytest.raises(ValueError, match="collinear"):

@@ -16,7 +16,7 @@ import draccus
 import numpy as np
 from lerobot.cameras import CameraConfig
 
-from ppg_lerobot.arm import ArmCalibration, Envelope, fit_rigid_transform
+from ppg_lerobot.arm import ArmCalibration, Envelope, fit_rigid_transform, rms
 
 from .config_rgbd_camera import RealSenseRGBDCameraConfig
 from .franka_arm import Dynamics, FrankaArm
@@ -69,11 +69,13 @@ def calibrate_arm(cfg: ArmCalibrationConfig) -> None:
     base = np.asarray(cfg.base_points, dtype=np.float64) if cfg.base_points else touch_marks(cfg, surface)
     if base.shape != surface.shape:
         raise ValueError(f"--base_points needs one [x, y, z] per mark ({len(surface)}), got shape {base.shape}")
-    base_from_workspace, rms = fit_rigid_transform(surface, base)
-    residuals = np.linalg.norm(surface @ base_from_workspace[:3, :3].T + base_from_workspace[:3, 3] - base, axis=1)
-    logger.info("Fit RMS %.2f mm; per mark %s mm", rms * 1000, np.round(residuals * 1000, 2).tolist())
-    if rms > cfg.max_rms_m:
-        raise ValueError(f"The fit's RMS {rms * 1000:.1f} mm exceeds {cfg.max_rms_m * 1000:.1f} mm: re-touch the marks")
+    base_from_workspace, residuals = fit_rigid_transform(surface, base)
+    error = rms(residuals)
+    logger.info("Fit RMS %.2f mm; per mark %s mm", error * 1000, np.round(residuals * 1000, 2).tolist())
+    if error > cfg.max_rms_m:
+        raise ValueError(
+            f"The fit's RMS {error * 1000:.1f} mm exceeds {cfg.max_rms_m * 1000:.1f} mm: re-touch the marks"
+        )
     output = Path(cfg.output)
     camera = ArmCalibration.load(output).workspace_from_camera if output.is_file() else None
     calibration = ArmCalibration(
@@ -134,11 +136,11 @@ def camera_pose(points: np.ndarray, pixels: np.ndarray, intrinsics) -> tuple[np.
     if not ok:
         raise ValueError("PnP found no camera pose for these marks")
     projected, _ = cv2.projectPoints(points, rvec, tvec, k, None)
-    rms = float(np.sqrt(np.mean(np.sum((projected[:, 0] - pixels) ** 2, axis=1))))
+    reprojection = rms(np.linalg.norm(projected[:, 0] - pixels, axis=1))
     camera_from_workspace = np.eye(4)
     camera_from_workspace[:3, :3] = cv2.Rodrigues(rvec)[0]
     camera_from_workspace[:3, 3] = tvec[:, 0]
-    return np.linalg.inv(camera_from_workspace), rms
+    return np.linalg.inv(camera_from_workspace), reprojection
 
 
 @draccus.wrap()
@@ -147,10 +149,10 @@ def calibrate_camera(cfg: CameraCalibrationConfig) -> None:
     if not cfg.calibration or not cfg.recording:
         raise ValueError("--calibration and --recording are required")
     intrinsics, _ = open_recording(cfg.recording)
-    pose, rms = camera_pose(np.asarray(cfg.points), np.asarray(cfg.pixels), intrinsics)
-    logger.info("Camera at %s m (workspace frame), reprojection RMS %.2f px", np.round(pose[:3, 3], 4).tolist(), rms)
-    if rms > cfg.max_rms_px:
-        raise ValueError(f"Reprojection RMS {rms:.1f} px exceeds {cfg.max_rms_px} px: check the marks' pixels")
+    pose, error = camera_pose(np.asarray(cfg.points), np.asarray(cfg.pixels), intrinsics)
+    logger.info("Camera at %s m (workspace frame), reprojection RMS %.2f px", np.round(pose[:3, 3], 4).tolist(), error)
+    if error > cfg.max_rms_px:
+        raise ValueError(f"Reprojection RMS {error:.1f} px exceeds {cfg.max_rms_px} px: check the marks' pixels")
     calibration = ArmCalibration.load(cfg.calibration)
     ArmCalibration.from_dict({**calibration.to_dict(), "workspace_from_camera": pose.tolist()}).save(cfg.calibration)
     logger.info("Updated workspace_from_camera in %s", cfg.calibration)
