@@ -63,6 +63,12 @@ def action_features() -> dict:
     return dict.fromkeys(ACTION_NAMES, float)
 
 
+def is_state_command(action: Mapping) -> bool:
+    """A dict of state keys and no push keys: lerobot-rollout's return-to-initial-position command,
+    which a ppg robot answers by parking its tool instead of pushing."""
+    return bool(action) and not any(k in action for k in ACTION_NAMES) and set(action) <= set(STATE_KEYS)
+
+
 def to_observation(
     maps: WorkspaceMaps,
     wmap: WorkspaceMap,

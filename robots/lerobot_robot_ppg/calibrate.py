@@ -20,7 +20,7 @@ from ppg_lerobot.arm import ArmCalibration, Envelope, fit_rigid_transform, rms
 
 from .config_rgbd_camera import RealSenseRGBDCameraConfig
 from .franka_arm import Dynamics, FrankaArm
-from .rgbd_camera import RealSenseRGBDCamera, ReplayRGBDCamera, open_recording, save_recording
+from .rgbd_camera import make_rgbd_camera, open_recording, save_recording
 
 logger = logging.getLogger(__name__)
 MAX_RMS_M = 0.003  # a fit worse than this means a mis-touched mark or wrong coordinates
@@ -104,8 +104,7 @@ def capture(cfg: CaptureConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
     if not cfg.output_dir:
         raise ValueError("--output_dir is required")
-    camera_class = {"ppg_realsense": RealSenseRGBDCamera, "ppg_replay": ReplayRGBDCamera}[cfg.camera.type]
-    camera = camera_class(cfg.camera)
+    camera = make_rgbd_camera(cfg.camera, "--camera.type")
     camera.connect()
     try:
         save_recording(cfg.output_dir, camera.intrinsics, [camera.read_rgbd() for _ in range(cfg.frames)])

@@ -7,20 +7,25 @@ import numpy as np
 from lerobot.robots import Robot
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
-from ppg_lerobot.actions import ACTION_NAMES, Push
+from ppg_lerobot.actions import Push
 from ppg_lerobot.arm import ArmCalibration, UnsafeMotion
-from ppg_lerobot.features import STATE_KEYS, SceneState, action_features, observation_features, to_observation
+from ppg_lerobot.features import (
+    SceneState,
+    action_features,
+    is_state_command,
+    observation_features,
+    to_observation,
+)
 from ppg_lerobot.geometry import CameraModel, board_lookup, capsule_footprint, make_workspace_maps
 from ppg_lerobot.plants import plant_setup
 
 from .config_ppg_franka import PPGFrankaRobotConfig
-from .devices import NothingToCalibrate
+from .devices import NothingToCalibrate, log_clipping
 from .franka_arm import ArmFault, Dynamics, FrankaArm, MotionReport, import_franky
-from .rgbd_camera import RealSenseRGBDCamera, ReplayRGBDCamera, RGBDCamera
+from .rgbd_camera import RGBDCamera, make_rgbd_camera
 
 logger = logging.getLogger(__name__)
 
-CAMERAS = {"ppg_realsense": RealSenseRGBDCamera, "ppg_replay": ReplayRGBDCamera}
 TOOL_MASK_LENGTH_M = 0.30  # how much of the tool (from the tip along +z) is masked out of the image
 
 
@@ -47,10 +52,7 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
         if self.calibration.workspace_from_camera is None:
             raise ValueError(f"{config.calibration_path} has no workspace_from_camera; calibrate the camera first")
         self.setup = self.calibration.restrict(plant_setup(config.plant, config.excluded_rect))
-        camera_class = CAMERAS.get(config.camera.type)
-        if camera_class is None:
-            raise ValueError(f"--robot.camera.type must be one of {sorted(CAMERAS)}, got {config.camera.type!r}")
-        self.camera: RGBDCamera = camera_class(config.camera)
+        self.camera: RGBDCamera = make_rgbd_camera(config.camera)
         self.cameras = {"camera": self.camera}
         dynamics = Dynamics(config.velocity_factor, config.acceleration_factor, config.jerk_factor)
         self.arm = FrankaArm(config.robot_ip, self.calibration, dynamics, config.realtime, config.waypoint_tolerance_m)
@@ -111,21 +113,20 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
 
     @check_if_not_connected
     def send_action(self, action: Mapping) -> dict:
-        if action and not any(k in action for k in ACTION_NAMES) and set(action) <= set(STATE_KEYS):
+        if is_state_command(action):
             # lerobot-rollout's return-to-initial-position sends state dicts: go home
-            self._run(None, lambda: self._go_home())
+            self._run(None, self._go_home)
             return dict(action)
         push = Push.from_action(action)
         if push.is_end_of_trial:
-            self._run(None, lambda: self._go_home())
+            self._run(None, self._go_home)
             if self.push_index:
                 self.trial += 1
                 self.push_index = 0
                 logger.info("Trial %d ended; reset the plant now if the next trial needs a fresh one", self.trial)
             return push.to_action()
         executed = self.setup.action_space.clip(push)
-        if not np.allclose(executed.to_array(), push.to_array(), atol=1e-6):
-            logger.info("Push clipped to the workspace: %s -> %s", push, executed)
+        log_clipping(push, executed)
         logger.info("Pushing %s", executed)
         self.last_report = self._run(executed, lambda: self.execute(executed))
         self.push_index += 1

@@ -3,17 +3,22 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping
 
-import numpy as np
 from lerobot.robots import Robot
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
-from ppg_lerobot.actions import ACTION_NAMES, Push
-from ppg_lerobot.features import STATE_KEYS, SceneState, action_features, observation_features, to_observation
+from ppg_lerobot.actions import Push
+from ppg_lerobot.features import (
+    SceneState,
+    action_features,
+    is_state_command,
+    observation_features,
+    to_observation,
+)
 from ppg_lerobot.plants import plant_setup
 from ppg_lerobot.sim import VARIANTS, PlantSim
 
 from .config_ppg_sim import PPGSimRobotConfig
-from .devices import NothingToCalibrate
+from .devices import NothingToCalibrate, log_clipping
 
 logger = logging.getLogger(__name__)
 
@@ -80,7 +85,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
 
     @check_if_not_connected
     def send_action(self, action: Mapping) -> dict:
-        if action and not any(k in action for k in ACTION_NAMES) and set(action) <= set(STATE_KEYS):
+        if is_state_command(action):
             # lerobot-rollout's return-to-initial-position sends state dicts: park the tool
             self.sim.park()
             return dict(action)
@@ -92,8 +97,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
             return push.to_action()
         result = self.sim.push(push)
         self.push_index += 1
-        if not np.allclose(result.executed.to_array(), push.to_array(), atol=1e-6):  # not float32 rounding
-            logger.info("Push clipped to the workspace: %s -> %s", push, result.executed)
+        log_clipping(push, result.executed)
         return result.executed.to_action()
 
     @check_if_not_connected

@@ -168,6 +168,17 @@ class ReplayRGBDCamera(RGBDCamera):
         self.intrinsics, self._frames = None, []
 
 
+RGBD_CAMERAS = {"ppg_realsense": RealSenseRGBDCamera, "ppg_replay": ReplayRGBDCamera}
+
+
+def make_rgbd_camera(config, option: str = "--robot.camera.type") -> RGBDCamera:
+    """The RGB-D camera of a camera config; ``option`` names the flag in the error for other types."""
+    camera_class = RGBD_CAMERAS.get(config.type)
+    if camera_class is None:
+        raise ValueError(f"{option} must be one of {sorted(RGBD_CAMERAS)}, got {config.type!r}")
+    return camera_class(config)
+
+
 def save_recording(path: str | Path, intrinsics: Intrinsics, frames: list[RGBDFrame]) -> None:
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
