@@ -174,7 +174,7 @@ def replay_setup(directory: Path, plant: str, frames: int = 2, camera_size: int 
             seen = sim.observe()
             recorded.append(RGBDFrame(seen.camera_rgb, seen.camera_depth))
             maps.append(seen.maps)
-            sim.push(sim.setup.action_space.clip(Push(0.0, 0.05, 0.3, 0.0, 0.1)))
+            sim.push(Push(0.0, 0.05, 0.3, 0.0, 0.1))  # clipped to the plant's action space
     finally:
         sim.close()
     recording = directory / f"{plant}_recording"

@@ -1,6 +1,7 @@
 """The Franka robot plugin: calibration, the safety envelope, and franky-control driving franky-sim's FR3
 over the real libfranka protocol on loopback (the simulator is started by the tests)."""
 
+import dataclasses
 import math
 import os
 import signal
@@ -23,8 +24,12 @@ FAST = {"velocity_factor": 0.5, "acceleration_factor": 0.3, "jerk_factor": 0.3}
 WAYPOINT_TOLERANCE_M = 0.001  # what the tests demand of franky-sim's tracking (the robot's fault limit is 5 mm)
 
 
-def make_robot(tmp_path, plant, host, **options) -> PPGFrankaRobot:
-    recording, calibration, _ = replay_setup(tmp_path, plant)
+def make_robot(tmp_path, plant, host, envelope: Envelope | None = None, **options) -> tuple[PPGFrankaRobot, list]:
+    """The Franka robot on a replayed camera, and the simulator's own maps of the replayed frames;
+    ``envelope`` replaces the example calibration's."""
+    recording, calibration, sim_maps = replay_setup(tmp_path, plant)
+    if envelope is not None:
+        dataclasses.replace(ArmCalibration.load(calibration), envelope=envelope).save(calibration)
     config = PPGFrankaRobotConfig(
         robot_ip=host,
         plant=plant,
@@ -33,7 +38,7 @@ def make_robot(tmp_path, plant, host, **options) -> PPGFrankaRobot:
         realtime=False,
         **{**FAST, **options},
     )
-    return PPGFrankaRobot(config)
+    return PPGFrankaRobot(config), sim_maps
 
 
 # ---- calibration -----------------------------------------------------------------------------------
@@ -101,14 +106,13 @@ def test_envelope_restricts_the_action_space_to_whole_cells():
 @pytest.mark.parametrize("plant", ["vines", "dracaena"])
 def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant):
     host, _ = franky_sim
-    robot = make_robot(tmp_path, plant, host)
+    robot, sim_maps = make_robot(tmp_path, plant, host)
     robot.connect()
     try:
         np.testing.assert_allclose(robot.arm.tip(), robot.calibration.home, atol=WAYPOINT_TOLERANCE_M)
         observation = robot.get_observation()
         assert set(observation) == set(robot.observation_features)
         maps = maps_from_observation(observation, robot.setup.workspace_map)
-        _, _, sim_maps = replay_setup(tmp_path / "again", plant)
         assert (maps.valid == sim_maps[0].valid).mean() > 0.9  # all but the tool's footprint at home
         z = robot.setup.action_space.z_levels[0]
         times = []
@@ -132,7 +136,7 @@ def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant)
 
 def test_a_fault_mid_push_recovers_retracts_and_is_not_counted(tmp_path, franky_sim):
     host, server = franky_sim
-    robot = make_robot(tmp_path, "dracaena", host)
+    robot, _ = make_robot(tmp_path, "dracaena", host)
     robot.connect()
     push = Push(0.1, 0.0, 0.225, 0.0, 0.15)
     # Freezing the simulator mid-push drops libfranka's 1 kHz packets: the driver raises, as on a
@@ -151,7 +155,7 @@ def test_a_fault_mid_push_recovers_retracts_and_is_not_counted(tmp_path, franky_
 
 def test_losing_the_arm_mid_push_is_a_clear_error(tmp_path, franky_sim):
     host, server = franky_sim
-    robot = make_robot(tmp_path, "vines", host)
+    robot, _ = make_robot(tmp_path, "vines", host)
     robot.connect()
     threading.Timer(1.0, server.kill).start()
     with pytest.raises(PushFailed, match=r"automatic recovery failed, the arm is unreachable"):
@@ -193,9 +197,11 @@ class RecordingArm:
     """franky.Robot at the driver boundary: records every Cartesian target it is sent and reports the
     arm at it, so that 10,000 actions run in seconds. Everything above it is the real plugin."""
 
+    start: ClassVar[np.ndarray] = np.eye(4)  # the EE pose it reports before the first motion
+
     def __init__(self, host, realtime_config=None):
         self.targets: list[np.ndarray] = []
-        self.pose = franky.Affine(np.asarray(TARGETS_START))
+        self.pose = franky.Affine(np.asarray(self.start))
         self.relative_dynamics_factor = None
         RecordingArm.last = self
 
@@ -223,29 +229,17 @@ class RecordingMotion(franky.CartesianWaypointMotion):
         super().register_callback(callback)
 
 
-TARGETS_START = np.eye(4)
-
-
 @pytest.mark.parametrize("plant", ["vines", "dracaena"])
 def test_ten_thousand_fuzzed_actions_never_send_a_target_outside_the_envelope(tmp_path, monkeypatch, plant):
-    global TARGETS_START
-    calibration = ArmCalibration.load(CALIBRATIONS / f"franky_sim_{plant}.json")
+    example = ArmCalibration.load(CALIBRATIONS / f"franky_sim_{plant}.json").envelope
     # a tighter envelope than the plant's action space, so clipping and the envelope both matter
-    low, high = calibration.envelope.low.copy(), calibration.envelope.high.copy()
+    low, high = example.low.copy(), example.high.copy()
     low[:2], high[:2] = low[:2] + 0.05, high[:2] - 0.03
-    tight = ArmCalibration(
-        plant,
-        calibration.base_from_workspace,
-        Envelope(low, high),
-        calibration.home,
-        workspace_from_camera=calibration.workspace_from_camera,
-    )
-    TARGETS_START = tight.ee_targets(tight.home)[0]
+    robot, _ = make_robot(tmp_path, plant, "127.0.0.1", envelope=Envelope(low, high))
+    tight = robot.calibration
     monkeypatch.setattr(franky, "Robot", RecordingArm)
     monkeypatch.setattr(franky, "CartesianWaypointMotion", RecordingMotion)
-    robot = make_robot(tmp_path, plant, "127.0.0.1")
-    tight.save(robot.config.calibration_path)
-    robot = PPGFrankaRobot(robot.config)
+    monkeypatch.setattr(RecordingArm, "start", tight.ee_targets(tight.home)[0])
     robot.connect()
     outcomes = {"executed": 0, "refused": 0, "ended": 0}
     for action in fuzzed_actions(np.random.default_rng(7), 10_000):
