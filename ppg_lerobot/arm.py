@@ -140,6 +140,11 @@ class ArmCalibration:
                 f"The envelope's z range [{env.low[2]}, {env.high[2]}] m must hold the insertion heights "
                 f"{list(space.z_levels)} and the clearance height {setup.clearance_z} m of {setup.name}"
             )
+        if self.home[2] < setup.clearance_z:
+            raise ValueError(
+                f"home z {self.home[2]} m is below the clearance height {setup.clearance_z} m of {setup.name}: "
+                "the way home would sweep through the plant"
+            )
         region = _shrink_to_cells(space.region, env, space.cell)
         if region is None:
             raise ValueError(f"The envelope {env.to_dict()} leaves no whole {space.cell} m push cell of {space.region}")

@@ -103,3 +103,11 @@ def test_camera_capture_writes_a_replayable_recording(tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     intrinsics, frames = open_recording(tmp_path / "copy")
     assert len(frames) == 2 and intrinsics == open_recording(recording)[0]
+
+
+def test_arm_calibration_checks_home_before_asking_for_marks(tmp_path):
+    example = ArmCalibration.load(CALIBRATIONS / "franky_sim_vines.json")
+    flags = [f for f in arm_flags(example, tmp_path / "x.json") if not f.startswith("--home")]
+    result = run_command("ppg-franka-calibrate", *flags, "--home=[0, 0, 0.9]", "--robot_ip=127.0.0.1")
+    assert result.returncode != 0 and "--home 0 at [0.0, 0.0, 0.9]" in result.stderr
+    assert "Guide the tool tip" not in result.stdout and "Could not connect" not in result.stderr

@@ -96,6 +96,10 @@ def test_envelope_restricts_the_action_space_to_whole_cells():
         narrow.primitive(Push.from_array(push), setup)  # every grid push fits the envelope
     with pytest.raises(UnsafeMotion, match=r"push waypoint 0 .* outside the safety envelope"):
         narrow.primitive(Push(-0.2, 0.0, 0.3, 0.0, 0.1), setup)
+    with pytest.raises(ValueError, match="below the clearance height"):
+        ArmCalibration("dracaena", calibration.base_from_workspace, calibration.envelope, [0.15, 0.0, 0.5]).restrict(
+            plant_setup("dracaena")
+        )
     with pytest.raises(ValueError, match="must hold the insertion heights"):
         ArmCalibration(
             "dracaena", calibration.base_from_workspace, Envelope([-1, -1, 0.3], [1, 1, 0.75]), calibration.home

@@ -66,6 +66,8 @@ def calibrate_arm(cfg: ArmCalibrationConfig) -> None:
     surface = np.array([[*p, 0.0] for p in cfg.points], dtype=np.float64).reshape(-1, 3)
     if len(surface) < 3 or np.asarray(cfg.points).shape[-1] != 2:
         raise ValueError(f"--points needs at least 3 marks [x, y] on the surface, got {cfg.points}")
+    envelope = Envelope(cfg.envelope_min, cfg.envelope_max)
+    envelope.check(np.asarray(cfg.home), "--home")  # before the user touches any mark
     base = np.asarray(cfg.base_points, dtype=np.float64) if cfg.base_points else touch_marks(cfg, surface)
     if base.shape != surface.shape:
         raise ValueError(f"--base_points needs one [x, y, z] per mark ({len(surface)}), got shape {base.shape}")
@@ -81,7 +83,7 @@ def calibrate_arm(cfg: ArmCalibrationConfig) -> None:
     calibration = ArmCalibration(
         cfg.plant,
         base_from_workspace,
-        Envelope(cfg.envelope_min, cfg.envelope_max),
+        envelope,
         np.asarray(cfg.home),
         np.asarray(cfg.tip_in_ee),
         cfg.tool_yaw,
