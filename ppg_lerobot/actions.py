@@ -7,6 +7,8 @@ board (x right, y up, z out of the board towards the camera); for the Dracaena i
 
 from __future__ import annotations
 
+import functools
+
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -133,6 +135,19 @@ def angular_distance(a: float, b: float) -> float:
     return min(d, TWO_PI - d)
 
 
+@functools.cache
+def _grid(space: ActionSpace) -> np.ndarray:
+    rows = [
+        (x, y, z, theta, space.length_limit(x, y, theta))
+        for x, y in space.grid_starts()
+        for theta in space.angles
+        for z in space.z_levels
+    ]
+    grid = np.asarray(rows, dtype=np.float64)
+    grid.setflags(write=False)
+    return grid
+
+
 @dataclass(frozen=True)
 class ActionSpace:
     """The pushes a plant set-up allows (paper Sec. S1.1, S2.1).
@@ -175,14 +190,9 @@ class ActionSpace:
         return starts
 
     def grid(self) -> np.ndarray:
-        """(N, 5) every discrete push (x, y, z, theta, length) with length = the feasible maximum."""
-        rows = [
-            (x, y, z, theta, self.length_limit(x, y, theta))
-            for x, y in self.grid_starts()
-            for theta in self.angles
-            for z in self.z_levels
-        ]
-        return np.asarray(rows, dtype=np.float64)
+        """(N, 5) every discrete push (x, y, z, theta, length) with length = the feasible maximum; built
+        once per space (planning asks for it every step), read-only."""
+        return _grid(self)
 
     def angle_index(self, theta: float) -> int:
         return int(np.argmin([angular_distance(theta, a) for a in self.angles]))

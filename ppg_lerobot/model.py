@@ -149,12 +149,6 @@ def median_blur(height: torch.Tensor, kernel: int) -> torch.Tensor:
     return torch.from_numpy(np.stack(blurred)[:, None]).to(height.device)
 
 
-def _transposed(x: torch.Tensor, weight: torch.Tensor, bias, like: torch.Tensor) -> torch.Tensor:
-    """A 2 x 2, stride-2 transposed convolution of x up to the spatial size of ``like``."""
-    padding = tuple(s - 2 * i for s, i in zip(like.shape[-2:], x.shape[-2:], strict=True))
-    return F.conv_transpose2d(x, weight, bias, stride=2, output_padding=padding)
-
-
 def _folded(block: nn.Sequential) -> tuple[torch.Tensor, torch.Tensor]:
     """The weight and bias of conv + batch norm (running statistics) as one convolution."""
     conv, norm = block[0], block[1]
@@ -225,29 +219,6 @@ class SRPNet(nn.Module):
     def forward(self, image: torch.Tensor, action: torch.Tensor | None) -> torch.Tensor:
         return self.decode(self.encode(image), action)
 
-    def decode_margin(
-        self, levels: list[torch.Tensor], crop_of: torch.Tensor, action: torch.Tensor | None
-    ) -> torch.Tensor:
-        """``decode`` for pushes i on crops ``crop_of[i]`` (``levels`` per crop), as the (B, 1, n, n)
-        difference of the two revealed logits. Every layer that meets a concatenation is linear in it, so
-        it splits into a per-crop half (bottleneck, skips) and a per-push half (action, up-sampled path);
-        the action branch runs once per distinct encoded push."""
-        x, up = levels[-1], self.up[0]
-        y = _transposed(x, up.weight[: x.shape[1]], up.bias, levels[-2])[crop_of]
-        if self.action_branch is not None:
-            codes, code_of = torch.unique(action, dim=0, return_inverse=True)
-            branch = self.action_branch(codes)[..., : x.shape[-2], : x.shape[-1]]
-            y = y + _transposed(branch, up.weight[x.shape[1] :], None, levels[-2])[code_of]
-        for i, (block, skip) in enumerate(zip(self.decoder, reversed(levels[:-1]), strict=True)):
-            if i:
-                y = _transposed(y, self.up[i].weight, self.up[i].bias, skip)
-            weight, bias = _folded(block)
-            c_up = y.shape[1]
-            own = F.conv2d(y, weight[:, :c_up], bias, padding=1)
-            y = F.relu(own + F.conv2d(skip, weight[:, c_up:], None, padding=1)[crop_of])
-        weight, bias = self.head.weight[:, :, 0, 0], self.head.bias  # a 1 x 1 conv: a weighted channel sum
-        return (torch.einsum("bchw,c->bhw", y, weight[1] - weight[0]) + (bias[1] - bias[0]))[:, None]
-
 
 @dataclass(frozen=True)
 class ModelInputs:
@@ -274,6 +245,7 @@ class RevealPredictor(nn.Module):
             raise ValueError(f"crop_size {inputs.crop_size} must be a multiple of network_size {inputs.network_size}")
         self.inputs = inputs
         self.height_head = height_head
+        self.channels_last = False  # run the convolutions on channels_last activations (oneDNN's bf16 layout)
         self.encode_action = ActionEncoder(space)
         action_size = self.encode_action.size if inputs.use_action else 0
         self.net = SRPNet(inputs.network_size, tuple(widths), inputs.channels, action_size, height_head=height_head)
@@ -297,8 +269,11 @@ class RevealPredictor(nn.Module):
         return torch.cat(parts, 1)
 
     def forward(self, crops: Crops) -> torch.Tensor:
-        """(B, 2 [+1], crop, crop): revealed logits (and height decrease) at crop resolution."""
-        return self._at_crop_size(self.net(self.image(crops), self._action(crops.actions)))
+        """(B, 2 [+1], crop, crop): revealed logits (and height decrease) at crop resolution, float32."""
+        image = self.image(crops)
+        if self.channels_last:  # activations only: the weights (and so optimizer states, checkpoints) stay NCHW
+            image = image.contiguous(memory_format=torch.channels_last)
+        return self._at_crop_size(self.net(image, self._action(crops.actions)).float())
 
     # Planning: many pushes on one observation. Exact rewrites of ``forward`` (up to float rounding).
 
@@ -314,19 +289,10 @@ class RevealPredictor(nn.Module):
         step = self.inputs.crop_size // self.inputs.network_size
         return crops_of_map(wmap, planning_map, starts, self.inputs.crop_size, step).contiguous()
 
-    def revealed_margin(self, images: torch.Tensor, crop_of: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """(B, crop, crop) logit(revealed) - logit(not) of pushes ``actions`` whose crops are
-        ``images[crop_of]``: the probability is >= t exactly where the margin is >= log(t / (1 - t)).
-        The encoder, and the skip half of every decoder convolution, run once per crop."""
-        if self.training:
-            raise RuntimeError("revealed_margin folds batch norm's running statistics: call .eval() first")
-        action, push_of = self._action(actions), None
-        if not (self.inputs.use_rgb or self.inputs.use_height) and action is not None:
-            # image-blind: every crop is the same constant image, so only distinct pushes need a pass
-            action, push_of = torch.unique(action, dim=0, return_inverse=True)
-            images, crop_of = images[:1], torch.zeros(len(action), dtype=torch.long)
-        margin = self._at_crop_size(self.net.decode_margin(self.net.encode(images), crop_of, action))[:, 0]
-        return margin if push_of is None else margin[push_of]
+    @property
+    def image_blind(self) -> bool:
+        """Without RGB and height every crop is the same constant image (the paper's "no image" model)."""
+        return not (self.inputs.use_rgb or self.inputs.use_height)
 
     def _action(self, actions: torch.Tensor) -> torch.Tensor | None:
         return self.encode_action(actions) if self.inputs.use_action else None

@@ -7,6 +7,8 @@ so far, C_t. ``exhaustive`` scores every grid push; ``cem`` runs the cross-entro
 
 from __future__ import annotations
 
+import functools
+
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -19,6 +21,7 @@ from .actions import ActionSpace, Push
 from .geometry import WorkspaceMaps
 from .labels import reveal, visible_space
 from .model import Crops, RevealPredictor, crops_of_map, median_blur
+from .planning_net import PlanningDecoder
 from .plants import PlantSetup
 
 
@@ -42,63 +45,126 @@ class MapState:
 
 
 class RevealModel(Protocol):
-    """What the planner asks of a model: prepare one observation, then the (B, S, S) crops (S =
-    ``crop_size``, centred at each push start, as ``crop_maps`` cuts them) of where each push is predicted
-    to reveal space."""
+    """What the planner asks of a model: prepare one observation, then count, for each push, the pixels of
+    its ``counted`` (B, S, S) crop (S = ``crop_size``, centred at the push start, as ``crop_maps`` cuts
+    them) where it is predicted to reveal space."""
 
     crop_size: int
 
     def prepare(self, state: MapState) -> object: ...
 
-    def revealed(self, prepared: object, actions: torch.Tensor) -> torch.Tensor: ...
+    def count(self, prepared: object, actions: torch.Tensor, counted: torch.Tensor) -> torch.Tensor: ...
+
+
+def in_batches(count: Callable[[slice], torch.Tensor], n: int, batch_size: int) -> torch.Tensor:
+    """``count`` over consecutive slices of n pushes, joined."""
+    return torch.cat([count(slice(i, i + batch_size)) for i in range(0, n, batch_size)])
+
+
+def count_pixels(revealed: torch.Tensor, counted: torch.Tensor) -> torch.Tensor:
+    """(B,) pixels both predicted revealed and counted, of two (B, S, S) bool masks."""
+    return (revealed & counted).view(torch.uint8).sum((1, 2), dtype=torch.int32)
 
 
 class CropModel:
     """A model that predicts from cut crops (``predict(Crops) -> (B, S, S)`` probabilities), thresholded:
     the hand-crafted models, and SRPNet run the naive way (one full forward pass per push)."""
 
-    def __init__(self, setup: PlantSetup, predict: Callable[[Crops], torch.Tensor], crop_size: int, threshold=0.5):
+    def __init__(
+        self,
+        setup: PlantSetup,
+        predict: Callable[[Crops], torch.Tensor],
+        crop_size: int,
+        threshold: float = 0.5,
+        batch_size: int = 32,
+    ):
         self.setup, self.predict, self.crop_size, self.threshold = setup, predict, crop_size, threshold
+        self.batch_size = batch_size
 
     def prepare(self, state: MapState) -> torch.Tensor:
         return torch.cat([state.rgb, state.height, state.depth_valid[None].float()])
 
-    def revealed(self, maps: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        cut = crops_of_map(self.setup.workspace_map, maps, actions, self.crop_size)
-        return self.predict(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, actions)) >= self.threshold
+    def count(self, maps: torch.Tensor, actions: torch.Tensor, counted: torch.Tensor) -> torch.Tensor:
+        def batch(part: slice) -> torch.Tensor:
+            cut = crops_of_map(self.setup.workspace_map, maps, actions[part], self.crop_size)
+            predicted = self.predict(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, actions[part]))
+            return count_pixels(predicted >= self.threshold, counted[part])
+
+        return in_batches(batch, len(actions), self.batch_size)
 
 
 class NetworkModel:
-    """SRPNet for planning: the input channels are prepared once per map, each distinct crop is encoded
-    once, and the prediction is thresholded on the logit margin. Scores equal ``CropModel`` over
-    ``RevealPredictor.forward`` up to float rounding (tested)."""
+    """SRPNet for planning, in ``dtype`` (float32 or bfloat16): the input channels are prepared once per
+    map, each distinct crop is encoded once, and the rest runs through ``PlanningDecoder`` (composed
+    kernels, per-crop halves, fused per-push passes), thresholded on the logit margin. In float32 the
+    scores equal ``CropModel`` over ``RevealPredictor.forward`` up to float rounding (tested)."""
 
-    def __init__(self, setup: PlantSetup, predictor: RevealPredictor, threshold: float = 0.5):
+    def __init__(
+        self,
+        setup: PlantSetup,
+        predictor: RevealPredictor,
+        threshold: float = 0.5,
+        dtype: torch.dtype = torch.float32,
+        batch_size: int = 32,
+    ):
         if not 0.0 < threshold < 1.0:
             raise ValueError(f"The reveal threshold must lie in (0, 1), got {threshold}")
-        self.setup, self.predictor = setup, predictor
+        self.setup, self.predictor, self.dtype, self.batch_size = setup, predictor, dtype, batch_size
         self.margin = math.log(threshold / (1.0 - threshold))
 
     @property
     def crop_size(self) -> int:
         return self.predictor.inputs.crop_size
 
-    def prepare(self, state: MapState) -> torch.Tensor:
-        return self.predictor.planning_map(state.rgb, state.height, state.depth_valid)
+    def prepare(self, state: MapState) -> tuple[torch.Tensor, PlanningDecoder]:
+        """The planning map, and the decoder of the weights as they are now."""
+        if self.predictor.training:
+            raise RuntimeError("Planning folds batch norm's running statistics: call .eval() first")
+        device = next(self.predictor.parameters()).device
+        planning_map = self.predictor.planning_map(state.rgb.to(device), state.height.to(device), state.depth_valid.to(device))
+        return planning_map, self.decoder(device)
 
-    def revealed(self, planning_map: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    def decoder(self, device: torch.device) -> PlanningDecoder:
+        """The planning decoder, rebuilt only when a weight changed (every in-place update bumps its version)."""
+        weights = (device, *(t._version for t in self.predictor.net.state_dict(keep_vars=True).values()))
+        if getattr(self, "_weights", None) != weights:
+            self._decoder, self._weights = PlanningDecoder(self.predictor.net, self.dtype, device), weights
+        return self._decoder
+
+    def count(self, prepared: tuple[torch.Tensor, PlanningDecoder], actions: torch.Tensor, counted: torch.Tensor):
+        planning_map, decoder = prepared
+        encoded = self.predictor.encode_action(actions) if self.predictor.inputs.use_action else None
+        if self.predictor.image_blind:
+            # every crop is the same constant image: one encoding, and one prediction per distinct push
+            images = self.predictor.images_at(self.setup.workspace_map, planning_map, actions[:1, :2])
+            crop_maps = decoder.crop_maps(decoder.encode(images))
+            if encoded is None:
+                encoded, push_of = None, torch.zeros(len(actions), dtype=torch.long)
+                margins = decoder.logit_margins(crop_maps, torch.zeros(1, dtype=torch.long), None)
+            else:
+                encoded, push_of = torch.unique(encoded, dim=0, return_inverse=True)
+                margins = decoder.logit_margins(crop_maps, torch.zeros(len(encoded), dtype=torch.long), encoded)
+            margins = self.predictor._at_crop_size(margins)[:, 0]
+            return count_pixels(margins[push_of] >= self.margin, counted.to(margins.device)).cpu()
+        # every distinct crop of the call is encoded in one batch; the pushes then go in batches of batch_size
         starts, crop_of = torch.unique(actions[:, :2], dim=0, return_inverse=True)
         images = self.predictor.images_at(self.setup.workspace_map, planning_map, starts)
-        return self.predictor.revealed_margin(images, crop_of, actions) >= self.margin
+        crop_maps = decoder.crop_maps(decoder.encode(images))
+
+        def batch(part: slice) -> torch.Tensor:
+            return decoder.count(crop_maps, crop_of[part], encoded[part] if encoded is not None else None, counted[part], self.margin)
+
+        return in_batches(batch, len(actions), self.batch_size).cpu()
 
 
 class PushScorer:
     """Scores pushes (N, 5) by the pixels ``model`` predicts revealed in their crops that are inside the
     region of interest, have depth, and are not yet in C_t. Pushes repeated on the grid are scored once,
-    and a push whose crop holds no such pixel scores 0 without running the model."""
+    and a push whose crop holds no such pixel scores 0 without running the model. The model gets
+    ``chunk`` pushes at a time (their counted masks: 256 x 200 x 200 bools are 10 MB)."""
 
-    def __init__(self, setup: PlantSetup, model: RevealModel, batch_size: int = 32):
-        self.setup, self.model, self.batch_size = setup, model, batch_size
+    def __init__(self, setup: PlantSetup, model: RevealModel, chunk: int = 256):
+        self.setup, self.model, self.batch_size = setup, model, chunk
         self.roi = torch.from_numpy(setup.roi_mask)
 
     def __call__(self, state: MapState, pushes: np.ndarray, revealed_so_far: np.ndarray) -> np.ndarray:
@@ -113,10 +179,8 @@ class PushScorer:
             counted = crops_of_map(self.setup.workspace_map, countable[None], actions, self.model.crop_size)[:, 0]
             active = counted.flatten(1).any(1)
             if active.any():
-                predicted = self.model.revealed(prepared, actions[active])
                 batch = scores[start : start + len(actions)]
-                counts = (predicted & counted[active]).view(torch.uint8).sum((1, 2), dtype=torch.int32)
-                batch[active.numpy()] = counts.numpy()
+                batch[active.numpy()] = self.model.count(prepared, actions[active], counted[active]).numpy()
         return scores[inverse.reshape(-1)]
 
 
@@ -150,12 +214,20 @@ def exhaustive(score: Callable[[np.ndarray], np.ndarray], space: ActionSpace) ->
 
 
 class GridIndex:
-    """The push grid as integer coordinates (x cell, y cell, height, angle), in a push's order, and back."""
+    """The push grid as integer coordinates (x cell, y cell, height, angle), in a push's order, and back.
+    ``GridIndex.of(space)`` builds it once per action space."""
 
     def __init__(self, space: ActionSpace):
         self.space = space
         self.axes = (space.grid_x, space.grid_y, np.asarray(space.z_levels), np.asarray(space.angles))
-        self.pushes = {self.key(p): p for p in space.grid()}  # its keys are the feasible grid
+        grid = space.grid()
+        keys = np.stack([np.abs(grid[:, i, None] - axis[None]).argmin(1) for i, axis in enumerate(self.axes)], 1)
+        self.pushes = dict(zip(map(tuple, keys.tolist()), grid, strict=True))  # its keys are the feasible grid
+
+    @staticmethod
+    @functools.cache
+    def of(space: ActionSpace) -> GridIndex:
+        return GridIndex(space)
 
     def key(self, push: np.ndarray) -> tuple[int, int, int, int]:
         return tuple(int(np.argmin(np.abs(axis - v))) for axis, v in zip(self.axes, push[:4], strict=True))
@@ -173,12 +245,12 @@ def cem(
 ) -> PlanResult:
     """Cross-entropy method over the discrete push grid: uniform first samples, then a per-dimension
     Gaussian fitted to the elites, discretised to the grid; infeasible samples are redrawn."""
-    grid = GridIndex(space)
+    grid = GridIndex.of(space)
     keys = list(grid.pushes)
     angle_step = float(np.diff(space.angles).min()) if len(space.angles) > 1 else np.pi
     std_floor = np.array([settings.min_std_cells] * 4)
     n_elite = max(1, round(settings.elite_fraction * settings.samples))
-    best, evaluated, mean, std = None, set(), None, None
+    best, scored, mean, std = None, {}, None, None
     for iteration in range(settings.iterations):
         if iteration == 0:
             samples = [keys[i] for i in rng.integers(0, len(keys), settings.samples)]
@@ -191,9 +263,11 @@ def cem(
                 if len(samples) >= settings.samples:
                     break
             samples = samples[: settings.samples] or [keys[i] for i in rng.integers(0, len(keys), settings.samples)]
+        fresh = list(dict.fromkeys(k for k in samples if k not in scored))  # each push is scored once per step
+        if fresh:
+            scored.update(zip(fresh, score(np.stack([grid.pushes[k] for k in fresh])).tolist(), strict=True))
         pushes = np.stack([grid.pushes[k] for k in samples])
-        scores = score(pushes)
-        evaluated.update(samples)
+        scores = np.array([scored[k] for k in samples], dtype=np.int64)
         order = np.argsort(-scores, kind="stable")
         if best is None or scores[order[0]] > best.score:
             best = PlanResult(pushes[order[0]], int(scores[order[0]]), 0)
@@ -201,7 +275,7 @@ def cem(
         mean = elites.mean(0)
         std = np.maximum(elites.std(0), std_floor)
         std[3] += np.deg2rad(settings.theta_std_bonus_deg) / angle_step
-    best.evaluated = len(evaluated)
+    best.evaluated = len(scored)
     return best
 
 
@@ -234,12 +308,11 @@ class PPG(PushChooser):
         median_blur: int = 0,
         planner: str = "cem",
         cem_settings: CEMSettings | None = None,
-        batch_size: int = 32,
     ):
         if planner not in PLANNERS:
             raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}")
         self.name, self.setup, self.median_blur = name, setup, median_blur
-        self.scorer = PushScorer(setup, model, batch_size)
+        self.scorer = PushScorer(setup, model)
         self.planner, self.cem_settings = planner, cem_settings or CEMSettings()
 
     def choose(self, maps: WorkspaceMaps, revealed: np.ndarray) -> Push:

@@ -1,12 +1,20 @@
 #!/usr/bin/env python
-"""Per-step planning time of the PPG planner on this machine, next to the naive algorithm in the same
-process with the same network: crop and run the UNet once per candidate (batch 1, no de-duplication, no
-shared encoder), on as many candidates. Reports a markdown table. That the fast path scores exactly
-like the naive one is a test (tests/test_planner.py).
+"""Per-step planning time on this machine, side by side in one process, on the same network and scene:
 
-    python scripts/benchmark_planning.py [--checkpoint outputs/ablation/vines_all/full] [--repeats 2]
+- PPG's planner (``NetworkModel``: composed kernels, per-crop halves, fused per-push passes), exhaustive
+  and CEM, in float32 and in bfloat16;
+- the authors' algorithm: cut every candidate's crop, then the full UNet in batches of 300, float32
+  (their exhaustive ``cem_controller`` mode);
+- the naive loop: one full forward pass per candidate, batch 1, float32;
+- the convolutions' achieved GFLOP/s over the whole step, beside a probe that runs the same per-push
+  convolution shapes alone: how far the step is from what this CPU's conv kernels do.
 
-By default it times the project's SRPNet checkpoints, on a fresh full-size plant with C_0 (the space
+That the float32 path scores exactly like one forward pass per push, and bfloat16 within a stated
+tolerance, are tests (tests/test_planner.py).
+
+    python scripts/benchmark_planning.py [--checkpoint DIR] [--threads 2] [--repeats 3] [--authors-dracaena]
+
+By default it times the project's SRPNet checkpoints on a fresh full-size plant with C_0 (the space
 visible at the start) already revealed, as in a trial's first step.
 """
 
@@ -17,13 +25,24 @@ from pathlib import Path
 import lerobot_policy_srpnet
 import numpy as np
 import torch
+import torch.nn.functional as F
+from lerobot.configs.policies import PreTrainedConfig
 from lerobot_policy_srpnet import SRPNetPolicy
 
 from ppg_lerobot.model import Crops, crop_maps
-from ppg_lerobot.planner import CEMSettings, MapState, PushScorer, RevealedSpace, cem, exhaustive
+from ppg_lerobot.planner import CEMSettings, MapState, NetworkModel, PushScorer, RevealedSpace, cem, exhaustive
+from ppg_lerobot.planning_net import CHANNELS_LAST, PlanningDecoder
 from ppg_lerobot.sim import PlantSim, SimConfig
 
 PRETRAINED = Path(lerobot_policy_srpnet.__file__).parent / "pretrained"
+AUTHORS_BATCH = 300
+
+
+def load(path: Path) -> SRPNetPolicy:
+    """The checkpoint as trained, in float32 and NCHW: the baselines run it as shipped."""
+    config = PreTrainedConfig.from_pretrained(path)
+    config.dtype = "float32"
+    return SRPNetPolicy.from_pretrained(path, config=config).eval()
 
 
 def observation(policy: SRPNetPolicy) -> tuple[MapState, np.ndarray]:
@@ -37,82 +56,137 @@ def observation(policy: SRPNetPolicy) -> tuple[MapState, np.ndarray]:
     return MapState.from_maps(maps, policy.config.model_inputs.height_scaling.median_blur), start.revealed
 
 
-def naive_scores(policy, setup, state, pushes, revealed) -> np.ndarray:
-    """The naive algorithm: for every candidate, cut its crop and run the whole UNet on it alone."""
+def crop_scores(policy, state, pushes, revealed, batch_size: int) -> np.ndarray:
+    """Crop every candidate and run the whole UNet on it, ``batch_size`` candidates per pass (float32)."""
+    setup = policy.config.setup
     countable = torch.from_numpy(~revealed & setup.roi_mask) & state.depth_valid
     maps = torch.cat([state.rgb, state.height, state.depth_valid[None].float(), countable[None].float()])[None]
+    pushes = torch.from_numpy(np.asarray(pushes)).float()
     scores = []
-    for push in torch.from_numpy(np.asarray(pushes)).float():
-        cut = crop_maps(setup.workspace_map, maps, push[None], policy.config.crop_size)
-        probability = policy.predict_revealed(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, push[None]))
-        scores.append(int(((probability >= policy.config.reveal_threshold) & (cut[:, 5] > 0.5)).sum()))
-    return np.array(scores)
+    with torch.no_grad():
+        for i in range(0, len(pushes), batch_size):
+            part = pushes[i : i + batch_size]
+            cut = crop_maps(setup.workspace_map, maps.expand(len(part), -1, -1, -1), part, policy.config.crop_size)
+            out = policy.model(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, part))
+            revealed_there = policy.model.revealed_probability(out) >= policy.config.reveal_threshold
+            scores.append((revealed_there & (cut[:, 5] > 0.5)).sum((1, 2)).numpy())
+    return np.concatenate(scores)
 
 
-def timed(fn):
-    start = time.perf_counter()
-    result = fn()
-    return result, time.perf_counter() - start
+def timed(fn, repeats: int = 1):
+    times, result = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - start)
+    return result, float(np.median(times))
 
 
-def benchmark(policy: SRPNetPolicy, repeats: int, naive_exhaustive: bool) -> list[tuple]:
-    setup = policy.config.setup
-    space = setup.action_space
+def conv_flops(decoder: PlanningDecoder, image: torch.Tensor) -> tuple[float, float, list[tuple]]:
+    """FLOPs of the convolutions the planner runs per distinct crop and per push, and the per-push
+    convolutions' (input shape, weight) for the probe."""
+    per_crop = 0.0
+    levels = decoder.encode(image)
+    for (weight, _), level in zip(decoder.encoder, levels, strict=True):
+        per_crop += 2 * weight[0].numel() * level.shape[1] * level.shape[-2] * level.shape[-1]
+    maps = decoder.crop_maps(levels)
+    for level, skip, crop_map in zip(decoder.levels, reversed(levels[:-1]), maps, strict=True):
+        per_crop += 2 * level["skip"][0].numel() * crop_map.shape[1] * skip.shape[-2] * skip.shape[-1]
+    per_push, shapes = 0.0, []
+    for i in range(1, len(decoder.levels)):
+        side = (maps[i].shape[-1] + 1) // 2  # the phase conv runs at input resolution (padded when odd)
+        phases = decoder.levels[i]["phases"]
+        per_push += 2 * phases[0].numel() * phases.shape[0] * side * side
+        shapes.append(((phases.shape[1], side), phases))
+    return per_crop, per_push, shapes
+
+
+def probe_gflops(shapes, batch_size: int, dtype: torch.dtype, repeats: int = 20) -> float:
+    """The per-push convolutions alone, at the planner's batch size: this CPU's conv speed on them."""
+    inputs = [torch.randn(batch_size, c, s, s).to(dtype).contiguous(memory_format=CHANNELS_LAST) for (c, s), _ in shapes]
+    flops = sum(2 * w[0].numel() * w.shape[0] * s * s * batch_size for (_, s), w in shapes)
+
+    def run():
+        for x, (_, weight) in zip(inputs, shapes, strict=True):
+            F.conv2d(x, weight.to(dtype), padding=1)
+
+    run()
+    _, seconds = timed(run, repeats)
+    return flops / seconds / 1e9
+
+
+def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
+    policy = load(path)
+    setup, space = policy.config.setup, policy.config.setup.action_space
     state, revealed = observation(policy)
-    scorer = PushScorer(setup, policy.reveal_model())
-
-    def score(pushes):
-        return scorer(state, pushes, revealed)
-
     settings = CEMSettings()
-    searches = {
-        "exhaustive": (lambda: exhaustive(score, space), space.grid()),
-        f"CEM {settings.iterations} x {settings.samples}": (
-            lambda: cem(score, space, np.random.default_rng(0), settings),
-            space.grid()[
-                np.random.default_rng(0).integers(0, len(space.grid()), settings.iterations * settings.samples)
-            ],
-        ),
-    }
     rows = []
-    for name, (plan, candidates) in searches.items():
-        times = []
-        for _ in range(repeats):
-            result, seconds = timed(plan)
-            times.append(seconds)
-        step = float(np.median(times))
-        naive = "-"
-        if name != "exhaustive" or naive_exhaustive:
-            _, naive_seconds = timed(
-                lambda candidates=candidates: naive_scores(policy, setup, state, candidates, revealed)
-            )
-            naive = f"{naive_seconds:.2f} s ({naive_seconds / step:.1f}x)"
-        rows.append((setup.name, name, len(space.grid()), step, result.evaluated, naive))
+    for dtype in (torch.float32, torch.bfloat16):
+        model = NetworkModel(setup, policy.model, policy.config.reveal_threshold, dtype, policy.config.planner_batch_size)
+        scorer = PushScorer(setup, model)
+
+        def score(pushes, scorer=scorer):
+            return scorer(state, pushes, revealed)
+
+        exhaustive(score, space)  # warm-up: kernels compiled, weights prepared
+        name = "float32" if dtype == torch.float32 else "bfloat16"
+        for search, plan in (
+            ("exhaustive", lambda score=score: exhaustive(score, space)),
+            (f"CEM {settings.iterations} x {settings.samples}", lambda score=score: cem(score, space, np.random.default_rng(0), settings)),
+        ):
+            result, seconds = timed(plan, repeats)
+            rows.append({"plant": setup.name, "method": f"PPG planner, {name}", "search": search, "seconds": seconds,
+                         "scored": result.evaluated, "best": result.score, "push": result.push})
+        if dtype == torch.bfloat16:
+            image = torch.zeros(1, policy.model.inputs.channels, *(policy.config.network_size,) * 2)
+            per_crop, per_push, shapes = conv_flops(model.decoder(torch.device("cpu")), image)
+            step = rows[-2]  # bfloat16 exhaustive
+            crops = len(np.unique(space.grid()[:, :2], axis=0))
+            step["gflops"] = (per_crop * crops + per_push * step["scored"]) / step["seconds"] / 1e9
+            step["probe_gflops"] = probe_gflops(shapes, policy.config.planner_batch_size, dtype)
+    grid = space.grid()
+    cem_candidates = grid[np.random.default_rng(0).integers(0, len(grid), settings.iterations * settings.samples)]
+    with torch.no_grad():
+        _, seconds = timed(lambda: crop_scores(policy, state, cem_candidates, revealed, 1))
+    rows.append({"plant": setup.name, "method": "naive loop, batch 1, float32", "search": "CEM's 900 candidates",
+                 "seconds": seconds, "scored": len(cem_candidates)})
+    if authors:
+        scores, seconds = timed(lambda: crop_scores(policy, state, grid, revealed, AUTHORS_BATCH))
+        rows.append({"plant": setup.name, "method": "authors' algorithm, batches of 300, float32",
+                     "search": "exhaustive", "seconds": seconds, "scored": len(grid), "best": int(scores.max()),
+                     "push": grid[int(np.argmax(scores))]})
     return rows
+
+
+def table(rows: list[dict]) -> str:
+    lines = [
+        "| plant | method | search | step | pushes scored | best score (push) | vs authors | conv GFLOP/s (probe) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    authors = {r["plant"]: r["seconds"] for r in rows if r["method"].startswith("authors")}
+    for r in rows:
+        best = f"{r['best']} ({np.round(r['push'], 3).tolist()})" if "best" in r else "-"
+        ratio = f"{authors[r['plant']] / r['seconds']:.0f}x faster" if r["plant"] in authors and r["search"] == "exhaustive" and not r["method"].startswith("authors") else "-"
+        flops = f"{r['gflops']:.0f} ({r['probe_gflops']:.0f})" if "gflops" in r else "-"
+        lines.append(f"| {r['plant']} | {r['method']} | {r['search']} | {r['seconds']:.3f} s | {r['scored']} | {best} | {ratio} | {flops} |")
+    return "\n".join(lines)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", action="append", default=[], help="SRPNet checkpoints (default: the project's)")
-    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
-    parser.add_argument("--repeats", type=int, default=2)
-    parser.add_argument("--naive-exhaustive", action="store_true", help="also time naive exhaustive (slow)")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2, this machine's cores)")
+    parser.add_argument("--repeats", type=int, default=3, help="timed repeats of each planner step (median)")
+    parser.add_argument("--authors-dracaena", action="store_true", help="also the authors' algorithm on the Dracaena (minutes)")
     args = parser.parse_args()
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    paths = args.checkpoint or [PRETRAINED / "vines", PRETRAINED / "dracaena"]
-    policies = [SRPNetPolicy.from_pretrained(p).eval() for p in paths]
-    rows = [row for policy in policies for row in benchmark(policy, args.repeats, args.naive_exhaustive)]
-    print(
-        f"\n{torch.get_num_threads()} torch threads; network widths {list(policies[0].config.widths)} at "
-        f"{policies[0].config.network_size} px\n"
-    )
-    print(
-        "| plant | search | grid pushes | median step | distinct pushes scored | naive, as many candidates (slower by) |"
-    )
-    print("|---|---|---|---|---|---|")
-    for plant, name, grid, seconds, evaluated, naive in rows:
-        print(f"| {plant} | {name} | {grid} | {seconds:.2f} s | {evaluated} | {naive} |")
+    torch.set_num_threads(args.threads)
+    paths = [Path(p) for p in args.checkpoint] or [PRETRAINED / "vines", PRETRAINED / "dracaena"]
+    rows = []
+    for path in paths:
+        plant = PreTrainedConfig.from_pretrained(path).plant
+        rows += benchmark(path, args.repeats, authors=plant != "dracaena" or args.authors_dracaena)
+    print(f"\n{torch.get_num_threads()} torch threads; checkpoints {[str(p) for p in paths]}\n")
+    print(table(rows))
 
 
 if __name__ == "__main__":

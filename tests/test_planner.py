@@ -178,13 +178,13 @@ def test_the_radial_model_fills_a_sector_and_ppg_uses_it_like_srpnet():
     assert scores[0] > 1000 and scores[1] == 0
 
 
-@pytest.mark.parametrize("setup", [VINES, DRACAENA], ids=lambda s: s.name)
-def test_the_fast_planning_path_scores_as_one_forward_pass_per_push(setup):
+def random_policy_and_state(setup, dtype: str):
+    """A small SRPNet with random weights (in ``dtype``) and a random observation of ``setup``'s map."""
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot_policy_srpnet import SRPNetConfig, SRPNetPolicy
 
     rows, cols = setup.workspace_map.shape
-    config = SRPNetConfig(widths=[8, 8, 16, 16, 32], network_size=50, action_channels=16, device="cpu")
+    config = SRPNetConfig(widths=[8, 8, 16, 16, 32], network_size=50, action_channels=16, device="cpu", dtype=dtype)
     config.input_features = {
         "observation.images.map_rgb": PolicyFeature(FeatureType.VISUAL, (3, rows, cols)),
         "observation.images.map_depth": PolicyFeature(FeatureType.VISUAL, (1, rows, cols)),
@@ -198,13 +198,69 @@ def test_the_fast_planning_path_scores_as_one_forward_pass_per_push(setup):
         0.3 * torch.rand(1, rows, cols, generator=generator),
         torch.rand(rows, cols, generator=generator) > 0.1,
     )
+    # a random network's margins hardly vary: spread them, and centre them on the threshold 0.5, so that
+    # a good share of pixels lies on either side and near it
+    pushes = torch.from_numpy(setup.action_space.grid()[::97].copy()).float()
+    with torch.no_grad():
+        policy.model.net.head.weight.mul_(200.0)
+        margins = policy.model(crops_of(setup, state, pushes)).float()
+        policy.model.net.head.bias[1] -= float((margins[:, 1] - margins[:, 0]).median())
+    return policy, state
+
+
+def crops_of(setup, state, pushes):
+    from ppg_lerobot.model import Crops, crops_of_map
+
+    maps = torch.cat([state.rgb, state.height, state.depth_valid[None].float()])
+    cut = crops_of_map(setup.workspace_map, maps, pushes, 200)
+    return Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, pushes)
+
+
+def some_pushes_and_c_t(setup):
+    """About 150 grid pushes, and a C_t that covers the left three quarters of the map."""
     pushes = setup.action_space.grid()[:: max(1, len(setup.action_space.grid()) // 150)]
     revealed = np.zeros(setup.workspace_map.shape, dtype=bool)
-    revealed[:, : cols * 3 // 4] = True
+    revealed[:, : setup.workspace_map.shape[1] * 3 // 4] = True
+    return pushes, revealed
+
+
+@pytest.mark.parametrize("setup", [VINES, DRACAENA], ids=lambda s: s.name)
+def test_the_fast_planning_path_scores_as_one_forward_pass_per_push(setup):
+    policy, state = random_policy_and_state(setup, "float32")
+    pushes, revealed = some_pushes_and_c_t(setup)
     naive_model = CropModel(setup, policy.predict_revealed, 200, threshold=0.5)
-    naive = PushScorer(setup, naive_model, batch_size=64)(state, pushes, revealed)
-    fast = PushScorer(setup, NetworkModel(setup, policy.model, 0.5), batch_size=64)
+    naive = PushScorer(setup, naive_model)(state, pushes, revealed)
+    fast = PushScorer(setup, NetworkModel(setup, policy.model, 0.5, torch.float32, batch_size=16))
     scores = fast(state, pushes, revealed)
     assert naive.sum() > 0 and (naive == 0).any()  # some crops lie wholly in C_t
     # the same decisions, up to float rounding of pixels at the threshold itself
     assert np.abs(scores - naive).max() <= 2 and (scores == naive).mean() > 0.9
+
+
+# bfloat16 keeps 8 bits of mantissa: pixels near the threshold flip. Stated tolerance: the scores differ by
+# at most 0.5 % of the crop on average and 2 % at worst (measured: 0.01-0.13 % and 0.1-0.4 %), and the
+# push bf16 picks scores within 2 % of the fp32 best, by fp32.
+BF16_MEAN_TOLERANCE, BF16_MAX_TOLERANCE, BF16_BEST_TOLERANCE = 0.005, 0.02, 0.02
+
+
+@pytest.mark.parametrize("setup", [VINES, DRACAENA], ids=lambda s: s.name)
+def test_the_bfloat16_planning_path_agrees_with_float32(setup):
+    policy, state = random_policy_and_state(setup, "bfloat16")
+    pushes, revealed = some_pushes_and_c_t(setup)
+    exact = PushScorer(setup, NetworkModel(setup, policy.model, 0.5, torch.float32))(state, pushes, revealed)
+    fast = PushScorer(setup, NetworkModel(setup, policy.model, 0.5, torch.bfloat16))(state, pushes, revealed)
+    crop_pixels = 200 * 200
+    assert exact.max() > 0.05 * crop_pixels  # enough predicted to compare
+    difference = np.abs(fast - exact) / crop_pixels
+    assert difference.mean() <= BF16_MEAN_TOLERANCE and difference.max() <= BF16_MAX_TOLERANCE, difference.max()
+    assert exact[np.argmax(fast)] >= (1 - BF16_BEST_TOLERANCE) * exact.max()  # bf16's pick is as good, by fp32
+
+
+def test_planning_reuses_its_decoder_until_the_weights_change():
+    policy, state = random_policy_and_state(VINES, "bfloat16")
+    model = NetworkModel(VINES, policy.model, 0.5, torch.bfloat16)
+    first = model.prepare(state)[1]
+    assert model.prepare(state)[1] is first
+    with torch.no_grad():
+        policy.model.net.head.bias.add_(1.0)  # an optimizer step, in effect
+    assert model.prepare(state)[1] is not first

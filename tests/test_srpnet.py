@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import BIN, TINY_SRPNET, TINY_SRPNET_FLAGS
+from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset
 from lerobot_policy_srpnet import SRPNetConfig, SRPNetPolicy, make_srpnet_pre_post_processors
 from lerobot_policy_srpnet.ablation import AblationConfig, run_ablation
@@ -211,6 +212,20 @@ def test_lerobot_train_trains_srpnet_and_fine_tunes_its_checkpoint(labelled_vine
     # the AP command scores every checkpoint of the run on val and reports test AP of the best
     ap = evaluate(APConfig(str(tmp_path / "run"), DatasetArgs("local/vines_all", str(labelled_vines))))
     assert ap["rule"] == "vines_all" and ap["checkpoints_scored"] == 1 and 0 < ap["test_ap"] <= 1
+
+
+def test_a_checkpoint_trained_in_bfloat16_records_it_and_plans_in_float32(labelled_vines, tmp_path):
+    result = lerobot_train(labelled_vines, tmp_path / "run", "--policy.type=srpnet", "--policy.dtype=bfloat16", *TINY_SRPNET_FLAGS)
+    assert result.returncode == 0, result.stderr[-3000:]
+    checkpoint = tmp_path / "run" / "checkpoints" / "000003" / "pretrained_model"
+    assert json.loads((checkpoint / "config.json").read_text())["dtype"] == "bfloat16"
+    config = PreTrainedConfig.from_pretrained(checkpoint)
+    config.dtype = "float32"  # what --policy.dtype=float32 does in a LeRobot CLI
+    policy = SRPNetPolicy.from_pretrained(checkpoint, config=config)
+    assert policy.reveal_model().dtype == torch.float32 and not policy.model.channels_last
+    frame = {k: v[None] for k, v in LeRobotDataset("local/vines_all", root=labelled_vines)[0].items() if isinstance(v, torch.Tensor)}
+    push = policy.select_action(frame)
+    assert VINES.action_space.is_feasible(Push.from_array(push[0].numpy()))
 
 
 def test_a_raw_dataset_is_refused_for_training(recorded_vines, tmp_path):

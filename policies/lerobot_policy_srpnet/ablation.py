@@ -82,6 +82,7 @@ def run_ablation(cfg: AblationConfig) -> dict:
             "test_ap": test_ap,
             "val_f1_threshold": threshold,
             "val_f1": val_f1,
+            "dtype": policy.config.dtype,  # trained and evaluated in it
         }
         (out / name / AP_FILE).write_text(json.dumps(ap, indent=2))
         results[name] = {
@@ -90,6 +91,7 @@ def run_ablation(cfg: AblationConfig) -> dict:
             "test_ap": test_ap,
             "best_step": fit.best_step,
             "val_f1_threshold": threshold,
+            "dtype": policy.config.dtype,
             "train_seconds": fit.train_seconds,
             "samples_per_second": fit.samples_per_second,
             "history": fit.history,

@@ -91,6 +91,7 @@ def evaluate(cfg: APConfig) -> dict:
         "test_ap": test_ap,
         "val_f1_threshold": threshold,
         "val_f1": val_f1,
+        "dtype": best.config.dtype,  # evaluated in it (--policy.dtype picks)
         "checkpoints_scored": len(candidates),
         "pushes": {split: len(c.actions) for split, c in crops.items()},
     }

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import torch
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.configs.types import FeatureType
 from lerobot.optim import AdamConfig
@@ -14,11 +15,13 @@ from ppg_lerobot.baselines import BASELINES
 from ppg_lerobot.labels import check_rule
 from ppg_lerobot.model import HeightScaling, ModelInputs, check_crop_fits
 from ppg_lerobot.planner import PLANNERS, CEMSettings
+from ppg_lerobot.planning_net import bf16_is_fast
 from ppg_lerobot.plants import PLANTS, PlantSetup
 
 # The authors' height channels: vines clip to [-5 cm, 20 cm]; the Dracaena to [0, 1 m] after a 5 x 5 median.
 HEIGHT_SCALING = {"vines": HeightScaling(-0.05, 0.25), "dracaena": HeightScaling(0.0, 1.0, median_blur=5)}
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
+DTYPES = {"bfloat16": torch.bfloat16, "float32": torch.float32}
 METHODS = ("srpnet", *BASELINES)
 
 
@@ -40,6 +43,13 @@ class SRPNetConfig(PreTrainedConfig):
     flip_augmentation: bool = True
     color_jitter: float = 0.5  # ColorJitter strength on RGB; 0 turns it off
 
+    # Precision of training (lerobot-train reads this field, as for LeRobot's own pi0) and of planning:
+    # bfloat16 | float32 | auto (bfloat16 where the device runs it natively: AVX-512 BF16 / AMX, CUDA).
+    # Training autocasts to bfloat16 and keeps the weights in float32; planning casts a copy of them.
+    dtype: str = "auto"
+    compile_model: bool = False  # torch.compile the UNet for training (as LeRobot's pi0): about a minute to
+    # compile on a CPU, then faster steps (scripts/benchmark_training.py measures how much)
+
     huber_delta: float = 0.1
     height_loss_weight: float = 1.0
     depth_unit: str = "mm"  # how map depth reaches the policy: LeRobot decodes to mm unless told "m"
@@ -50,7 +60,7 @@ class SRPNetConfig(PreTrainedConfig):
     # What chooses the pushes: srpnet (PPG with this network) or a baseline of the paper: spaghetti (PPG
     # with the hand-crafted model), tiling, random (horizontal / tangential); baselines ignore the weights.
     method: str = "srpnet"
-    planner: str = "cem"  # cem (3 x 300 samples, top 20%) | exhaustive (every grid push)
+    planner: str = "cem"  # cem (3 x 300 samples, top 20 percent) | exhaustive (every grid push)
     cem_iterations: int = 3
     cem_samples: int = 300
     cem_elite_fraction: float = 0.2
@@ -77,6 +87,10 @@ class SRPNetConfig(PreTrainedConfig):
         super().__post_init__()
         if self.plant is not None and self.plant not in PLANTS:
             raise ValueError(f"Unknown plant {self.plant!r}; choose one of {sorted(PLANTS)}")
+        if self.dtype == "auto":
+            self.dtype = "bfloat16" if bf16_is_fast(self.device) else "float32"
+        if self.dtype not in DTYPES:
+            raise ValueError(f"dtype must be one of {sorted(DTYPES)} or auto, got {self.dtype!r}")
         if self.depth_unit not in DEPTH_UNITS:
             raise ValueError(f"depth_unit must be one of {sorted(DEPTH_UNITS)}, got {self.depth_unit!r}")
         if self.crop_size <= 0 or self.network_size <= 0 or self.crop_size % self.network_size:
@@ -103,6 +117,10 @@ class SRPNetConfig(PreTrainedConfig):
         if self.plant is None:
             raise ValueError("SRPNetConfig.plant is unset and no workspace map feature names it")
         return PLANTS[self.plant]
+
+    @property
+    def torch_dtype(self) -> torch.dtype:
+        return DTYPES[self.dtype]
 
     @property
     def predicts_height_drop(self) -> bool:

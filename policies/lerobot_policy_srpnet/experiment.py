@@ -21,12 +21,15 @@ class DatasetArgs:
 
 @dataclass
 class ModelArgs:
-    """Overrides of SRPNetConfig's model size (e.g. a narrow network for a CPU); None keeps the default."""
+    """Overrides of SRPNetConfig's model: its size (e.g. a narrow network for a CPU) and how it runs
+    (``dtype``: bfloat16 | float32 | auto; ``compile_model``); None keeps the default."""
 
     crop_size: int | None = None
     network_size: int | None = None
     widths: list[int] | None = None
     action_channels: int | None = None
+    dtype: str | None = None
+    compile_model: bool | None = None
 
     def overrides(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if v is not None}

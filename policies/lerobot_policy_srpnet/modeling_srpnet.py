@@ -37,6 +37,9 @@ class SRPNetPolicy(PreTrainedPolicy):
         self.model = RevealPredictor(
             config.setup.action_space, config.model_inputs, tuple(config.widths), config.predicts_height_drop
         )
+        self.model.channels_last = config.dtype == "bfloat16"  # oneDNN's bf16 kernels want channels_last
+        if config.compile_model:
+            self.model.net.compile()  # in place: the state dict (and so checkpoints) keeps its keys
         self.augmentation = Augmentation(config.flip_augmentation, config.color_jitter)
         self.chooser = self.push_chooser()
         self.reset()
@@ -74,27 +77,34 @@ class SRPNetPolicy(PreTrainedPolicy):
     def loss_on_crops(self, crops: Crops, generator: torch.Generator | None = None) -> tuple[torch.Tensor, dict]:
         if self.training:
             crops = self.augmentation(crops, generator)
-        losses = self.model.loss(self.model(crops), crops, self.config.huber_delta, self.config.height_loss_weight)
+        with self.autocast():
+            out = self.model(crops)
+        losses = self.model.loss(out, crops, self.config.huber_delta, self.config.height_loss_weight)
         return losses["loss"], {k: v.item() for k, v in losses.items() if k != "loss"}
+
+    def autocast(self) -> torch.autocast:
+        """The network's forward in ``config.dtype``: bfloat16 autocast (weights and loss stay float32), or
+        float32. lerobot-train's own autocast (from the same field) then changes nothing."""
+        device = next(self.parameters()).device.type
+        return torch.autocast(device, dtype=torch.bfloat16, enabled=self.config.dtype == "bfloat16")
 
     @torch.no_grad()
     def predict_revealed(self, crops: Crops) -> torch.Tensor:
         """(B, crop, crop) probability that each crop pixel is revealed by its push."""
-        return self.model.revealed_probability(self.model(crops))
+        with self.autocast():
+            out = self.model(crops)
+        return self.model.revealed_probability(out)
 
     def reveal_model(self) -> NetworkModel:
         """The network as the planner uses it (see ``ppg_lerobot.planner.NetworkModel``; plans in eval mode)."""
-        return NetworkModel(self.config.setup, self.model, self.config.reveal_threshold)
+        config = self.config
+        return NetworkModel(config.setup, self.model, config.reveal_threshold, config.torch_dtype, config.planner_batch_size)
 
     def push_chooser(self, method: str | None = None) -> PushChooser:
         """What picks the pushes in ``select_action``: PPG with this network, or one of the baselines."""
         method = method or self.config.method
         setup, config = self.config.setup, self.config
-        planner = {
-            "planner": config.planner,
-            "cem_settings": config.cem_settings,
-            "batch_size": config.planner_batch_size,
-        }
+        planner = {"planner": config.planner, "cem_settings": config.cem_settings}
         if method != "srpnet":
             return baseline_chooser(method, setup, **planner)
         image_blind = not (config.use_rgb or config.use_height)
