@@ -11,7 +11,7 @@ import functools
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -20,7 +20,7 @@ import torch
 from .actions import ActionSpace, Push
 from .geometry import WorkspaceMaps
 from .labels import reveal, visible_space
-from .model import Crops, RevealPredictor, crops_of_map, median_blur
+from .model import Crops, RevealPredictor, crop_origin, crops_of_map, median_blur
 from .planning_net import PlanningDecoder
 from .plants import PlantSetup
 
@@ -116,13 +116,13 @@ class NetworkModel:
     def crop_size(self) -> int:
         return self.predictor.inputs.crop_size
 
-    def prepare(self, state: MapState) -> tuple[torch.Tensor, PlanningDecoder]:
+    def prepare(self, state: MapState) -> PreparedMap:
         """The planning map, and the decoder of the weights as they are now."""
         if self.predictor.training:
             raise RuntimeError("Planning folds batch norm's running statistics: call .eval() first")
         device = next(self.predictor.parameters()).device
         planning_map = self.predictor.planning_map(state.rgb.to(device), state.height.to(device), state.depth_valid.to(device))
-        return planning_map, self.decoder(device)
+        return PreparedMap(planning_map, self.decoder(device))
 
     def decoder(self, device: torch.device) -> PlanningDecoder:
         """The planning decoder, rebuilt only when a weight changed (every in-place update bumps its version)."""
@@ -131,8 +131,8 @@ class NetworkModel:
             self._decoder, self._weights = PlanningDecoder(self.predictor.net, self.dtype, device), weights
         return self._decoder
 
-    def count(self, prepared: tuple[torch.Tensor, PlanningDecoder], actions: torch.Tensor, counted: torch.Tensor):
-        planning_map, decoder = prepared
+    def count(self, prepared: PreparedMap, actions: torch.Tensor, counted: torch.Tensor):
+        planning_map, decoder = prepared.planning_map, prepared.decoder
         encoded = self.predictor.encode_action(actions) if self.predictor.inputs.use_action else None
         if self.predictor.image_blind:
             # every crop is the same constant image: one encoding, and one prediction per distinct push
@@ -146,15 +146,59 @@ class NetworkModel:
                 margins = decoder.logit_margins(crop_maps, torch.zeros(len(encoded), dtype=torch.long), encoded)
             margins = self.predictor._at_crop_size(margins)[:, 0]
             return count_pixels(margins[push_of] >= self.margin, counted.to(margins.device)).cpu()
-        # every distinct crop of the call is encoded in one batch; the pushes then go in batches of batch_size
-        starts, crop_of = torch.unique(actions[:, :2], dim=0, return_inverse=True)
-        images = self.predictor.images_at(self.setup.workspace_map, planning_map, starts)
-        crop_maps = decoder.crop_maps(decoder.encode(images))
+        # the distinct crops of the call not encoded earlier in this step are encoded in one batch; the
+        # pushes then go in batches of batch_size
+        starts, start_of = torch.unique(actions[:, :2], dim=0, return_inverse=True)
+        crop_maps, rows = prepared.crop_maps(starts, lambda new: self._encode(planning_map, decoder, new))
+        crop_of = rows[start_of]
 
         def batch(part: slice) -> torch.Tensor:
             return decoder.count(crop_maps, crop_of[part], encoded[part] if encoded is not None else None, counted[part], self.margin)
 
         return in_batches(batch, len(actions), self.batch_size).cpu()
+
+    def _encode(self, planning_map: torch.Tensor, decoder: PlanningDecoder, starts: torch.Tensor) -> list[torch.Tensor]:
+        images = self.predictor.images_at(self.setup.workspace_map, planning_map, starts)
+        return decoder.crop_maps(decoder.encode(images))
+
+
+@dataclass
+class PreparedMap:
+    """One observation prepared for ``NetworkModel``: its planning map, the decoder, and a bank of the
+    crop maps of the push starts encoded so far in this planning step (CEM's iterations come back to the
+    same starts). The bank holds ``capacity`` crops (about 0.5 MB each for the project's networks, in
+    memory only as far as used); when a call would overflow it, it starts again empty."""
+
+    planning_map: torch.Tensor
+    decoder: PlanningDecoder
+    capacity: int = 512
+    _rows: dict = field(default_factory=dict)  # start -> bank row
+    _bank: list = field(default_factory=list)  # per level (capacity, C, H, W), channels_last
+
+    def crop_maps(
+        self, starts: torch.Tensor, encode: Callable[[torch.Tensor], list[torch.Tensor]]
+    ) -> tuple[list[torch.Tensor], torch.Tensor]:
+        """The bank's per-level crop maps and the bank row of each of ``starts`` (N, 2), encoding those
+        not in it yet."""
+        if len(starts) > self.capacity:  # more than the bank holds: this call's own maps, not kept
+            return encode(starts), torch.arange(len(starts))
+        keys = [row.tobytes() for row in starts.numpy()]
+        fresh = [i for i, key in enumerate(keys) if key not in self._rows]
+        if len(self._rows) + len(fresh) > self.capacity:
+            self._rows.clear()
+            fresh = list(range(len(keys)))
+        if fresh:
+            maps = encode(starts[fresh])
+            if not self._bank:
+                self._bank = [
+                    torch.empty(self.capacity, *m.shape[1:], dtype=m.dtype, device=m.device, memory_format=torch.channels_last)
+                    for m in maps
+                ]
+            first = len(self._rows)
+            for bank, level in zip(self._bank, maps, strict=True):
+                bank[first : first + len(fresh)] = level
+            self._rows.update((keys[i], first + j) for j, i in enumerate(fresh))
+        return self._bank, torch.tensor([self._rows[key] for key in keys], dtype=torch.long)
 
 
 class PushScorer:
@@ -165,6 +209,7 @@ class PushScorer:
 
     def __init__(self, setup: PlantSetup, model: RevealModel, chunk: int = 256):
         self.setup, self.model, self.batch_size = setup, model, chunk
+        self._prepared: tuple[MapState, object] | None = None
         self.roi = torch.from_numpy(setup.roi_mask)
 
     def __call__(self, state: MapState, pushes: np.ndarray, revealed_so_far: np.ndarray) -> np.ndarray:
@@ -172,16 +217,26 @@ class PushScorer:
         pushes = np.asarray(pushes, dtype=np.float64).reshape(-1, 5)
         unique, inverse = np.unique(pushes, axis=0, return_inverse=True)  # sorted: shared starts are adjacent
         countable = torch.from_numpy(~np.asarray(revealed_so_far, dtype=bool)) & self.roi & state.depth_valid
-        prepared = self.model.prepare(state)
+        if self._prepared is None or self._prepared[0] is not state:  # CEM scores one state several times
+            self._prepared = (state, self.model.prepare(state))
+        prepared = self._prepared[1]
         scores = np.zeros(len(unique), dtype=np.int64)
-        for start in range(0, len(unique), self.batch_size):
-            actions = torch.from_numpy(unique[start : start + self.batch_size]).float()
+        active = np.flatnonzero(self._countable_pixels(countable, unique) > 0)
+        for start in range(0, len(active), self.batch_size):
+            rows = active[start : start + self.batch_size]
+            actions = torch.from_numpy(unique[rows]).float()
             counted = crops_of_map(self.setup.workspace_map, countable[None], actions, self.model.crop_size)[:, 0]
-            active = counted.flatten(1).any(1)
-            if active.any():
-                batch = scores[start : start + len(actions)]
-                batch[active.numpy()] = self.model.count(prepared, actions[active], counted[active]).numpy()
+            scores[rows] = self.model.count(prepared, actions, counted).numpy()
         return scores[inverse.reshape(-1)]
+
+    def _countable_pixels(self, countable: torch.Tensor, pushes: np.ndarray) -> np.ndarray:
+        """(N,) countable pixels in each push's crop, from a summed-area table (four look-ups a push)."""
+        size = self.model.crop_size
+        rows, cols = (v.numpy() for v in crop_origin(self.setup.workspace_map, pushes[:, 0], pushes[:, 1], size))
+        if rows.min() < 0 or cols.min() < 0 or rows.max() + size > countable.shape[0] or cols.max() + size > countable.shape[1]:
+            crops_of_map(self.setup.workspace_map, countable[None], torch.from_numpy(pushes).float(), size)  # names it
+        table = np.pad(countable.numpy().cumsum(0, dtype=np.int32).cumsum(1, dtype=np.int32), ((1, 0), (1, 0)))
+        return table[rows + size, cols + size] - table[rows, cols + size] - table[rows + size, cols] + table[rows, cols]
 
 
 @dataclass(frozen=True)

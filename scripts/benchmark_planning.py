@@ -123,16 +123,17 @@ def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
     rows = []
     for dtype in (torch.float32, torch.bfloat16):
         model = NetworkModel(setup, policy.model, policy.config.reveal_threshold, dtype, policy.config.planner_batch_size)
-        scorer = PushScorer(setup, model)
 
-        def score(pushes, scorer=scorer):
-            return scorer(state, pushes, revealed)
+        def scorer(model=model):
+            """A planning step's scorer: nothing carried over from an earlier step (as in PPG.choose)."""
+            scorer = PushScorer(setup, model)
+            return lambda pushes: scorer(state, pushes, revealed)
 
-        exhaustive(score, space)  # warm-up: kernels compiled, weights prepared
+        exhaustive(scorer(), space)  # warm-up: kernels compiled, weights prepared
         name = "float32" if dtype == torch.float32 else "bfloat16"
         for search, plan in (
-            ("exhaustive", lambda score=score: exhaustive(score, space)),
-            (f"CEM {settings.iterations} x {settings.samples}", lambda score=score: cem(score, space, np.random.default_rng(0), settings)),
+            ("exhaustive", lambda scorer=scorer: exhaustive(scorer(), space)),
+            (f"CEM {settings.iterations} x {settings.samples}", lambda scorer=scorer: cem(scorer(), space, np.random.default_rng(0), settings)),
         ):
             result, seconds = timed(plan, repeats)
             rows.append({"plant": setup.name, "method": f"PPG planner, {name}", "search": search, "seconds": seconds,

@@ -12,6 +12,7 @@ from ppg_lerobot.planner import (
     GridIndex,
     MapState,
     NetworkModel,
+    PreparedMap,
     PushScorer,
     RevealedSpace,
     cem,
@@ -259,8 +260,23 @@ def test_the_bfloat16_planning_path_agrees_with_float32(setup):
 def test_planning_reuses_its_decoder_until_the_weights_change():
     policy, state = random_policy_and_state(VINES, "bfloat16")
     model = NetworkModel(VINES, policy.model, 0.5, torch.bfloat16)
-    first = model.prepare(state)[1]
-    assert model.prepare(state)[1] is first
+    first = model.prepare(state).decoder
+    assert model.prepare(state).decoder is first
     with torch.no_grad():
         policy.model.net.head.bias.add_(1.0)  # an optimizer step, in effect
-    assert model.prepare(state)[1] is not first
+    assert model.prepare(state).decoder is not first
+
+
+def test_crops_encoded_earlier_in_a_planning_step_score_as_fresh_ones():
+    policy, state = random_policy_and_state(VINES, "bfloat16")
+    pushes, revealed = some_pushes_and_c_t(VINES)
+    model = NetworkModel(VINES, policy.model, 0.5, torch.bfloat16)
+    fresh = PushScorer(VINES, model)(state, pushes, revealed)
+    elsewhere = VINES.action_space.grid()[5::97]  # other starts
+    # a third of the starts kept, then reused; the bank overflowing and starting again; a call beyond it
+    for capacity, first in ((512, pushes[::3]), (160, elsewhere), (60, pushes[::3])):
+        scorer = PushScorer(VINES, model)
+        prepared = model.prepare(state)
+        scorer._prepared = (state, PreparedMap(prepared.planning_map, prepared.decoder, capacity))
+        scorer(state, first, revealed)  # as a first CEM iteration
+        assert np.array_equal(scorer(state, pushes, revealed), fresh)

@@ -65,7 +65,7 @@ class SRPNetConfig(PreTrainedConfig):
     cem_samples: int = 300
     cem_elite_fraction: float = 0.2
     planner_seed: int = 0
-    planner_batch_size: int = 32  # pushes per network call: small batches stay in a CPU cache (1.8x faster than 300)
+    planner_batch_size: int = 32  # pushes per decoder pass (of 16, 32, 64: 32 fastest on this CPU, bfloat16)
     label_rule: str | None = None  # how C_t grows after each push; None: the plant's rule
     target_rect: list[float] | None = None  # targeted revealing: [x_min, x_max, y_min, y_max] in metres
     target_mask: str | None = None  # or a workspace-map mask file (.npy, or an image: nonzero = target)
