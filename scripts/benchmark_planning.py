@@ -61,7 +61,7 @@ def crop_scores(policy, state, pushes, revealed, batch_size: int) -> np.ndarray:
     setup = policy.config.setup
     countable = torch.from_numpy(~revealed & setup.roi_mask) & state.depth_valid
     maps = torch.cat([state.rgb, state.height, state.depth_valid[None].float(), countable[None].float()])[None]
-    pushes = torch.from_numpy(np.asarray(pushes)).float()
+    pushes = torch.tensor(np.asarray(pushes), dtype=torch.float32)
     scores = []
     with torch.no_grad():
         for i in range(0, len(pushes), batch_size):

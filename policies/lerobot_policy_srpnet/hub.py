@@ -48,9 +48,10 @@ def model_card(policy, ap: dict | None, repo_id: str, extra_tags: list[str] = ()
             "",
             "The paper's protocol: AP over all valid pixels of a split, checkpoint chosen on validation AP.",
             "",
-            "| label rule | dataset | val AP | test AP |",
-            "|---|---|---|---|",
-            f"| `{ap['rule']}` | `{ap['dataset']}` | {100 * ap['val_ap']:.1f} | {100 * ap['test_ap']:.1f} |",
+            "| label rule | dataset | val AP | test AP | trained and evaluated in |",
+            "|---|---|---|---|---|",
+            f"| `{ap['rule']}` | `{ap['dataset']}` | {100 * ap['val_ap']:.1f} | {100 * ap['test_ap']:.1f} "
+            f"| {ap.get('dtype', 'float32')} |",
         ]
     lines += [
         "",
