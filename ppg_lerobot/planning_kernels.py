@@ -15,8 +15,6 @@ from numba import njit, prange
 from numba.core import types
 from numba.extending import intrinsic
 
-# OpenMP first: PyTorch already runs on it; numba's default tries TBB first and warns about its version
-numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
 
 
 @intrinsic
@@ -138,6 +136,12 @@ def resize_taps(size_in: int, size_out: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _threads() -> None:
+    """As many threads as torch uses. The threading layer is chosen at the first call: OpenMP where torch
+    runs several threads (measured fastest here), numba's own work queue where it runs one, as in
+    ``ppg-benchmark``'s workers: OpenMP's idle threads spin, and two single-threaded workers then slowed
+    each other from 0.35 to 1-5 s a planning step."""
+    if not numba.config.THREADING_LAYER or numba.config.THREADING_LAYER == "default":
+        numba.config.THREADING_LAYER = "omp" if torch.get_num_threads() > 1 else "workqueue"
     numba.set_num_threads(max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS)))
 
 

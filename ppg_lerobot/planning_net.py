@@ -201,7 +201,8 @@ class PlanningDecoder:
             fresh = self.action_branch(codes[missing].to(self.device, torch.float32))[..., :bottleneck, :bottleneck]
             fresh = _phase_up(self.to_input(fresh), self.levels[0]["branch"], size)
             self._branches.update(zip((keys[i] for i in missing), fresh, strict=True))
-        return torch.stack([self._branches[key] for key in keys]).contiguous(memory_format=CHANNELS_LAST)
+        # stacked as (H, W, C) rows, so that the batch is channels_last without a second copy
+        return torch.stack([self._branches[key].permute(1, 2, 0) for key in keys]).permute(0, 3, 1, 2)
 
     def _bias_map(self, i: int, size: int) -> torch.Tensor:
         """What level i's up-sampling bias and the 3 x 3 zero padding add: (1, C, size, size), fixed."""
@@ -236,8 +237,8 @@ class PlanningDecoder:
             y = self._branch_phases(actions, first.shape[-1])
         else:
             m = (first.shape[-1] + 1) // 2
-            y = torch.zeros(len(crop_of), 4 * first.shape[1], m, m, dtype=self.dtype, device=self.device)
-            y = y.contiguous(memory_format=CHANNELS_LAST)
+            shape = (len(crop_of), 4 * first.shape[1], m, m)
+            y = torch.zeros(shape, dtype=self.dtype, device=self.device, memory_format=CHANNELS_LAST)
         for i in range(1, len(self.levels)):
             size = crop_maps[i - 1].shape[-1]
             y = self.add_relu(y, crop_maps[i - 1], crop_of, self._bias_map(i - 1, size), size)
