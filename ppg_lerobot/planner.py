@@ -8,7 +8,6 @@ so far, C_t. ``exhaustive`` scores every grid push; ``cem`` runs the cross-entro
 from __future__ import annotations
 
 import functools
-
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -111,6 +110,8 @@ class NetworkModel:
             raise ValueError(f"The reveal threshold must lie in (0, 1), got {threshold}")
         self.setup, self.predictor, self.dtype, self.batch_size = setup, predictor, dtype, batch_size
         self.margin = math.log(threshold / (1.0 - threshold))
+        self._decoder: PlanningDecoder | None = None
+        self._weights: tuple | None = None  # the weights' versions the decoder was built from
 
     @property
     def crop_size(self) -> int:
@@ -127,7 +128,7 @@ class NetworkModel:
     def decoder(self, device: torch.device) -> PlanningDecoder:
         """The planning decoder, rebuilt only when a weight changed (every in-place update bumps its version)."""
         weights = (device, *(t._version for t in self.predictor.net.state_dict(keep_vars=True).values()))
-        if getattr(self, "_weights", None) != weights:
+        if self._weights != weights:
             self._decoder, self._weights = PlanningDecoder(self.predictor.net, self.dtype, device), weights
         return self._decoder
 
@@ -139,11 +140,11 @@ class NetworkModel:
             images = self.predictor.images_at(self.setup.workspace_map, planning_map, actions[:1, :2])
             crop_maps = decoder.crop_maps(decoder.encode(images))
             if encoded is None:
-                encoded, push_of = None, torch.zeros(len(actions), dtype=torch.long)
-                margins = decoder.logit_margins(crop_maps, torch.zeros(1, dtype=torch.long), None)
+                codes, push_of = None, torch.zeros(len(actions), dtype=torch.long)
             else:
-                encoded, push_of = torch.unique(encoded, dim=0, return_inverse=True)
-                margins = decoder.logit_margins(crop_maps, torch.zeros(len(encoded), dtype=torch.long), encoded)
+                codes, push_of = torch.unique(encoded, dim=0, return_inverse=True)
+            n_codes = 1 if codes is None else len(codes)
+            margins = decoder.logit_margins(crop_maps, torch.zeros(n_codes, dtype=torch.long), codes)
             margins = self.predictor._at_crop_size(margins)[:, 0]
             return count_pixels(margins[push_of] >= self.margin, counted.to(margins.device)).cpu()
         # the distinct crops of the call not encoded earlier in this step are encoded in one batch; the
@@ -208,7 +209,7 @@ class PushScorer:
     ``chunk`` pushes at a time (their counted masks: 256 x 200 x 200 bools are 10 MB)."""
 
     def __init__(self, setup: PlantSetup, model: RevealModel, chunk: int = 256):
-        self.setup, self.model, self.batch_size = setup, model, chunk
+        self.setup, self.model, self.chunk = setup, model, chunk
         self._prepared: tuple[MapState, object] | None = None
         self.roi = torch.from_numpy(setup.roi_mask)
 
@@ -222,8 +223,8 @@ class PushScorer:
         prepared = self._prepared[1]
         scores = np.zeros(len(unique), dtype=np.int64)
         active = np.flatnonzero(self._countable_pixels(countable, unique) > 0)
-        for start in range(0, len(active), self.batch_size):
-            rows = active[start : start + self.batch_size]
+        for start in range(0, len(active), self.chunk):
+            rows = active[start : start + self.chunk]
             actions = torch.from_numpy(unique[rows]).float()
             counted = crops_of_map(self.setup.workspace_map, countable[None], actions, self.model.crop_size)[:, 0]
             scores[rows] = self.model.count(prepared, actions, counted).numpy()
