@@ -8,7 +8,6 @@ board (x right, y up, z out of the board towards the camera); for the Dracaena i
 from __future__ import annotations
 
 import functools
-
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass

@@ -1,10 +1,11 @@
-"""The observation and action layout shared by every ppg robot (simulated or real) and the datasets.
+"""The observation and action layout shared by every ppg robot (simulated or real), the datasets and the
+policy: the one place feature keys are spelled, on LeRobot's own constants.
 
 A LeRobot frame is one push: its observation is the scene before the push, its action the push.
 - Scalars (all named ``*.pos``, since ``lerobot-rollout`` only carries such keys):
   ``tool_{x,y,z}.pos``: the tool tip in the workspace frame (m);
-  ``scene_plant.pos``: index of the plant in ``ppg_lerobot.plants.PLANTS``;
-  ``scene_variant.pos``: index of the simulated variant (0 on a real robot);
+  ``scene_plant.pos``: the plant's fixed code (the table in ``ppg_lerobot.plants``);
+  ``scene_variant.pos``: the simulated variant's fixed code (0 on a real robot);
   ``scene_seed.pos``: seed of the simulated plant (the trial counter on a real robot);
   ``push_index.pos``: pushes executed on this plant since it was (re)set.
 - Images: ``camera_rgb`` / ``camera_depth`` (raw RGB-D, depth in metres) and ``map_rgb`` / ``map_depth``
@@ -18,14 +19,35 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE, OBS_STR
 
 from .actions import ACTION_NAMES
-from .geometry import WorkspaceMap, WorkspaceMaps
+from .geometry import MapImages, WorkspaceMap
 
+# Keys of a robot's observation dict
 TOOL_KEYS = ("tool_x.pos", "tool_y.pos", "tool_z.pos")
-SCENE_KEYS = ("scene_plant.pos", "scene_variant.pos", "scene_seed.pos", "push_index.pos")
+SCENE_PLANT, SCENE_VARIANT, SCENE_SEED, PUSH_INDEX = (
+    "scene_plant.pos",
+    "scene_variant.pos",
+    "scene_seed.pos",
+    "push_index.pos",
+)
+SCENE_KEYS = (SCENE_PLANT, SCENE_VARIANT, SCENE_SEED, PUSH_INDEX)
 STATE_KEYS = TOOL_KEYS + SCENE_KEYS
 CAMERA_RGB, CAMERA_DEPTH, MAP_RGB, MAP_DEPTH = "camera_rgb", "camera_depth", "map_rgb", "map_depth"
+
+# Keys of a dataset frame and a policy batch
+STATE = OBS_STATE
+ACTION_KEY = ACTION
+MAP_RGB_KEY = f"{OBS_IMAGES}.{MAP_RGB}"
+MAP_DEPTH_KEY = f"{OBS_IMAGES}.{MAP_DEPTH}"
+CAMERA_RGB_KEY = f"{OBS_IMAGES}.{CAMERA_RGB}"
+CAMERA_DEPTH_KEY = f"{OBS_IMAGES}.{CAMERA_DEPTH}"
+# The labels ppg-label adds, under ``observation.`` as the design asks
+REVEALED = f"{OBS_STR}.revealed"
+REVEALED_VALID = f"{OBS_STR}.revealed_valid"
+HEIGHT_DROP = f"{OBS_STR}.height_drop"
+LABEL_KEYS = (REVEALED, REVEALED_VALID, HEIGHT_DROP)
 
 
 @dataclass
@@ -33,16 +55,16 @@ class SceneState:
     """The scalar part of an observation."""
 
     tool_position: np.ndarray
-    plant_index: int
-    variant_index: int
+    plant_code: int
+    variant_code: int
     scene_seed: int
     push_index: int
 
     def to_dict(self) -> dict[str, float]:
         values = (
             *np.asarray(self.tool_position, dtype=float),
-            self.plant_index,
-            self.variant_index,
+            self.plant_code,
+            self.variant_code,
             self.scene_seed,
             self.push_index,
         )
@@ -70,7 +92,7 @@ def is_state_command(action: Mapping) -> bool:
 
 
 def to_observation(
-    maps: WorkspaceMaps,
+    maps: MapImages,
     wmap: WorkspaceMap,
     state: SceneState,
     camera_rgb: np.ndarray | None = None,
@@ -85,7 +107,7 @@ def to_observation(
     return obs
 
 
-def maps_from_observation(obs: Mapping, wmap: WorkspaceMap) -> WorkspaceMaps:
+def maps_from_observation(obs: Mapping, wmap: WorkspaceMap) -> MapImages:
     """The workspace maps of an observation dict, naming what is missing or malformed."""
     missing = [k for k in (MAP_RGB, MAP_DEPTH) if k not in obs]
     if missing:
@@ -96,4 +118,4 @@ def maps_from_observation(obs: Mapping, wmap: WorkspaceMap) -> WorkspaceMaps:
     height, valid = wmap.depth_to_height(obs[MAP_DEPTH])
     if height.shape != wmap.shape:
         raise ValueError(f"{MAP_DEPTH} must be {wmap.shape} for this plant's map, got {height.shape}")
-    return WorkspaceMaps(rgb=rgb.astype(np.uint8), height=height, valid=valid)
+    return MapImages(rgb=rgb.astype(np.uint8), height=height, valid=valid)

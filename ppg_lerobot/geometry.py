@@ -205,8 +205,9 @@ class WorkspaceMap:
 
 
 @dataclass
-class WorkspaceMaps:
-    """One observation resampled onto the workspace map."""
+class MapImages:
+    """One observation as images on the workspace map (``WorkspaceMap``, the grid they share): colour,
+    height and which pixels are valid."""
 
     rgb: np.ndarray  # (rows, cols, 3) uint8
     height: np.ndarray  # (rows, cols) float32 metres above the surface, 0 where invalid
@@ -286,7 +287,7 @@ def make_workspace_maps(
     wmap: WorkspaceMap,
     occluded: np.ndarray | None = None,
     board: MapLookup | None = None,
-) -> tuple[WorkspaceMaps, MapLookup]:
+) -> tuple[MapImages, MapLookup]:
     """Resample an RGB-D frame onto the workspace map.
 
     ``occluded`` marks camera pixels covered by the robot; they and pixels without depth are invalid.
@@ -306,7 +307,7 @@ def make_workspace_maps(
     valid = lookup.resample(usable, fill=False)
     rgb_map = lookup.resample(rgb)
     height_map = np.where(valid, lookup.resample(height_cam), 0.0).astype(np.float32)
-    return WorkspaceMaps(rgb=rgb_map, height=height_map, valid=valid), lookup
+    return MapImages(rgb=rgb_map, height=height_map, valid=valid), lookup
 
 
 def capsule_footprint(
@@ -333,4 +334,14 @@ def capsule_footprint(
             continue
         width = min(2 * (int(np.ceil(camera.fx * radius / depth)) + margin_px), max_px)
         cv2.line(mask, (int(round(u0)), int(round(v0))), (int(round(u1)), int(round(v1))), 1, thickness=width)
+    return mask.astype(bool)
+
+
+def fill_polygons(wmap: WorkspaceMap, polygons: list[list[tuple[float, float]]]) -> np.ndarray:
+    """The map pixels inside any of ``polygons`` (workspace x, y in metres)."""
+    mask = np.zeros(wmap.shape, dtype=np.uint8)
+    for polygon in polygons:
+        xy = np.asarray(polygon, dtype=np.float64)
+        row, col = wmap.pixel_of(xy[:, 0], xy[:, 1])
+        cv2.fillPoly(mask, [np.round(np.stack([col, row], 1)).astype(np.int32)], 1)
     return mask.astype(bool)

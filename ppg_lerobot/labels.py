@@ -1,23 +1,29 @@
 """Ground truth for "space revealed" by a push, from the workspace maps before and after it (paper
-Sec. 4.2, S1.3, S2.3). The same functions label recorded datasets offline and update C_t online.
+Sec. 4.2, S1.3, S2.3). The same rules label recorded datasets offline and update C_t online.
 
-Rules, named as in the paper's Table 1:
-- ``vines_all``: board colour visible after and not before;
-- ``vines_5cm``: height decreased by more than 5 cm;
-- ``dracaena``: height decreased by at least 5 cm, after discounting whole-plant wobble.
-Each returns a ``Label``: ``valid`` excludes pixels invalid before or after (no depth, or occluded by the
-arm), and ``revealed`` is always False where not valid.
+A rule is a ``LabelRule`` registered by name (``@register_rule``), as the paper's Table 1 names them;
+each plant module registers its own (the vines: ``vines_all``, ``vines_5cm``; the Dracaena:
+``dracaena``) and lists them in ``Plant.label_rules``. This module holds the registry and the parts the
+rules share. A rule returns a ``Label``: ``valid`` excludes pixels invalid before or after (no depth, or
+occluded by the arm), and ``revealed`` is always False where not valid.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
+import draccus
 import numpy as np
 
-from .geometry import WorkspaceMap, WorkspaceMaps, transform_points
-from .registration import DEFAULT_REGISTRATION, Registration, RegistrationParams, plant_points, register
+from .geometry import MapImages, WorkspaceMap
+from .plants.base import PlantSetup, load_plant_plugins
+from .registration import Registration
+
+REVEAL_HEIGHT_M = 0.05  # the paper's 5 cm: a surface that moved back this far counts as revealed
+MEDIAN_KERNEL_PX = 5  # the median filter the Dracaena labels and height channel apply (paper Sec. S2.3)
 
 
 @dataclass
@@ -50,46 +56,16 @@ class HSVRange:
         )
 
 
-# The simulated board is blue; a real board's range comes from its calibration.
-BLUE_BOARD = HSVRange(hue_min=195.0, hue_max=250.0, sat_min=0.35, val_min=0.12)
-
-
-def _pair_valid(before: WorkspaceMaps, after: WorkspaceMaps) -> np.ndarray:
+def pair_valid(before: MapImages, after: MapImages) -> np.ndarray:
     if before.valid.shape != after.valid.shape:
         raise ValueError(f"Map shapes differ before {before.valid.shape} and after {after.valid.shape}")
     return before.valid & after.valid
 
 
-def revealed_board(before: WorkspaceMaps, after: WorkspaceMaps, board: HSVRange = BLUE_BOARD) -> Label:
-    """``vines_all``: the board became visible."""
-    valid = _pair_valid(before, after)
-    return Label(board.mask(after.rgb) & ~board.mask(before.rgb) & valid, valid)
-
-
-def revealed_height_drop(before: WorkspaceMaps, after: WorkspaceMaps, threshold: float = 0.05) -> Label:
+def revealed_height_drop(before: MapImages, after: MapImages, threshold: float = REVEAL_HEIGHT_M) -> Label:
     """``vines_5cm``: the surface seen at a pixel moved back by more than ``threshold`` metres."""
-    valid = _pair_valid(before, after)
+    valid = pair_valid(before, after)
     return Label(((before.height - after.height) > threshold) & valid, valid)
-
-
-def revealed_dracaena(
-    before: WorkspaceMaps,
-    after: WorkspaceMaps,
-    wmap: WorkspaceMap,
-    threshold: float = 0.05,
-    params: RegistrationParams = DEFAULT_REGISTRATION,
-) -> Label:
-    """``dracaena``: height decreased by at least ``threshold`` both after aligning the plant's rigid
-    wobble and without it, each difference median-filtered (paper Sec. S2.3)."""
-    valid = _pair_valid(before, after)
-    plant_before = plant_points(before, wmap, params.min_plant_height)
-    registration = register(plant_before, plant_points(after, wmap, params.min_plant_height), params)
-    moved = transform_points(registration.transform, plant_before)
-    aligned_before = splat_heights(moved, wmap)
-    aligned_drop = cv2.medianBlur((aligned_before - after.height).astype(np.float32), 5)
-    raw_drop = cv2.medianBlur((before.height - after.height).astype(np.float32), 5)
-    revealed = (aligned_drop >= threshold) & (raw_drop >= threshold) & valid
-    return Label(revealed, valid, np.where(valid, aligned_drop, 0.0).astype(np.float32), registration)
 
 
 def splat_heights(points: np.ndarray, wmap: WorkspaceMap) -> np.ndarray:
@@ -100,33 +76,62 @@ def splat_heights(points: np.ndarray, wmap: WorkspaceMap) -> np.ndarray:
     return height
 
 
-RULES = {"vines_all": "vines", "vines_5cm": "vines", "dracaena": "dracaena"}  # rule -> the plant it labels
+def median_filtered(image: np.ndarray) -> np.ndarray:
+    return cv2.medianBlur(np.asarray(image, dtype=np.float32), MEDIAN_KERNEL_PX)
 
 
-def check_rule(rule: str, plant: str) -> None:
-    """Fail, naming the problem, on an unknown rule or one made for the other plant."""
-    if rule not in RULES:
-        raise ValueError(f"Unknown label rule {rule!r}; choose one of {list(RULES)}")
-    if RULES[rule] != plant:
-        raise ValueError(f"Rule {rule!r} labels {RULES[rule]}, but this dataset was recorded on {plant}")
+def near_surface(maps: MapImages, threshold: float = REVEAL_HEIGHT_M) -> np.ndarray:
+    """Surfaces within ``threshold`` of the board or ground: what a height rule can reveal no further."""
+    return (maps.height <= threshold) & maps.valid
 
 
-def visible_space(rule: str, maps: WorkspaceMaps, threshold: float = 0.05) -> np.ndarray:
-    """The space already visible in one observation, which ``rule`` can reveal no further: the board's
-    colour for ``vines_all``; for the height rules, surfaces within ``threshold`` of the board or ground."""
-    if rule == "vines_all":
-        return BLUE_BOARD.mask(maps.rgb) & maps.valid
-    if rule in ("vines_5cm", "dracaena"):
-        return (maps.height <= threshold) & maps.valid
-    raise ValueError(f"Unknown label rule {rule!r}; choose one of {list(RULES)}")
+class LabelRule(draccus.ChoiceRegistry):
+    """A way to tell revealed space from the maps before and after a push."""
+
+    regresses_height_drop: ClassVar[bool] = False  # its labels carry ``height_drop`` (SRPNet's height head)
+
+    def reveal(self, before: MapImages, after: MapImages, wmap: WorkspaceMap) -> Label:
+        raise NotImplementedError
+
+    def visible(self, maps: MapImages) -> np.ndarray:
+        """The space already visible in one observation, which the rule can reveal no further."""
+        raise NotImplementedError
 
 
-def reveal(rule: str, before: WorkspaceMaps, after: WorkspaceMaps, wmap: WorkspaceMap) -> Label:
-    """Apply a label rule by its name in the paper's Table 1."""
-    if rule == "vines_all":
-        return revealed_board(before, after)
-    if rule == "vines_5cm":
-        return revealed_height_drop(before, after)
-    if rule == "dracaena":
-        return revealed_dracaena(before, after, wmap)
-    raise ValueError(f"Unknown label rule {rule!r}; choose one of {list(RULES)}")
+def register_rule(name: str):
+    """Class decorator: make a ``LabelRule`` known by ``name``."""
+
+    def register(cls: type[LabelRule]) -> type[LabelRule]:
+        get_rule.cache_clear()
+        return LabelRule.register_subclass(name)(cls)
+
+    return register
+
+
+@functools.cache
+def get_rule(name: str) -> LabelRule:
+    if name not in LabelRule.get_known_choices():
+        load_plant_plugins()  # plant modules register their rules
+    try:
+        return LabelRule.get_choice_class(name)()
+    except KeyError:
+        raise ValueError(
+            f"Unknown label rule {name!r}; choose one of {sorted(LabelRule.get_known_choices())}"
+        ) from None
+
+
+def check_rule(rule: str, setup: PlantSetup) -> LabelRule:
+    """The rule, after failing with the problem named on an unknown one or one made for another plant."""
+    found = get_rule(rule)
+    if rule not in setup.plant.label_rules:
+        raise ValueError(f"Rule {rule!r} does not label the {setup.name}; its rules: {list(setup.plant.label_rules)}")
+    return found
+
+
+def reveal(rule: str, before: MapImages, after: MapImages, wmap: WorkspaceMap) -> Label:
+    """Apply a label rule by its name."""
+    return get_rule(rule).reveal(before, after, wmap)
+
+
+def visible_space(rule: str, maps: MapImages) -> np.ndarray:
+    return get_rule(rule).visible(maps)

@@ -1,7 +1,7 @@
 """SRPNet: a UNet that predicts where a push will reveal space, from a map crop centred at the push start.
 
 Pure torch, no LeRobot: the policy package adapts it. The crop is cut from the workspace map at the
-push start (``crop_maps``), the push is encoded as a vector (``ActionEncoder``), and the network
+push start (``crop_at_pushes``), the push is encoded as a vector (``ActionEncoder``), and the network
 predicts per-pixel "revealed" logits (plus, for the Dracaena, the height decrease) over the crop.
 """
 
@@ -80,7 +80,7 @@ def check_crop_fits(wmap: WorkspaceMap, space: ActionSpace, size: int) -> None:
         )
 
 
-def crop_maps(wmap: WorkspaceMap, maps: torch.Tensor, actions: torch.Tensor, size: int) -> torch.Tensor:
+def crop_at_pushes(wmap: WorkspaceMap, maps: torch.Tensor, actions: torch.Tensor, size: int) -> torch.Tensor:
     """Cut (B, C, size, size) crops of (B, C, H, W) maps centred at each push's start."""
     rows, cols = crop_origin(wmap, actions[:, 0].cpu(), actions[:, 1].cpu(), size)
     bad = _leaves_map(rows, cols, size, tuple(maps.shape[-2:]))
@@ -95,14 +95,14 @@ def crop_maps(wmap: WorkspaceMap, maps: torch.Tensor, actions: torch.Tensor, siz
     )
 
 
-def crops_of_map(
+def crops_of_one_map(
     wmap: WorkspaceMap, planes: torch.Tensor, actions: torch.Tensor, size: int, step: int = 1
 ) -> torch.Tensor:
     """(B, C, size // step, size // step) crops of one (C, H, W) map, centred at each push's start (every
-    ``step``-th pixel): as ``crop_maps``, bounds checked, but gathered from a view of all the map's windows."""
+    ``step``-th pixel): as ``crop_at_pushes``, bounds checked, but gathered from a view of all the map's windows."""
     rows, cols = crop_origin(wmap, actions[:, 0].cpu(), actions[:, 1].cpu(), size)
     if _leaves_map(rows, cols, size, tuple(planes.shape[-2:])).any():
-        crop_maps(wmap, planes[None].expand(len(actions), -1, -1, -1), actions, size)  # raises, naming the push
+        crop_at_pushes(wmap, planes[None].expand(len(actions), -1, -1, -1), actions, size)  # raises, naming the push
     windows = planes.unfold(1, size, 1).unfold(2, size, 1)[..., ::step, ::step]  # (C, H', W', n, n), a view
     return windows[:, rows, cols].transpose(0, 1)
 
@@ -287,7 +287,7 @@ class RevealPredictor(nn.Module):
     def images_at(self, wmap: WorkspaceMap, planning_map: torch.Tensor, starts: torch.Tensor) -> torch.Tensor:
         """(B, C, n, n): the pooled images of the crops around push starts (B, 2)."""
         step = self.inputs.crop_size // self.inputs.network_size
-        return crops_of_map(wmap, planning_map, starts, self.inputs.crop_size, step).contiguous()
+        return crops_of_one_map(wmap, planning_map, starts, self.inputs.crop_size, step).contiguous()
 
     @property
     def image_blind(self) -> bool:

@@ -17,9 +17,9 @@ import numpy as np
 import torch
 
 from .actions import ActionSpace, Push
-from .geometry import WorkspaceMaps
+from .geometry import MapImages
 from .labels import reveal, visible_space
-from .model import Crops, RevealPredictor, crop_origin, crops_of_map, median_blur
+from .model import Crops, RevealPredictor, crop_origin, crops_of_one_map, median_blur
 from .planning_net import PlanningDecoder
 from .plants import PlantSetup
 
@@ -34,7 +34,7 @@ class MapState:
     depth_valid: torch.Tensor
 
     @classmethod
-    def from_maps(cls, maps: WorkspaceMaps, median_blur_kernel: int = 0) -> MapState:
+    def from_maps(cls, maps: MapImages, median_blur_kernel: int = 0) -> MapState:
         """From numpy workspace maps; ``median_blur_kernel`` blurs the heights as a model's inputs expect."""
         height = median_blur(
             torch.from_numpy(np.where(maps.valid, maps.height, 0.0)).float()[None, None], median_blur_kernel
@@ -45,7 +45,7 @@ class MapState:
 
 class RevealModel(Protocol):
     """What the planner asks of a model: prepare one observation, then count, for each push, the pixels of
-    its ``counted`` (B, S, S) crop (S = ``crop_size``, centred at the push start, as ``crop_maps`` cuts
+    its ``counted`` (B, S, S) crop (S = ``crop_size``, centred at the push start, as ``crop_at_pushes`` cuts
     them) where it is predicted to reveal space."""
 
     crop_size: int
@@ -85,7 +85,7 @@ class CropModel:
 
     def count(self, maps: torch.Tensor, actions: torch.Tensor, counted: torch.Tensor) -> torch.Tensor:
         def batch(part: slice) -> torch.Tensor:
-            cut = crops_of_map(self.setup.workspace_map, maps, actions[part], self.crop_size)
+            cut = crops_of_one_map(self.setup.workspace_map, maps, actions[part], self.crop_size)
             predicted = self.predict(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, actions[part]))
             return count_pixels(predicted >= self.threshold, counted[part])
 
@@ -226,7 +226,7 @@ class PushScorer:
         for start in range(0, len(active), self.chunk):
             rows = active[start : start + self.chunk]
             actions = torch.from_numpy(unique[rows]).float()
-            counted = crops_of_map(self.setup.workspace_map, countable[None], actions, self.model.crop_size)[:, 0]
+            counted = crops_of_one_map(self.setup.workspace_map, countable[None], actions, self.model.crop_size)[:, 0]
             scores[rows] = self.model.count(prepared, actions, counted).numpy()
         return scores[inverse.reshape(-1)]
 
@@ -235,7 +235,7 @@ class PushScorer:
         size = self.model.crop_size
         rows, cols = (v.numpy() for v in crop_origin(self.setup.workspace_map, pushes[:, 0], pushes[:, 1], size))
         if rows.min() < 0 or cols.min() < 0 or rows.max() + size > countable.shape[0] or cols.max() + size > countable.shape[1]:
-            crops_of_map(self.setup.workspace_map, countable[None], torch.from_numpy(pushes).float(), size)  # names it
+            crops_of_one_map(self.setup.workspace_map, countable[None], torch.from_numpy(pushes).float(), size)  # names it
         table = np.pad(countable.numpy().cumsum(0, dtype=np.int32).cumsum(1, dtype=np.int32), ((1, 0), (1, 0)))
         return table[rows + size, cols + size] - table[rows, cols + size] - table[rows + size, cols] + table[rows, cols]
 
@@ -249,6 +249,7 @@ class CEMSettings:
     elite_fraction: float = 0.2
     theta_std_bonus_deg: float = 10.0  # added to the elites' angle spread, as the authors do
     min_std_cells: float = 0.5  # no spread collapses below half a grid cell
+    max_redraws: int = 100  # batches of Gaussian samples drawn to find enough feasible pushes; then uniform
 
     def __post_init__(self):
         if self.iterations < 1 or self.samples < 1 or not 0 < self.elite_fraction <= 1:
@@ -312,7 +313,7 @@ def cem(
             samples = [keys[i] for i in rng.integers(0, len(keys), settings.samples)]
         else:
             samples = []
-            for _ in range(100):
+            for _ in range(settings.max_redraws):
                 draw = np.floor(rng.normal(mean, std, size=(settings.samples, 4)) + 0.5).astype(int)
                 draw = np.clip(draw, 0, grid.sizes - 1)
                 samples += [k for k in map(tuple, draw.tolist()) if k in grid.pushes]
@@ -348,7 +349,7 @@ class PushChooser:
     def reset(self, rng: np.random.Generator) -> None:
         self.rng = rng
 
-    def choose(self, maps: WorkspaceMaps, revealed: np.ndarray) -> Push:
+    def choose(self, maps: MapImages, revealed: np.ndarray) -> Push:
         raise NotImplementedError
 
 
@@ -371,7 +372,7 @@ class PPG(PushChooser):
         self.scorer = PushScorer(setup, model)
         self.planner, self.cem_settings = planner, cem_settings or CEMSettings()
 
-    def choose(self, maps: WorkspaceMaps, revealed: np.ndarray) -> Push:
+    def choose(self, maps: MapImages, revealed: np.ndarray) -> Push:
         state = MapState.from_maps(maps, self.median_blur)
 
         def score(pushes):
@@ -394,9 +395,9 @@ class RevealedSpace:
             raise ValueError(f"The target mask is {target.shape}, the workspace map {setup.workspace_map.shape}")
         self.setup, self.rule, self.target = setup, rule, target
         self.revealed: np.ndarray | None = None
-        self.previous: WorkspaceMaps | None = None
+        self.previous: MapImages | None = None
 
-    def observe(self, maps: WorkspaceMaps) -> np.ndarray:
+    def observe(self, maps: MapImages) -> np.ndarray:
         """Update C_t with a new observation; returns the space newly revealed since the previous one."""
         if self.previous is None:
             start = visible_space(self.rule, maps)

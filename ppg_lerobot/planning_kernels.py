@@ -16,7 +16,6 @@ from numba.core import types
 from numba.extending import intrinsic
 
 
-
 @intrinsic
 def _float_of_bits(typingctx, bits):
     """The float32 whose bit pattern is ``bits`` (uint32): a register reinterpretation, no memory."""

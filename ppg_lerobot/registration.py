@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import WorkspaceMap, WorkspaceMaps
+from .geometry import MapImages, WorkspaceMap
 
 
 @dataclass(frozen=True)
@@ -35,7 +35,7 @@ class Registration:
     rmse: float
 
 
-def plant_points(maps: WorkspaceMaps, wmap: WorkspaceMap, min_height: float) -> np.ndarray:
+def plant_points(maps: MapImages, wmap: WorkspaceMap, min_height: float) -> np.ndarray:
     """(N, 3) workspace points of the valid map cells higher than ``min_height``."""
     x, y = wmap.pixel_grid_xy()
     keep = maps.valid & (maps.height > min_height)

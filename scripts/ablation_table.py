@@ -8,7 +8,7 @@ import argparse
 import json
 from pathlib import Path
 
-from lerobot_policy_srpnet.ablation import VARIANTS, ablation_table
+from ppg_experiments.ablation import ABLATIONS, ablation_table
 
 
 def main() -> None:
@@ -22,7 +22,7 @@ def main() -> None:
     print(ablation_table(summaries))
     print("| Method | " + " | ".join(f"{rule} val AP / best step / train s" for rule in summaries) + " |")
     print("|---|" + "---|" * len(summaries))
-    for name, (label, _) in VARIANTS.items():
+    for name, (label, _) in ABLATIONS.items():
         cells = []
         for summary in summaries.values():
             r = summary["results"].get(name)

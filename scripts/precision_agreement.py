@@ -10,25 +10,23 @@ every step the candidates the bfloat16 CEM scored are scored again in float32; r
 """
 
 import argparse
-from pathlib import Path
 
-import lerobot_policy_srpnet
 import numpy as np
 import torch
-from lerobot_policy_srpnet.average_precision import load_policy
+from lerobot_policy_srpnet import PRETRAINED_DIR
+from ppg_experiments.average_precision import load_policy
 from tqdm import tqdm
 
 from ppg_lerobot.actions import Push
-from ppg_lerobot.benchmark import RevealedArea
 from ppg_lerobot.planner import MapState, NetworkModel, PushScorer, cem
 from ppg_lerobot.sim import PlantSim, SimConfig
+from ppg_lerobot.trials import RevealedArea
 
-PRETRAINED = Path(lerobot_policy_srpnet.__file__).parent / "pretrained"
 FRESH_SEEDS = 300000  # the benchmark uses 90000+, training data < 10000
 
 
 def agreement(plant: str, trials: int, steps: int) -> dict:
-    policy = load_policy(PRETRAINED / plant)
+    policy = load_policy(PRETRAINED_DIR / plant)
     config, setup = policy.config, policy.config.setup
     scorers = {
         dtype: PushScorer(setup, NetworkModel(setup, policy.model, config.reveal_threshold, dtype))

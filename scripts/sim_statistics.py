@@ -41,11 +41,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seed", type=int, default=1000, help="first scene seed")
     parser.add_argument("--output", type=Path, default=Path("outputs/sim_statistics"))
     args = parser.parse_args(argv)
-    config = SimConfig(plant="vines", variant=args.variant, seed=args.seed, n_vines=args.n_vines)
+    config = SimConfig(plant="vines", variant=args.variant, seed=args.seed, size=args.n_vines)
     setup = plant_setup("vines")
 
     pushes = random_push_study(
-        SimConfig(plant="vines", variant=args.variant, seed=args.seed + 10_000, n_vines=args.n_vines),
+        SimConfig(plant="vines", variant=args.variant, seed=args.seed + 10_000, size=args.n_vines),
         args.scenes,
         args.pushes_per_scene,
         seed=args.seed,

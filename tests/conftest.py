@@ -20,8 +20,8 @@ DEPTH_ENCODER_OPTION = (
 )
 
 # Small scenes keep the suite fast; the physics and rendering paths are the full ones.
-SMALL_VINES = SimConfig(plant="vines", n_vines=10, camera_width=128, camera_height=128, seed=3)
-SMALL_DRACAENA = SimConfig(plant="dracaena", n_leaves=10, camera_width=128, camera_height=128, seed=3)
+SMALL_VINES = SimConfig(plant="vines", size=10, camera_width=128, camera_height=128, seed=3)
+SMALL_DRACAENA = SimConfig(plant="dracaena", size=10, camera_width=128, camera_height=128, seed=3)
 
 
 @pytest.fixture
@@ -62,15 +62,15 @@ def record_dataset_flags(repo_id: str, root: Path, episodes: int, episode_time_s
 
 def lerobot_record(root: Path, *options: str, plant: str = "vines", pushes: int = 2, episodes: int = 1):
     """The stock lerobot-record on a tiny simulated plant, with the random-push teleoperator."""
-    size = "--robot.n_vines=6" if plant == "vines" else "--robot.n_leaves=8"
+    size = "--robot.sim.size=6" if plant == "vines" else "--robot.sim.size=8"  # vines, or Dracaena leaves
     return subprocess.run(
         [
             str(BIN / "lerobot-record"),
             "--robot.type=ppg_sim",
-            f"--robot.plant={plant}",
+            f"--robot.sim.plant={plant}",
             size,
-            "--robot.camera_width=64",
-            "--robot.camera_height=64",
+            "--robot.sim.camera_width=64",
+            "--robot.sim.camera_height=64",
             "--teleop.type=ppg_random_push",
             f"--teleop.plant={plant}",
             f"--teleop.pushes_per_trial={pushes}",

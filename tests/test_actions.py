@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from ppg_lerobot.actions import ACTION_NAMES, Push, Rect, push_waypoints, sample_grid_pushes, wrap_angle
-from ppg_lerobot.plants import DRACAENA, VINES
+from ppg_lerobot.plants.dracaena import DRACAENA
+from ppg_lerobot.plants.vines import VINES
 
 
 def test_vines_grid_is_the_papers():

@@ -7,19 +7,20 @@ import pytest
 from conftest import run_command
 
 from ppg_lerobot.baselines import RandomPushes, Tiling
-from ppg_lerobot.benchmark import Setting, TrialRunner
 from ppg_lerobot.evaluation import best_f1_threshold
-from ppg_lerobot.plants import VINES
+from ppg_lerobot.plants.vines import VINES
+from ppg_lerobot.sim import SimConfig
+from ppg_lerobot.trials import Setting, TrialRunner
 
 
 def project_checkpoint(name: str):
-    from lerobot_policy_srpnet.benchmark import PRETRAINED
+    from lerobot_policy_srpnet import PRETRAINED_DIR
 
-    return PRETRAINED / name
+    return PRETRAINED_DIR / name
 
 
 def test_the_committed_checkpoints_load_for_both_plants():
-    from lerobot_policy_srpnet.average_precision import load_policy
+    from ppg_experiments.average_precision import load_policy
 
     for name, plant in (("vines", "vines"), ("vines_no_image", "vines"), ("dracaena", "dracaena")):
         policy = load_policy(project_checkpoint(name))
@@ -32,7 +33,7 @@ def test_lerobot_eval_runs_trials_and_sums_the_revealed_area(tmp_path, method, c
     result = run_command(
         "lerobot-eval",
         "--env.type=ppg_sim",
-        "--env.n_vines=6",
+        "--env.sim.size=6",
         "--env.episode_length=2",
         f"--policy.path={project_checkpoint('vines')}",
         "--policy.cem_samples=30",
@@ -53,7 +54,7 @@ def test_the_env_rewards_new_space_and_refuses_a_nan_push():
     import gymnasium as gym
     from lerobot_robot_ppg.env_ppg_sim import GYM_ID
 
-    env = gym.make(GYM_ID, n_vines=6, max_episode_steps=2)
+    env = gym.make(GYM_ID, sim=SimConfig(size=6), max_episode_steps=2)
     try:
         obs, info = env.reset(seed=3)
         assert obs["pixels"]["map_rgb"].shape == (*VINES.workspace_map.shape, 3)
@@ -71,8 +72,8 @@ def test_the_env_rewards_new_space_and_refuses_a_nan_push():
 def test_targeted_trials_count_only_the_target():
     runner = TrialRunner()
     try:
-        everywhere = runner.run(Setting("vines", n_vines=6), Tiling(VINES), seed=5, steps=2, rule="vines_all")
-        corner = Setting("vines", n_vines=6, target_rect=[0.25, 0.30, 0.25, 0.30])  # a corner no push reaches
+        everywhere = runner.run(Setting(SimConfig(size=6)), Tiling(VINES), seed=5, steps=2, rule="vines_all")
+        corner = Setting(SimConfig(size=6), target_rect=[0.25, 0.30, 0.25, 0.30])  # a corner no push reaches
         targeted = runner.run(corner, Tiling(VINES), seed=5, steps=2, rule="vines_all")
     finally:
         runner.close()
@@ -84,8 +85,8 @@ def test_targeted_trials_count_only_the_target():
 def test_every_method_sees_the_same_scene_for_a_seed():
     runner = TrialRunner()
     try:
-        first = runner.run(Setting("vines", n_vines=6), RandomPushes(VINES), seed=8, steps=1, rule="vines_all")
-        again = runner.run(Setting("vines", n_vines=6), RandomPushes(VINES), seed=8, steps=1, rule="vines_all")
+        first = runner.run(Setting(SimConfig(size=6)), RandomPushes(VINES), seed=8, steps=1, rule="vines_all")
+        again = runner.run(Setting(SimConfig(size=6)), RandomPushes(VINES), seed=8, steps=1, rule="vines_all")
     finally:
         runner.close()
     assert first.pushes == again.pushes and first.revealed_cm2 == pytest.approx(again.revealed_cm2)
@@ -104,7 +105,7 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path):
         "--steps=2",
         "--targeted_trials=1",
         "--targeted_steps=1",
-        "--n_vines=6",
+        "--sim.size=6",
         "--workers=2",
     )
     assert result.returncode == 0, result.stderr[-3000:]

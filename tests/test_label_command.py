@@ -9,8 +9,10 @@ import pytest
 from conftest import BIN
 from lerobot.datasets import LeRobotDataset
 from ppg_datasets.label import DatasetReadError, LabelConfig, label_dataset
-from ppg_datasets.schema import HEIGHT_DROP, REVEALED, REVEALED_VALID, SchemaError
+from ppg_datasets.schema import SchemaError
 from ppg_datasets.splits import split_episodes
+
+from ppg_lerobot.features import HEIGHT_DROP, REVEALED, REVEALED_VALID
 
 
 def tree_digest(root: Path) -> dict[str, str]:
@@ -60,8 +62,7 @@ def test_ppg_label_cli_labels_every_executed_push_and_leaves_the_source_alone(re
 def test_labels_are_the_rule_applied_to_consecutive_frames(recorded_vines, tmp_path):
     from ppg_datasets.label import frame_maps, open_dataset
 
-    from ppg_lerobot.labels import revealed_board
-    from ppg_lerobot.plants import VINES
+    from ppg_lerobot.plants.vines import VINES, revealed_board
 
     summary = label_dataset(LabelConfig("local/ppg_sim_test", str(recorded_vines), str(tmp_path / "l")))
     labelled = LeRobotDataset("x", root=tmp_path / "l")
@@ -78,7 +79,7 @@ def test_the_5cm_rule_and_an_existing_target(recorded_vines, tmp_path):
     assert summary["rule"] == "vines_5cm"
     with pytest.raises(FileExistsError, match="--overwrite=true"):
         label_dataset(LabelConfig("local/x", str(recorded_vines), str(target), rule="vines_5cm"))
-    with pytest.raises(ValueError, match="Rule 'dracaena' labels dracaena"):
+    with pytest.raises(ValueError, match="Rule 'dracaena' does not label the vines"):
         label_dataset(LabelConfig("local/x", str(recorded_vines), str(tmp_path / "d"), rule="dracaena"))
     with pytest.raises(ValueError, match="source is never modified"):
         label_dataset(LabelConfig("local/x", str(recorded_vines), str(recorded_vines), overwrite=True))
@@ -95,10 +96,10 @@ def test_dracaena_labels_carry_the_height_drop(recorded_dracaena, tmp_path):
 
 
 def test_an_interrupted_run_leaves_nothing_that_loads(recorded_vines, tmp_path, monkeypatch):
-    import ppg_datasets.label as label
+    from ppg_lerobot.plants.vines import BoardColourRule
 
     calls = {"n": 0}
-    real = label.reveal
+    real = BoardColourRule.reveal
 
     def interrupt_on_the_third_push(*args):
         calls["n"] += 1
@@ -106,7 +107,7 @@ def test_an_interrupted_run_leaves_nothing_that_loads(recorded_vines, tmp_path, 
             raise KeyboardInterrupt
         return real(*args)
 
-    monkeypatch.setattr(label, "reveal", interrupt_on_the_third_push)
+    monkeypatch.setattr(BoardColourRule, "reveal", interrupt_on_the_third_push)
     target = tmp_path / "interrupted"
     with pytest.raises(KeyboardInterrupt):
         label_dataset(LabelConfig("local/x", str(recorded_vines), str(target)))

@@ -1,13 +1,14 @@
 import numpy as np
 import pytest
 
-from ppg_lerobot.geometry import WorkspaceMaps
-from ppg_lerobot.labels import BLUE_BOARD, reveal, revealed_board, revealed_height_drop
+from ppg_lerobot.geometry import MapImages
+from ppg_lerobot.labels import reveal, revealed_height_drop
+from ppg_lerobot.plants.vines import BLUE_BOARD, revealed_board
 
 
 def maps(rgb, height=None, valid=None):
     shape = rgb.shape[:2]
-    return WorkspaceMaps(
+    return MapImages(
         rgb=rgb,
         height=np.zeros(shape, np.float32) if height is None else height,
         valid=np.ones(shape, bool) if valid is None else valid,

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from ppg_lerobot.baselines import SpaghettiModel, random_push, spaghetti_mask, tiling_pushes, tiling_sequence
-from ppg_lerobot.geometry import WorkspaceMaps
+from ppg_lerobot.baselines import SpaghettiModel, tiling_sequence
+from ppg_lerobot.geometry import MapImages
 from ppg_lerobot.planner import (
     CEMSettings,
     CropModel,
@@ -18,7 +18,8 @@ from ppg_lerobot.planner import (
     cem,
     exhaustive,
 )
-from ppg_lerobot.plants import DRACAENA, VINES
+from ppg_lerobot.plants.dracaena import DRACAENA
+from ppg_lerobot.plants.vines import VINES
 
 
 def distance_score(target: np.ndarray):
@@ -94,11 +95,11 @@ def test_exhaustive_and_cem_agree_where_one_push_sees_the_most_new_space():
     assert scorer(state, best.push[None], revealed)[0] == 200
 
 
-def maps_with_board(board_cols: slice) -> WorkspaceMaps:
+def maps_with_board(board_cols: slice) -> MapImages:
     rgb = np.zeros((*VINES.workspace_map.shape, 3), dtype=np.uint8)
     rgb[:, :] = (40, 120, 30)  # leaves
     rgb[:, board_cols] = (30, 60, 200)  # the blue board shows through
-    return WorkspaceMaps(rgb, np.zeros(VINES.workspace_map.shape, np.float32), np.ones(VINES.workspace_map.shape, bool))
+    return MapImages(rgb, np.zeros(VINES.workspace_map.shape, np.float32), np.ones(VINES.workspace_map.shape, bool))
 
 
 def test_revealed_space_starts_visible_and_only_grows():
@@ -125,10 +126,11 @@ def test_targeted_revealing_ignores_space_outside_the_target():
     assert exhaustive(lambda p: scorer(state, p, space.revealed), VINES.action_space).score == 400
 
 
-@pytest.mark.parametrize("setup", [VINES, DRACAENA], ids=lambda s: s.name)
-def test_every_baseline_emits_feasible_pushes(setup):
+def baseline_pushes(setup) -> tuple[list, list]:
+    """The tiling pushes and 200 random pushes of a plant, after checking both are feasible and that
+    the tiling sequence is shuffled passes over the tiles."""
     space = setup.action_space
-    tiles = tiling_pushes(setup)
+    tiles = setup.plant.tiling_pushes(setup)
     assert len(tiles) >= 8 and all(space.is_feasible(p) for p in tiles)
     sequence = tiling_sequence(setup, np.random.default_rng(0))
     cycle = [next(sequence) for _ in range(2 * len(tiles))]
@@ -136,15 +138,22 @@ def test_every_baseline_emits_feasible_pushes(setup):
         map(tuple, (p.to_array() for p in tiles))
     )  # each cycle is one shuffled pass over the tiles
     rng = np.random.default_rng(0)
-    randoms = [random_push(setup, rng) for _ in range(200)]
+    randoms = [setup.plant.random_push(setup, rng) for _ in range(200)]
     assert all(space.is_feasible(p) for p in randoms)
-    if setup.name == "vines":
-        assert {round(p.theta, 6) for p in tiles + randoms} == {0.0, round(np.pi, 6)}  # horizontal only
-    else:
-        for p in tiles + randoms:  # tangential: perpendicular to the radius
-            assert abs(np.cos(p.theta - np.arctan2(p.y, p.x))) < 1e-6
-        assert all(p.length >= 0.1 - 1e-9 for p in tiles)
-        assert {p.z for p in tiles} == {min(space.z_levels)}
+    return tiles, randoms
+
+
+def test_the_vines_baselines_push_horizontally():
+    tiles, randoms = baseline_pushes(VINES)
+    assert {round(p.theta, 6) for p in tiles + randoms} == {0.0, round(np.pi, 6)}
+
+
+def test_the_dracaena_baselines_push_tangentially_at_the_lowest_level():
+    tiles, randoms = baseline_pushes(DRACAENA)
+    for p in tiles + randoms:  # tangential: perpendicular to the radius
+        assert abs(np.cos(p.theta - np.arctan2(p.y, p.x))) < 1e-6
+    assert all(p.length >= 0.1 - 1e-9 for p in tiles)
+    assert {p.z for p in tiles} == {min(DRACAENA.action_space.z_levels)}
 
 
 def pixel(wmap, x, y) -> tuple[int, int]:
@@ -155,7 +164,7 @@ def test_the_hanging_spaghetti_model_clears_above_and_below_the_push():
     from ppg_lerobot.actions import Push
 
     wmap = VINES.workspace_map
-    mask = spaghetti_mask(VINES, Push(0.0, 0.0, 0.012, 0.0, 0.1))  # 10 cm to the right from the centre
+    mask = VINES.plant.spaghetti_mask(VINES, Push(0.0, 0.0, 0.012, 0.0, 0.1))  # 10 cm to the right from the centre
     assert mask[pixel(wmap, 0.05, -0.1)]  # below the push, between start and end
     assert mask[pixel(wmap, -0.03, 0.25)]  # high above the (gripper-shifted) start: the triangle
     assert not mask[pixel(wmap, 0.09, 0.25)]  # high above the end: the vines there stay
@@ -166,11 +175,11 @@ def test_the_radial_model_fills_a_sector_and_ppg_uses_it_like_srpnet():
     from ppg_lerobot.actions import Push
 
     tangential = Push(0.2, 0.0, 0.225, np.pi / 2, 0.15)
-    mask = spaghetti_mask(DRACAENA, tangential)
+    mask = DRACAENA.plant.spaghetti_mask(DRACAENA, tangential)
     wmap = DRACAENA.workspace_map
     assert mask[pixel(wmap, 0.25, 0.1)] and not mask[pixel(wmap, -0.2, 0.0)]  # the swept sector only
     radial = Push(0.2, 0.0, 0.225, 0.0, 0.15)  # along the radius: no angle swept, nothing revealed
-    assert not spaghetti_mask(DRACAENA, radial).any()
+    assert not DRACAENA.plant.spaghetti_mask(DRACAENA, radial).any()
     model = SpaghettiModel(DRACAENA, crop_size=200)
     state = MapState(torch.zeros(3, *wmap.shape), torch.zeros(1, *wmap.shape), torch.ones(wmap.shape, dtype=torch.bool))
     scorer = PushScorer(DRACAENA, CropModel(DRACAENA, model, 200))
@@ -210,10 +219,10 @@ def random_policy_and_state(setup, dtype: str):
 
 
 def crops_of(setup, state, pushes):
-    from ppg_lerobot.model import Crops, crops_of_map
+    from ppg_lerobot.model import Crops, crops_of_one_map
 
     maps = torch.cat([state.rgb, state.height, state.depth_valid[None].float()])
-    cut = crops_of_map(setup.workspace_map, maps, pushes, 200)
+    cut = crops_of_one_map(setup.workspace_map, maps, pushes, 200)
     return Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, pushes)
 
 

@@ -9,14 +9,20 @@ from lerobot_robot_ppg import PPGSimRobot, PPGSimRobotConfig, RandomPushTeleop, 
 
 from ppg_lerobot.actions import ACTION_NAMES, Push
 from ppg_lerobot.features import STATE_KEYS, maps_from_observation
-from ppg_lerobot.plants import VINES
+from ppg_lerobot.plants.vines import VINES
+from ppg_lerobot.sim import SimConfig
 
-TINY = dict(n_vines=6, camera_width=64, camera_height=64)
+TINY = dict(size=6, camera_width=64, camera_height=64)
+
+
+def tiny_robot_config(**sim) -> PPGSimRobotConfig:
+    """The simulated robot on a tiny scene."""
+    return PPGSimRobotConfig(sim=SimConfig(**(TINY | sim)))
 
 
 @pytest.fixture
 def robot():
-    robot = make_robot_from_config(PPGSimRobotConfig(seed=2, **TINY))
+    robot = make_robot_from_config(tiny_robot_config(seed=2))
     robot.connect()
     yield robot
     robot.disconnect()
@@ -64,7 +70,7 @@ def test_end_of_trial_brings_a_new_plant(robot):
 
 
 def test_fixed_seed_trials_restart_the_same_plant():
-    robot = PPGSimRobot(PPGSimRobotConfig(seed=4, new_plant_each_trial=False, **TINY))
+    robot = PPGSimRobot(PPGSimRobotConfig(sim=SimConfig(seed=4, **TINY), new_plant_each_trial=False))
     robot.connect()
     first = robot.get_observation()["map_rgb"]
     robot.send_action(Push(0.0, 0.0, 0.012, math.pi, 0.15).to_action())
@@ -83,7 +89,7 @@ def test_rollout_style_state_dicts_park_the_tool(robot):
 
 def test_unknown_variant_fails_at_configuration():
     with pytest.raises(ValueError, match="Unknown vines variant 'dense'"):
-        PPGSimRobotConfig(variant="dense")
+        SimConfig(variant="dense")
 
 
 def test_the_teleop_stops_after_its_trials_and_extra_ends_move_nothing(robot):
@@ -137,17 +143,13 @@ def test_lerobot_record_logs_no_traceback(tmp_path):
 
 
 def test_lerobot_record_names_a_bad_robot_option(tmp_path):
-    result = lerobot_record(tmp_path / "dataset", "--robot.variant=dense")
+    result = lerobot_record(tmp_path / "dataset", "--robot.sim.variant=dense")
     assert result.returncode != 0
     assert "Unknown vines variant 'dense'" in result.stderr + result.stdout
 
 
 def test_dracaena_pushes_never_start_in_the_configured_stem_rectangle():
-    robot = PPGSimRobot(
-        PPGSimRobotConfig(
-            plant="dracaena", n_leaves=6, camera_width=64, camera_height=64, excluded_rect=[-0.1, 0.1, -0.1, 0.1]
-        )
-    )
+    robot = PPGSimRobot(tiny_robot_config(plant="dracaena", excluded_rect=[-0.1, 0.1, -0.1, 0.1]))
     robot.connect()
     executed = Push.from_action(robot.send_action(Push(0.02, 0.09, 0.3, 0.0, 0.15).to_action()))
     robot.disconnect()

@@ -9,7 +9,7 @@ import pytest
 from conftest import SMALL_DRACAENA, SMALL_VINES
 
 from ppg_lerobot.actions import Push
-from ppg_lerobot.labels import revealed_board
+from ppg_lerobot.plants.vines import revealed_board
 from ppg_lerobot.sim import PlantSim
 from ppg_lerobot.sim.scene import CLASS_PLANT, CLASS_ROBOT, CLASS_SURFACE
 from ppg_lerobot.sim.studies import drift_study, time_pushes
@@ -37,7 +37,7 @@ def fingerprint(config: dict) -> str:
 
 
 def test_same_seed_and_pushes_give_bit_identical_images_across_processes():
-    config = {"plant": "vines", "n_vines": 8, "camera_width": 96, "camera_height": 96, "seed": 5}
+    config = {"plant": "vines", "size": 8, "camera_width": 96, "camera_height": 96, "seed": 5}
     first, second = fingerprint(config), fingerprint(config)
     assert first == second
     assert fingerprint({**config, "seed": 6}) != first
@@ -170,9 +170,10 @@ def test_dracaena_variant_is_checked():
 
 
 def test_grown_dracaena_has_longer_leaves():
-    from ppg_lerobot.sim.dracaena import DRACAENA_VARIANTS
+    from ppg_lerobot.plants import get_plant
 
-    base, grown = DRACAENA_VARIANTS["base"], DRACAENA_VARIANTS["grown"]
+    dracaena = get_plant("dracaena")
+    base, grown = dracaena.variant("base").params, dracaena.variant("grown").params
     assert min(grown.leaf_length) > min(base.leaf_length) and max(grown.leaf_length) > max(base.leaf_length)
 
 
@@ -183,5 +184,5 @@ def test_null_rollout_barely_changes_the_scene():
 
 
 def test_timing_study_reports_each_push():
-    timings = time_pushes(replace(SMALL_VINES, n_vines=6), n_pushes=2, progress=False)
+    timings = time_pushes(replace(SMALL_VINES, size=6), n_pushes=2, progress=False)
     assert len(timings) == 2 and all(t.push_s > 0 and t.observe_s > 0 for t in timings)

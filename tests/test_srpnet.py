@@ -11,17 +11,18 @@ from conftest import BIN, TINY_SRPNET, TINY_SRPNET_FLAGS
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset
 from lerobot_policy_srpnet import SRPNetConfig, SRPNetPolicy, make_srpnet_pre_post_processors
-from lerobot_policy_srpnet.ablation import AblationConfig, run_ablation
-from lerobot_policy_srpnet.average_precision import APConfig, evaluate, load_policy
-from lerobot_policy_srpnet.experiment import DatasetArgs, LabelledDataset, ModelArgs, save_checkpoint
-from lerobot_policy_srpnet.labelled_crops import expand, load_crops
-from ppg_datasets.schema import HEIGHT_DROP, REVEALED, REVEALED_VALID
+from ppg_experiments.ablation import AblationConfig, run_ablation
+from ppg_experiments.average_precision import APConfig, evaluate, load_policy
+from ppg_experiments.experiment import DatasetArgs, LabelledDataset, ModelArgs, save_checkpoint
+from ppg_experiments.labelled_crops import expand, load_crops
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.augmentation import Augmentation, flip_crops
 from ppg_lerobot.evaluation import average_precision
-from ppg_lerobot.model import ActionEncoder, Crops, check_crop_fits, crop_maps
-from ppg_lerobot.plants import DRACAENA, VINES
+from ppg_lerobot.features import HEIGHT_DROP, REVEALED, REVEALED_VALID
+from ppg_lerobot.model import ActionEncoder, Crops, check_crop_fits, crop_at_pushes
+from ppg_lerobot.plants.dracaena import DRACAENA
+from ppg_lerobot.plants.vines import VINES
 from ppg_lerobot.training import TrainSettings, train
 
 
@@ -94,7 +95,7 @@ def test_crops_are_centred_at_the_push_start_and_must_fit_the_map():
     maps = torch.zeros(1, 1, *wmap.shape)
     row, col = (int(round(float(v))) for v in wmap.pixel_of(0.1, -0.05))
     maps[0, 0, row, col] = 1.0
-    crop = crop_maps(wmap, maps, torch.tensor([[0.1, -0.05, 0.012, 0.0, 0.1]]), 200)
+    crop = crop_at_pushes(wmap, maps, torch.tensor([[0.1, -0.05, 0.012, 0.0, 0.1]]), 200)
     assert crop.shape == (1, 1, 200, 200) and crop[0, 0, 99:101, 99:101].sum() == 1.0
     check_crop_fits(wmap, VINES.action_space, 200)  # the default fits both plants exactly
     check_crop_fits(DRACAENA.workspace_map, DRACAENA.action_space, 200)
@@ -326,7 +327,7 @@ class StubHfApi:
 
 
 def test_publishing_a_checkpoint_uploads_it_with_a_card_carrying_its_ap(labelled_vines, tmp_path, monkeypatch):
-    import lerobot_policy_srpnet.hub as hub
+    import ppg_experiments.hub as hub
 
     config = dataset_config(labelled_vines)
     save_checkpoint(SRPNetPolicy(config), tmp_path / "ckpt")
@@ -378,9 +379,9 @@ def test_lerobot_rollout_runs_the_planner_on_the_simulated_robot(labelled_vines,
         [
             str(BIN / "lerobot-rollout"),
             "--robot.type=ppg_sim",
-            "--robot.n_vines=6",
-            "--robot.camera_width=64",
-            "--robot.camera_height=64",
+            "--robot.sim.size=6",
+            "--robot.sim.camera_width=64",
+            "--robot.sim.camera_height=64",
             f"--policy.path={tmp_path / 'ckpt'}",
             "--policy.cem_samples=20",
             "--policy.depth_unit=m",  # the robot publishes metres; datasets decode to mm

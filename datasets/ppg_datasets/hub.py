@@ -11,10 +11,10 @@ from pathlib import Path
 import draccus
 import numpy as np
 
-from ppg_lerobot.plants import PLANTS
+from ppg_lerobot.features import ACTION_KEY, SCENE_SEED, SCENE_VARIANT, STATE
 
-from .label import LABELS_FILE, open_dataset
-from .schema import STATE, check_interaction_log
+from .reading import LABELS_FILE, open_dataset
+from .schema import check_interaction_log, scene_of
 from .splits import SPLITS
 
 logger = logging.getLogger(__name__)
@@ -35,9 +35,12 @@ def describe(root: Path, repo_id: str = "local/dataset") -> tuple[str, list[str]
     dataset = open_dataset(repo_id, root)
     log = check_interaction_log(dataset.meta.features, f"dataset at {root}")
     columns = dataset.hf_dataset.with_format("numpy")
-    states, actions = np.asarray(columns[STATE]), np.asarray(columns["action"])
-    plants = sorted({list(PLANTS)[int(round(log.value(s, "scene_plant.pos")))] for s in states})
-    scenes = len({(log.value(s, "scene_variant.pos"), log.value(s, "scene_seed.pos")) for s in states})
+    states, actions = np.asarray(columns[STATE]), np.asarray(columns[ACTION_KEY])
+    variants: dict[str, set[str]] = {}
+    for plant, variant in {scene_of(log, s) for s in states}:
+        variants.setdefault(plant.name, set()).add(variant)
+    plants = sorted(variants)
+    scenes = len({(log.value(s, SCENE_VARIANT), log.value(s, SCENE_SEED)) for s in states})
     pushes = int(np.sum(actions[:, 4] >= 0))
     streams = [
         k.removeprefix("observation.images.") for k in dataset.meta.features if k.startswith("observation.images.")
@@ -46,7 +49,9 @@ def describe(root: Path, repo_id: str = "local/dataset") -> tuple[str, list[str]
         "Interaction logs of pushes that move plant foliage aside to reveal the space behind it "
         f"([Push Past Green]({PROJECT_URL}), {PAPER}), made with ppg-lerobot.",
         "",
-        f"- **Robot:** `{dataset.meta.robot_type}`; **plant:** {', '.join(plants)}; {scenes} scene(s)",
+        f"- **Robot:** `{dataset.meta.robot_type}`; **plant:** "
+        + ", ".join(f"{p} ({', '.join(sorted(variants[p]))})" for p in plants)
+        + f"; {scenes} scene(s)",
         f"- **Episodes:** {dataset.num_episodes}; **frames:** {len(columns)}; **pushes:** {pushes}",
         f"- **Streams:** {', '.join(streams)} (`map_*` is the workspace map; `map_depth` is height below a "
         "virtual plane 1 m above the surface, 0 = invalid)",

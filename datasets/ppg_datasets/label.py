@@ -25,27 +25,31 @@ import draccus
 import numpy as np
 from tqdm import tqdm
 
-from ppg_lerobot.features import CAMERA_DEPTH, CAMERA_RGB
-from ppg_lerobot.geometry import WorkspaceMaps
-from ppg_lerobot.labels import Label, check_rule, reveal
-from ppg_lerobot.plants import PlantSetup
-
-from .schema import (
+from ppg_lerobot.features import (
+    ACTION_KEY,
+    CAMERA_DEPTH_KEY,
+    CAMERA_RGB_KEY,
     HEIGHT_DROP,
+    LABEL_KEYS,
     MAP_DEPTH_KEY,
     MAP_RGB_KEY,
+    PUSH_INDEX,
     REVEALED,
     REVEALED_VALID,
+    SCENE_SEED,
+    SCENE_VARIANT,
     STATE,
-    InteractionLog,
-    SchemaError,
-    check_interaction_log,
-    plant_of,
 )
+from ppg_lerobot.geometry import MapImages
+from ppg_lerobot.labels import Label, LabelRule, check_rule
+from ppg_lerobot.plants import PlantSetup
+
+from .hub import publish
+from .reading import LABELS_FILE, DatasetReadError, open_dataset
+from .schema import InteractionLog, SchemaError, check_interaction_log, plant_of
 from .splits import SPLITS, split_episodes
 
 logger = logging.getLogger(__name__)
-LABELS_FILE = "meta/ppg_labels.json"
 # x265 with closed GOPs: LeRobot 0.6.1 concatenates episode videos by stream copy, and the default open
 # GOPs then cannot be decoded at the first frames of later episodes.
 DEPTH_X265_PARAMS = "lossless=1:open-gop=0:bframes=0:log-level=error"
@@ -56,17 +60,13 @@ OPEN_GOP_HINT = (
 )
 
 
-class DatasetReadError(RuntimeError):
-    """A dataset file that cannot be read (missing, truncated, corrupt)."""
-
-
 @dataclass
 class LabelConfig:
     source_repo_id: str = ""
     source_root: str = ""
     target_root: str = ""
     target_repo_id: str | None = None  # default: <source_repo_id>_<rule>
-    rule: str | None = None  # vines_all | vines_5cm | dracaena; default: the plant's rule
+    rule: str | None = None  # one of the plant's rules (vines: vines_all | vines_5cm; dracaena); default: its first
     split_seed: int = 0
     keep_camera: bool = False  # also copy the raw camera RGB-D streams
     overwrite: bool = False
@@ -82,40 +82,26 @@ class PushStats:
     revealed_px: int
 
 
-def open_dataset(repo_id: str, root: Path):
-    """A local LeRobot dataset, or an error that names the file that could not be read."""
-    from lerobot.datasets import LeRobotDataset
-
-    if not (root / "meta" / "info.json").is_file():
-        raise FileNotFoundError(f"No LeRobot dataset at {root} (meta/info.json is missing)")
-    try:
-        return LeRobotDataset(repo_id, root=root, depth_output_unit="m", return_uint8=True)
-    except Exception as err:
-        raise DatasetReadError(f"Cannot read the dataset at {root}: {type(err).__name__}: {err}") from err
-
-
 def _hwc(tensor) -> np.ndarray:
     return np.ascontiguousarray(tensor.numpy().transpose(1, 2, 0))
 
 
-def frame_maps(item: dict, setup: PlantSetup, where: str) -> WorkspaceMaps:
+def frame_maps(item: dict, setup: PlantSetup, where: str) -> MapImages:
     rgb = _hwc(item[MAP_RGB_KEY])
     depth = item[MAP_DEPTH_KEY].numpy()
     try:
         height, valid = setup.workspace_map.depth_to_height(depth)
     except ValueError as err:
         raise ValueError(f"{where}: {err}") from err
-    return WorkspaceMaps(rgb=rgb, height=height, valid=valid)
+    return MapImages(rgb=rgb, height=height, valid=valid)
 
 
-def target_features(source: dict, setup: PlantSetup, rule: str, keep_camera: bool) -> dict:
+def target_features(source: dict, setup: PlantSetup, rule: LabelRule, keep_camera: bool) -> dict:
     streams = [MAP_RGB_KEY, MAP_DEPTH_KEY]
     if keep_camera:
-        streams += [
-            k for k in (f"observation.images.{CAMERA_RGB}", f"observation.images.{CAMERA_DEPTH}") if k in source
-        ]
+        streams += [k for k in (CAMERA_RGB_KEY, CAMERA_DEPTH_KEY) if k in source]
     features = {}
-    for key in ["action", STATE, *streams]:
+    for key in [ACTION_KEY, STATE, *streams]:
         spec = source[key]
         features[key] = {"dtype": spec["dtype"], "shape": tuple(spec["shape"]), "names": spec.get("names")}
         if spec["dtype"] in ("video", "image"):
@@ -123,7 +109,7 @@ def target_features(source: dict, setup: PlantSetup, rule: str, keep_camera: boo
     shape = setup.workspace_map.shape
     features[REVEALED] = {"dtype": "bool", "shape": shape, "names": None}
     features[REVEALED_VALID] = {"dtype": "bool", "shape": shape, "names": None}
-    if rule == "dracaena":
+    if rule.regresses_height_drop:
         features[HEIGHT_DROP] = {"dtype": "float32", "shape": shape, "names": None}
     return features
 
@@ -131,7 +117,7 @@ def target_features(source: dict, setup: PlantSetup, rule: str, keep_camera: boo
 def _output_frame(item: dict, features: dict, label: Label) -> dict:
     frame = {}
     for key, spec in features.items():
-        if key in (REVEALED, REVEALED_VALID, HEIGHT_DROP):
+        if key in LABEL_KEYS:
             continue
         value = item[key]
         if spec["dtype"] in ("video", "image"):
@@ -147,7 +133,7 @@ def _output_frame(item: dict, features: dict, label: Label) -> dict:
 
 
 @dataclass
-class Trial:
+class RecordedTrial:
     """Consecutive frames on one plant, from a reset to the next (the unit of labels and splits)."""
 
     first: int  # global frame indices [first, last)
@@ -155,15 +141,15 @@ class Trial:
     pushes: list[int]  # global indices of executed pushes; each one's after-image is the next frame
 
 
-def trials(log: InteractionLog, states: np.ndarray, actions: np.ndarray) -> tuple[list[Trial], dict[str, int]]:
+def trials(log: InteractionLog, states: np.ndarray, actions: np.ndarray) -> tuple[list[RecordedTrial], dict[str, int]]:
     """Split a recording into trials and find the executed pushes of each.
 
     A trial ends where the plant changes (scene seed or variant) or is reset (the push count drops).
     lerobot-record ends its episodes by time, so its episodes need not match trials: a slow tick can
     leave a push's after-image in the next episode. Trials follow the plant, so nothing recorded is lost.
     """
-    scene = [(log.value(s, "scene_variant.pos"), log.value(s, "scene_seed.pos")) for s in states]
-    count = [log.value(s, "push_index.pos") for s in states]
+    scene = [(log.value(s, SCENE_VARIANT), log.value(s, SCENE_SEED)) for s in states]
+    count = [log.value(s, PUSH_INDEX) for s in states]
     starts = [0] + [i for i in range(1, len(states)) if scene[i] != scene[i - 1] or count[i] < count[i - 1]]
     found, skipped = [], {"end_of_trial": 0, "no_after_frame": 0, "not_executed": 0}
     for first, last in zip(starts, [*starts[1:], len(states)], strict=True):
@@ -177,7 +163,7 @@ def trials(log: InteractionLog, states: np.ndarray, actions: np.ndarray) -> tupl
                 skipped["not_executed"] += 1
             else:
                 pushes.append(i)
-        found.append(Trial(first, last, pushes))
+        found.append(RecordedTrial(first, last, pushes))
     return found, skipped
 
 
@@ -210,81 +196,113 @@ def episode_groups(split: dict[str, list[int]], pushes: list[int]) -> dict[str, 
     return groups
 
 
-def label_dataset(cfg: LabelConfig) -> dict:
-    """Label ``cfg.source_root`` into ``cfg.target_root``; returns the summary written to ppg_labels.json."""
-    from lerobot.configs.video import DepthEncoderConfig
-    from lerobot.datasets import LeRobotDataset
-    from lerobot.datasets.io_utils import write_info
+@dataclass
+class LabelJob:
+    """A source dataset opened for labelling, and how its pushes are labelled."""
 
-    source_root, target_root = Path(cfg.source_root), Path(cfg.target_root)
+    source: object  # LeRobotDataset
+    root: Path
+    log: InteractionLog
+    columns: object  # the source's table, as numpy
+    setup: PlantSetup
+    rule_name: str
+    rule: LabelRule
+    features: dict  # of the labelled dataset
+
+    @classmethod
+    def open(cls, cfg: LabelConfig) -> "LabelJob":
+        root = Path(cfg.source_root)
+        source = open_dataset(cfg.source_repo_id, root)
+        log = check_interaction_log(source.meta.features, f"dataset at {root}")
+        if source.num_episodes == 0:
+            raise SchemaError(f"The dataset at {root} has no episodes")
+        columns = source.hf_dataset.with_format("numpy")
+        setup = plant_of(log, columns[0][STATE])
+        name = cfg.rule or setup.label_rule
+        rule = check_rule(name, setup)
+        features = target_features(source.meta.features, setup, rule, cfg.keep_camera)
+        return cls(source, root, log, columns, setup, name, rule, features)
+
+    def origin(self, k: int, trial: RecordedTrial) -> dict:
+        """Where labelled trial ``k`` came from in the source."""
+        episodes = np.asarray(self.columns["episode_index"][trial.first : trial.last])
+        return {
+            "trial": k,
+            "source_frames": [trial.first, trial.last],
+            "source_episodes": sorted({int(e) for e in episodes}),
+            "scene_seed": self.log.value(self.columns[trial.first][STATE], SCENE_SEED),
+        }
+
+
+def _check_paths(cfg: LabelConfig) -> tuple[Path, Path]:
     if not cfg.source_repo_id or not cfg.source_root or not cfg.target_root:
         raise ValueError("--source_repo_id, --source_root and --target_root are required")
+    source_root, target_root = Path(cfg.source_root), Path(cfg.target_root)
     if target_root.resolve() == source_root.resolve():
         raise ValueError("The target must differ from the source: the source is never modified")
     if target_root.exists() and not cfg.overwrite:
         raise FileExistsError(f"{target_root} exists; pass --overwrite=true to replace it")
-    source = open_dataset(cfg.source_repo_id, source_root)
-    log = check_interaction_log(source.meta.features, f"dataset at {source_root}")
-    if source.num_episodes == 0:
-        raise SchemaError(f"The dataset at {source_root} has no episodes")
-    columns = source.hf_dataset.with_format("numpy")
-    setup = plant_of(log, columns[0][STATE])
-    rule = cfg.rule or setup.label_rule
-    check_rule(rule, setup.name)
+    return source_root, target_root
 
-    found, skipped = trials(log, np.asarray(columns[STATE]), np.asarray(columns["action"]))
+
+def label_dataset(cfg: LabelConfig) -> dict:
+    """Label ``cfg.source_root`` into ``cfg.target_root``; returns the summary written to ppg_labels.json."""
+    source_root, target_root = _check_paths(cfg)
+    job = LabelJob.open(cfg)
+    found, skipped = trials(job.log, np.asarray(job.columns[STATE]), np.asarray(job.columns[ACTION_KEY]))
     labelled_trials = [t for t in found if t.pushes]
     if not labelled_trials:
         raise SchemaError(f"The dataset at {source_root} holds no executed push with an after-image")
     split = split_episodes(list(range(len(labelled_trials))), seed=cfg.split_seed)
     groups = episode_groups(split, [len(t.pushes) for t in labelled_trials])
-    features = target_features(source.meta.features, setup, rule, cfg.keep_camera)
-    repo_id = cfg.target_repo_id or f"{cfg.source_repo_id}_{rule}"
+    repo_id = cfg.target_repo_id or f"{cfg.source_repo_id}_{job.rule_name}"
     partial = target_root.parent / f".{target_root.name}.partial"
     shutil.rmtree(partial, ignore_errors=True)
     partial.parent.mkdir(parents=True, exist_ok=True)
+    origin, stats = _write_labelled(job, repo_id, partial, groups, labelled_trials)
+    summary = _summary(cfg, repo_id, job, groups, origin, stats, skipped)
+    (partial / LABELS_FILE).write_text(json.dumps(summary, indent=2))
+    if target_root.exists():
+        shutil.rmtree(target_root)
+    partial.rename(target_root)
+    logger.info("Labelled %d pushes into %s", len(stats), target_root)
+    if cfg.push_to_hub:
+        publish(repo_id, target_root, private=cfg.private, tags=cfg.tags)
+    return summary
+
+
+def _write_labelled(job: LabelJob, repo_id: str, partial: Path, groups, labelled_trials: list[RecordedTrial]):
+    """Write the labelled episodes, split by split, into ``partial``; removed again on any failure."""
+    from lerobot.configs.video import DepthEncoderConfig
+    from lerobot.datasets import LeRobotDataset
+    from lerobot.datasets.io_utils import write_info
+
     stats: list[PushStats] = []
-    episode_index = np.asarray(columns["episode_index"])
     origin, ranges = [], {}
     out = None
     try:
         out = LeRobotDataset.create(
             repo_id,
-            source.fps,
-            features=features,
+            job.source.fps,
+            features=job.features,
             root=partial,
-            robot_type=source.meta.robot_type,
+            robot_type=job.source.meta.robot_type,
             use_videos=True,
             depth_encoder=DepthEncoderConfig(extra_options={"x265-params": DEPTH_X265_PARAMS}),
         )
         total = sum(len(t.pushes) for t in labelled_trials)
-        with tqdm(total=total, desc=f"labelling ({rule})", unit="push") as progress:
+        with tqdm(total=total, desc=f"labelling ({job.rule_name})", unit="push") as progress:
             for name in SPLITS:
                 ranges[name] = [len(origin), len(origin)]
                 for group in groups[name]:
                     for k in group:
-                        trial = labelled_trials[k]
-                        _label_trial(source, out, log, setup, rule, features, trial, stats, source_root, progress)
+                        _label_trial(job, out, labelled_trials[k], stats, progress)
                     out.save_episode()
-                    origin.append(
-                        [
-                            {
-                                "trial": k,
-                                "source_frames": [labelled_trials[k].first, labelled_trials[k].last],
-                                "source_episodes": sorted(
-                                    {int(e) for e in episode_index[labelled_trials[k].first : labelled_trials[k].last]}
-                                ),
-                                "scene_seed": log.value(columns[labelled_trials[k].first][STATE], "scene_seed.pos"),
-                            }
-                            for k in group
-                        ]
-                    )
+                    origin.append([job.origin(k, labelled_trials[k]) for k in group])
                 ranges[name][1] = len(origin)
         out.finalize()
         out.meta.info.splits = {name: f"{a}:{b}" for name, (a, b) in ranges.items() if b > a}
         write_info(out.meta.info, partial)
-        summary = _summary(cfg, repo_id, rule, setup, groups, origin, stats, skipped)
-        (partial / LABELS_FILE).write_text(json.dumps(summary, indent=2))
     except BaseException:
         if out is not None:
             # close LeRobot's writers first: their finalizer would otherwise write metadata into the
@@ -293,28 +311,21 @@ def label_dataset(cfg: LabelConfig) -> dict:
                 out.finalize()
         shutil.rmtree(partial, ignore_errors=True)
         raise
-    if target_root.exists():
-        shutil.rmtree(target_root)
-    partial.rename(target_root)
-    logger.info("Labelled %d pushes into %s", len(stats), target_root)
-    if cfg.push_to_hub:
-        from .hub import publish
-
-        publish(repo_id, target_root, private=cfg.private, tags=cfg.tags)
-    return summary
+    return origin, stats
 
 
-def _label_trial(source, out, log, setup, rule, features, trial: Trial, stats, root, progress) -> None:
+def _label_trial(job: LabelJob, out, trial: RecordedTrial, stats: list[PushStats], progress) -> None:
     previous = None
+    setup = job.setup
     for i in trial.pushes:
-        where = f"{root} frame {i}"
-        before_item = previous[1] if previous is not None and previous[0] == i else _read(source, i, where)
-        after_item = _read(source, i + 1, f"{root} frame {i + 1}")
+        where = f"{job.root} frame {i}"
+        before_item = previous[1] if previous is not None and previous[0] == i else _read(job.source, i, where)
+        after_item = _read(job.source, i + 1, f"{job.root} frame {i + 1}")
         before = frame_maps(before_item, setup, where)
-        after = frame_maps(after_item, setup, f"{root} frame {i + 1}")
-        label = reveal(rule, before, after, setup.workspace_map)
-        out.add_frame(_output_frame(before_item, features, label))
-        push = log.push(before_item["action"].numpy())
+        after = frame_maps(after_item, setup, f"{job.root} frame {i + 1}")
+        label = job.rule.reveal(before, after, setup.workspace_map)
+        out.add_frame(_output_frame(before_item, job.features, label))
+        push = job.log.push(before_item[ACTION_KEY].numpy())
         stats.append(PushStats(math.degrees(push.theta), setup.area_cm2(label.revealed), int(label.revealed.sum())))
         previous = (i + 1, after_item)
         progress.update()
@@ -328,9 +339,9 @@ def _read(source, index: int, where: str) -> dict:
         raise DatasetReadError(f"Cannot read {where}: {type(err).__name__}: {err}{hint}") from err
 
 
-def _summary(cfg, repo_id, rule, setup, split, origin, stats: list[PushStats], skipped) -> dict:
+def _summary(cfg, repo_id, job: LabelJob, split, origin, stats: list[PushStats], skipped) -> dict:
     by_angle: dict[str, dict] = {}
-    for angle in setup.action_space.angles:
+    for angle in job.setup.action_space.angles:
         areas = [s.revealed_cm2 for s in stats if abs(s.theta_deg - math.degrees(angle)) < 0.5]
         by_angle[f"{math.degrees(angle):.0f}"] = {
             "pushes": len(areas),
@@ -340,8 +351,8 @@ def _summary(cfg, repo_id, rule, setup, split, origin, stats: list[PushStats], s
     return {
         "source_repo_id": cfg.source_repo_id,
         "repo_id": repo_id,
-        "plant": setup.name,
-        "rule": rule,
+        "plant": job.setup.name,
+        "rule": job.rule_name,
         "split_seed": cfg.split_seed,
         "split_trials": {name: [k for g in groups for k in g] for name, groups in split.items()},
         "episodes": origin,  # per labelled episode, the trials it holds and where they came from

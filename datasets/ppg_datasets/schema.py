@@ -7,16 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ppg_lerobot.actions import ACTION_NAMES, Push
-from ppg_lerobot.features import MAP_DEPTH, MAP_RGB, STATE_KEYS
-from ppg_lerobot.plants import PLANTS, PlantSetup
-
-STATE = "observation.state"
-MAP_RGB_KEY = f"observation.images.{MAP_RGB}"
-MAP_DEPTH_KEY = f"observation.images.{MAP_DEPTH}"
-REVEALED = "observation.revealed"
-REVEALED_VALID = "observation.revealed_valid"
-HEIGHT_DROP = "observation.height_drop"
-LABEL_KEYS = (REVEALED, REVEALED_VALID, HEIGHT_DROP)
+from ppg_lerobot.features import MAP_DEPTH_KEY, MAP_RGB_KEY, SCENE_PLANT, SCENE_VARIANT, STATE, STATE_KEYS
+from ppg_lerobot.plants import Plant, PlantSetup, plant_with_code
 
 
 class SchemaError(ValueError):
@@ -62,12 +54,19 @@ def check_interaction_log(features: dict, what: str = "dataset") -> InteractionL
 
 
 def plant_of(log: InteractionLog, first_state) -> PlantSetup:
-    """The plant a log was recorded on, checked against its map shape."""
-    index = int(round(log.value(first_state, "scene_plant.pos")))
-    if not 0 <= index < len(PLANTS):
-        raise SchemaError(f"scene_plant.pos = {index} names no known plant {list(PLANTS)}")
-    setup = list(PLANTS.values())[index]
+    """The plant a log was recorded on (its fixed code in ``scene_plant.pos``), checked against its map
+    shape."""
+    try:
+        plant = plant_with_code(int(round(log.value(first_state, SCENE_PLANT))))
+    except ValueError as err:
+        raise SchemaError(f"{SCENE_PLANT}: {err}") from None
     shape = tuple(log.features[MAP_RGB_KEY]["shape"][:2])
-    if shape != setup.workspace_map.shape:
-        raise SchemaError(f"Map is {shape} but the {setup.name} workspace map is {setup.workspace_map.shape}")
-    return setup
+    if shape != plant.setup.workspace_map.shape:
+        raise SchemaError(f"Map is {shape} but the {plant.name} workspace map is {plant.setup.workspace_map.shape}")
+    return plant.setup
+
+
+def scene_of(log: InteractionLog, state) -> tuple[Plant, str]:
+    """The plant and the variant name of one recorded state."""
+    plant = plant_with_code(int(round(log.value(state, SCENE_PLANT))))
+    return plant, plant.variant_with_code(int(round(log.value(state, SCENE_VARIANT))))

@@ -8,33 +8,31 @@ import torch
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.configs.types import FeatureType
 from lerobot.optim import AdamConfig
-from ppg_datasets.schema import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY
 
 from ppg_lerobot.actions import ACTION_NAMES
-from ppg_lerobot.baselines import BASELINES
-from ppg_lerobot.labels import check_rule
-from ppg_lerobot.model import HeightScaling, ModelInputs, check_crop_fits
+from ppg_lerobot.baselines import baseline_names
+from ppg_lerobot.features import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY
+from ppg_lerobot.labels import check_rule, get_rule
+from ppg_lerobot.model import ModelInputs, check_crop_fits
 from ppg_lerobot.planner import PLANNERS, CEMSettings
 from ppg_lerobot.planning_net import bf16_is_fast
-from ppg_lerobot.plants import PLANTS, PlantSetup
+from ppg_lerobot.plants import PlantSetup, get_plant, known_plants
 
-# The authors' height channels: vines clip to [-5 cm, 20 cm]; the Dracaena to [0, 1 m] after a 5 x 5 median.
-HEIGHT_SCALING = {"vines": HeightScaling(-0.05, 0.25), "dracaena": HeightScaling(0.0, 1.0, median_blur=5)}
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
 DTYPES = {"bfloat16": torch.bfloat16, "float32": torch.float32}
-METHODS = ("srpnet", *BASELINES)
+SRPNET = "srpnet"  # the method that plans with this network; the others are ppg_lerobot.baselines'
 
 
 @PreTrainedConfig.register_subclass("srpnet")
 @dataclass
 class SRPNetConfig(PreTrainedConfig):
-    # Plant: vines | dracaena; None infers it from the workspace map's shape.
+    # Plant (a registered one: vines | dracaena); None infers it from the workspace map's shape.
     plant: str | None = None
     crop_size: int = 200  # map pixels around the push start (vines 2 mm/px, Dracaena 3 mm/px)
     network_size: int = 200  # the crop is average-pooled to this size before the UNet
     widths: list[int] = field(default_factory=lambda: [64, 64, 128, 256, 512])  # encoder levels
     action_channels: int = 128  # channels of the action branch at the bottleneck
-    height_head: bool | None = None  # predict the height decrease too; None: for the Dracaena only
+    height_head: bool | None = None  # predict the height decrease too; None: where the label rule gives one
 
     # Ablation switches, one per row of the paper's Table 1 (all on = the full model).
     use_action: bool = True
@@ -48,7 +46,7 @@ class SRPNetConfig(PreTrainedConfig):
     # Training autocasts to bfloat16 and keeps the weights in float32; planning casts a copy of them.
     dtype: str = "auto"
     compile_model: bool = False  # torch.compile the UNet for training (as LeRobot's pi0): about a minute to
-    # compile on a CPU, then faster steps (scripts/benchmark_training.py measures how much)
+    # compile on a CPU, then faster steps (scripts/speed_training.py measures how much)
 
     huber_delta: float = 0.1
     height_loss_weight: float = 1.0
@@ -85,8 +83,8 @@ class SRPNetConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        if self.plant is not None and self.plant not in PLANTS:
-            raise ValueError(f"Unknown plant {self.plant!r}; choose one of {sorted(PLANTS)}")
+        if self.plant is not None:
+            get_plant(self.plant)  # an unknown plant fails here, naming the known ones
         if self.dtype == "auto":
             self.dtype = "bfloat16" if bf16_is_fast(self.device) else "float32"
         if self.dtype not in DTYPES:
@@ -99,8 +97,9 @@ class SRPNetConfig(PreTrainedConfig):
             )
         if not self.widths or min(self.widths) <= 0:
             raise ValueError(f"widths must be positive channel counts, got {self.widths}")
-        if self.method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        methods = (SRPNET, *baseline_names())
+        if self.method not in methods:
+            raise ValueError(f"method must be one of {methods}, got {self.method!r}")
         if self.planner not in PLANNERS:
             raise ValueError(f"planner must be one of {PLANNERS}, got {self.planner!r}")
         if self.target_rect is not None and len(self.target_rect) != 4:
@@ -116,7 +115,7 @@ class SRPNetConfig(PreTrainedConfig):
     def setup(self) -> PlantSetup:
         if self.plant is None:
             raise ValueError("SRPNetConfig.plant is unset and no workspace map feature names it")
-        return PLANTS[self.plant]
+        return get_plant(self.plant).setup
 
     @property
     def torch_dtype(self) -> torch.dtype:
@@ -124,14 +123,16 @@ class SRPNetConfig(PreTrainedConfig):
 
     @property
     def predicts_height_drop(self) -> bool:
-        return self.plant == "dracaena" if self.height_head is None else self.height_head
+        if self.height_head is not None:
+            return self.height_head
+        return self.plant is not None and get_rule(self.rule).regresses_height_drop
 
     @property
     def model_inputs(self) -> ModelInputs:
         return ModelInputs(
             self.crop_size,
             self.network_size,
-            HEIGHT_SCALING[self.setup.name],
+            self.setup.plant.height_scaling,
             self.use_rgb,
             self.use_height,
             self.use_action,
@@ -140,7 +141,7 @@ class SRPNetConfig(PreTrainedConfig):
     @property
     def rule(self) -> str:
         rule = self.label_rule or self.setup.label_rule
-        check_rule(rule, self.setup.name)
+        check_rule(rule, self.setup)
         return rule
 
     @property
@@ -174,11 +175,11 @@ class SRPNetConfig(PreTrainedConfig):
         if missing:
             raise ValueError(f"SRPNet needs the workspace map streams {missing} among its input features")
         shape = tuple(self.input_features[MAP_RGB_KEY].shape[-2:])
-        plants = [name for name, setup in PLANTS.items() if setup.workspace_map.shape == shape]
+        known = known_plants()
+        plants = [name for name, plant in known.items() if plant.setup.workspace_map.shape == shape]
         if not plants:
-            raise ValueError(
-                f"No plant has a {shape} workspace map (known: { {n: s.workspace_map.shape for n, s in PLANTS.items()} })"
-            )
+            maps = {name: plant.setup.workspace_map.shape for name, plant in known.items()}
+            raise ValueError(f"No plant has a {shape} workspace map (known: {maps})")
         if self.plant is None:
             self.plant = plants[0]
         elif self.plant not in plants:

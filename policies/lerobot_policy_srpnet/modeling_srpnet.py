@@ -10,15 +10,15 @@ import cv2
 import numpy as np
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
-from ppg_datasets.schema import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED, REVEALED_VALID
 
 from ppg_lerobot.augmentation import Augmentation
 from ppg_lerobot.baselines import baseline_chooser
-from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, WorkspaceMaps
-from ppg_lerobot.model import Crops, RevealPredictor, crop_maps, median_blur
+from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED, REVEALED_VALID
+from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, MapImages
+from ppg_lerobot.model import Crops, RevealPredictor, crop_at_pushes, median_blur
 from ppg_lerobot.planner import PPG, NetworkModel, PushChooser, RevealedSpace
 
-from .configuration_srpnet import DEPTH_UNITS, SRPNetConfig
+from .configuration_srpnet import DEPTH_UNITS, SRPNET, SRPNetConfig
 
 logger = logging.getLogger(__name__)
 
@@ -105,7 +105,7 @@ class SRPNetPolicy(PreTrainedPolicy):
         method = method or self.config.method
         setup, config = self.config.setup, self.config
         planner = {"planner": config.planner, "cem_settings": config.cem_settings}
-        if method != "srpnet":
+        if method != SRPNET:
             return baseline_chooser(method, setup, **planner)
         image_blind = not (config.use_rgb or config.use_height)
         label = "PPG w/ SRPNet" + (" (no image)" if image_blind else "")
@@ -157,7 +157,7 @@ def target_mask(config: SRPNetConfig) -> np.ndarray | None:
     return np.asarray(mask).astype(bool)
 
 
-def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> WorkspaceMaps:
+def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> MapImages:
     """One observation's workspace maps, as the planner and the label rule take them."""
     for key in (MAP_RGB_KEY, MAP_DEPTH_KEY):
         if key not in batch:
@@ -174,7 +174,7 @@ def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Wo
     height, valid = map_height(
         depth.reshape(1, 1, *depth.shape[-2:]), config.depth_unit, config.setup.workspace_map.depth_plane
     )
-    return WorkspaceMaps(
+    return MapImages(
         rgb=(rgb[0].permute(1, 2, 0).cpu().numpy() * 255).round().astype(np.uint8),
         height=height[0, 0].cpu().numpy(),
         valid=valid[0].cpu().numpy(),
@@ -188,7 +188,7 @@ def check_labelled(features: dict, config: SRPNetConfig) -> None:
     if missing:
         raise ValueError(
             f"The dataset lacks the label streams {missing}; SRPNet trains on datasets labelled by ppg-label "
-            f"(a {config.plant} height-decrease head needs the 'dracaena' rule)"
+            "(a height-decrease head needs a rule that regresses it, such as the Dracaena's)"
         )
 
 
@@ -223,7 +223,7 @@ def crops_from_batch(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Cr
     maps = [batch[MAP_RGB_KEY].float(), height, depth_valid[:, None].float()]
     labels = [k for k in (REVEALED, REVEALED_VALID, HEIGHT_DROP) if k in batch]
     maps += [batch[k].float()[:, None] for k in labels]
-    cut = crop_maps(wmap, torch.cat(maps, 1), actions, size)
+    cut = crop_at_pushes(wmap, torch.cat(maps, 1), actions, size)
     cropped = {key: cut[:, 5 + i] for i, key in enumerate(labels)}
     return Crops(
         rgb=cut[:, :3],

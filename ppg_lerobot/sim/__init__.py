@@ -1,17 +1,6 @@
-"""The simulated plant test-bed (MuJoCo): vines on a board and a Dracaena seen from above."""
+"""The simulated plant test-bed (MuJoCo). The plants' scenes live with the plants (ppg_lerobot.plants);
+``scene`` holds what a scene builder hands the simulator."""
 
-from .dracaena import DRACAENA_VARIANTS
 from .simulator import GroundTruth, PlantSim, PushResult, PushTimeline, SceneObservation, SimConfig
-from .vines import VINES_VARIANTS
 
-VARIANTS = {"vines": tuple(VINES_VARIANTS), "dracaena": tuple(DRACAENA_VARIANTS)}
-
-__all__ = [
-    "VARIANTS",
-    "GroundTruth",
-    "PlantSim",
-    "PushResult",
-    "PushTimeline",
-    "SceneObservation",
-    "SimConfig",
-]
+__all__ = ["GroundTruth", "PlantSim", "PushResult", "PushTimeline", "SceneObservation", "SimConfig"]

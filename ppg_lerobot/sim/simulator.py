@@ -25,14 +25,13 @@ import numpy as np
 from ..actions import Push, push_waypoints
 from ..geometry import (
     CameraModel,
+    MapImages,
     MapLookup,
-    WorkspaceMaps,
     board_lookup,
     capsule_footprint,
     make_workspace_maps,
 )
-from ..plants import plant_setup
-from .dracaena import build_dracaena_scene, dracaena_params
+from ..plants import get_plant, plant_setup
 from .scene import (
     CLASS_OTHER,
     CLASS_PLANT,
@@ -45,7 +44,6 @@ from .scene import (
     quat_from_matrix,
     rotation_zyx,
 )
-from .vines import build_vines_scene, vines_params
 
 SLEEP_FLAG = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
 NEVER_SLEEP = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
@@ -86,46 +84,41 @@ class PushTimeline:
 
 @dataclass
 class SimConfig:
-    plant: str = "vines"
-    variant: str = "base"
-    seed: int = 0
+    """One simulated scene: which plant, how it is seen, how it is pushed. The robot, the env and the
+    benchmark all take this config whole (``--robot.sim.*``, ``--env.sim.*``, ``--sim.*``)."""
+
+    plant: str = "vines"  # a registered plant: vines | dracaena
+    variant: str = "base"  # vines: base | sparse | separated; dracaena: base | grown
+    seed: int = 0  # seed of the (first) plant
     camera_width: int = 480
     camera_height: int = 480
     timeline: PushTimeline = field(default_factory=PushTimeline)
-    # Size overrides of the variant, for quick tests: vines in the curtain, leaves on the Dracaena.
-    n_vines: int | None = None
-    n_leaves: int | None = None
+    # Override of the variant's size, for quick tests: vines in the curtain, leaves on the Dracaena (the
+    # plant's size_field).
+    size: int | None = None
     # Island sleeping: what makes pushes fast and keeps untouched foliage still. Off only to compare.
     sleep: bool = True
-    # Rectangle (x_min, x_max, y_min, y_max, m) where no push may start; None keeps the plant's default.
+    # Rectangle (x_min, x_max, y_min, y_max, m) where no push may start; None keeps the plant's default,
+    # [] removes it.
     excluded_rect: list[float] | None = None
 
-
-# per plant: the variant's parameters, the scene builder, and the config field that overrides its size
-SCENE_BUILDERS = {
-    "vines": (vines_params, build_vines_scene, "n_vines"),
-    "dracaena": (dracaena_params, build_dracaena_scene, "n_leaves"),
-}
-
-
-def _scene_params(config: SimConfig):
-    if config.plant not in SCENE_BUILDERS:
-        raise ValueError(f"Unknown plant {config.plant!r}; choose one of {sorted(SCENE_BUILDERS)}")
-    params, _, size_field = SCENE_BUILDERS[config.plant]
-    size = getattr(config, size_field)
-    return params(config.variant, **({} if size is None else {size_field: size}))
+    def __post_init__(self):
+        check_sim_config(self)
 
 
 def build_scene(config: SimConfig, seed: int) -> SceneModel:
-    return SCENE_BUILDERS[config.plant][1](_scene_params(config), seed)
+    plant = get_plant(config.plant)
+    return plant.build_scene(plant.scene_params(config.variant, config.size), seed)
 
 
 def check_sim_config(config: SimConfig) -> None:
     """Fail early, naming the problem, on an unknown plant or variant."""
-    _scene_params(config)
+    get_plant(config.plant).scene_params(config.variant, config.size)
     plant_setup(config.plant, config.excluded_rect)
     if config.camera_width < 16 or config.camera_height < 16:
         raise ValueError("Camera images must be at least 16 x 16 pixels")
+    if config.size is not None and config.size < 1:
+        raise ValueError(f"size must be at least 1, got {config.size}")
 
 
 @dataclass
@@ -133,7 +126,7 @@ class SceneObservation:
     camera_rgb: np.ndarray  # (H, W, 3) uint8
     camera_depth: np.ndarray  # (H, W) float32 metres along the optical axis, 0 = no reading
     camera: CameraModel
-    maps: WorkspaceMaps
+    maps: MapImages
     tool_position: np.ndarray  # (3,) tool tip, workspace frame
 
 
@@ -455,7 +448,7 @@ class PlantSim:
         maps, _ = self._maps(rgb, depth)
         return SceneObservation(rgb, depth, self.camera, maps, self.tool_position.copy())
 
-    def _maps(self, rgb: np.ndarray, depth: np.ndarray) -> tuple[WorkspaceMaps, MapLookup]:
+    def _maps(self, rgb: np.ndarray, depth: np.ndarray) -> tuple[MapImages, MapLookup]:
         return make_workspace_maps(
             rgb, depth, self.camera, self.setup.workspace_map, occluded=self._tool_footprint(), board=self._board
         )

@@ -1,7 +1,7 @@
 """Measurements of the simulator itself: speed, drift and what random pushes reveal.
 
 They back the claims the test-bed must meet (a push in about a second, no drift, horizontal pushes
-revealing more than vertical ones) and are run by ``scripts/benchmark_sim.py`` and
+revealing more than vertical ones) and are run by ``scripts/speed_sim.py`` and
 ``scripts/sim_statistics.py``.
 """
 

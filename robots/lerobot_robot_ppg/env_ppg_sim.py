@@ -2,7 +2,7 @@
 area it newly revealed (cm^2, by the plant's label rule, inside the region of interest), and an episode
 is a trial of ``episode_length`` pushes on a fresh plant (the seed that ``lerobot-eval`` passes).
 
-    lerobot-eval --env.type=ppg_sim --env.plant=vines --policy.path=... --eval.n_episodes=10 --eval.batch_size=1
+    lerobot-eval --env.type=ppg_sim --env.sim.plant=vines --policy.path=... --eval.n_episodes=10 --eval.batch_size=1
 
 ``lerobot-eval``'s summed reward is then the cumulative revealed area of the paper's 10-step trials.
 """
@@ -21,12 +21,12 @@ from lerobot.processor import ObservationProcessorStep, PolicyProcessorPipeline
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE, OBS_STR
 
 from ppg_lerobot.actions import Push
-from ppg_lerobot.benchmark import RevealedArea
 from ppg_lerobot.features import MAP_DEPTH, MAP_RGB, STATE_KEYS, SceneState
-from ppg_lerobot.geometry import WorkspaceMaps
+from ppg_lerobot.geometry import MapImages
 from ppg_lerobot.labels import check_rule
 from ppg_lerobot.plants import plant_setup
-from ppg_lerobot.sim import VARIANTS, PlantSim, SimConfig
+from ppg_lerobot.sim import PlantSim, SimConfig
+from ppg_lerobot.trials import RevealedArea
 
 GYM_ID = "gym_ppg_sim/Reveal-v0"
 DEPTH_UNIT_MM = 1000.0  # map depth reaches the policy in mm, as LeRobot decodes it from datasets
@@ -37,19 +37,17 @@ class PPGRevealEnv(gym.Env):
 
     def __init__(
         self,
-        plant: str = "vines",
-        variant: str = "base",
+        sim: SimConfig | None = None,
         rule: str | None = None,
         target_rect: list[float] | None = None,
-        n_vines: int | None = None,
-        n_leaves: int | None = None,
         render_mode: str = "rgb_array",
     ):
-        self.setup = plant_setup(plant)
+        self.sim_config = sim or SimConfig()
+        self.setup = plant_setup(self.sim_config.plant, self.sim_config.excluded_rect)
         self.rule = rule or self.setup.label_rule
-        check_rule(self.rule, plant)
-        self.sim_config = SimConfig(plant=plant, variant=variant, n_vines=n_vines, n_leaves=n_leaves)
-        self.variant_index = VARIANTS[plant].index(variant)
+        check_rule(self.rule, self.setup)
+        plant = self.setup.plant
+        self.scene_codes = plant.code, plant.variant(self.sim_config.variant).code
         wmap = self.setup.workspace_map
         self.area = RevealedArea(self.setup, self.rule, target_rect)
         self.render_mode = render_mode
@@ -67,7 +65,7 @@ class PPGRevealEnv(gym.Env):
             np.array([region.x_max, region.y_max, max(space.z_levels), 2 * np.pi, space.max_length], dtype=np.float32),
         )
         self.sim: PlantSim | None = None
-        self.task_description = self.task = f"reveal the space behind the {plant}"
+        self.task_description = self.task = f"reveal the space behind the {plant.name}"
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -90,10 +88,10 @@ class PPGRevealEnv(gym.Env):
         info = {"revealed_cm2": self.area.total_cm2, "executed": executed.to_array(), "is_success": False}
         return observation, reward, False, False, info
 
-    def _observe(self) -> tuple[dict, WorkspaceMaps]:
+    def _observe(self) -> tuple[dict, MapImages]:
         seen = self.sim.observe()
         self.last_rgb = seen.maps.rgb
-        state = SceneState(seen.tool_position, self.setup.plant_index, self.variant_index, self.sim.seed, self.pushes)
+        state = SceneState(seen.tool_position, *self.scene_codes, self.sim.seed, self.pushes)
         depth = self.setup.workspace_map.height_to_depth(seen.maps.height, seen.maps.valid) * DEPTH_UNIT_MM
         return {
             "pixels": {MAP_RGB: seen.maps.rgb},
@@ -133,18 +131,17 @@ class PPGSimEnvConfig(EnvConfig):
 
     task: str | None = "Reveal-v0"
     fps: int = 1
-    plant: str = "vines"  # vines | dracaena
-    variant: str = "base"  # vines: base | sparse | separated; dracaena: base | grown
+    sim: SimConfig = field(
+        default_factory=SimConfig
+    )  # --env.sim.plant, .variant, .size, ...; the seed is lerobot-eval's
     episode_length: int = 10  # pushes per trial
     rule: str | None = None  # how revealed space is measured; None: the plant's label rule
     target_rect: list[float] | None = None
-    n_vines: int | None = None  # smaller scenes, e.g. for quick tests
-    n_leaves: int | None = None
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self):
-        rows, cols = plant_setup(self.plant).workspace_map.shape
+        rows, cols = plant_setup(self.sim.plant).workspace_map.shape
         self.features = {
             f"pixels/{MAP_RGB}": PolicyFeature(FeatureType.VISUAL, (rows, cols, 3)),
             MAP_DEPTH: PolicyFeature(FeatureType.VISUAL, (rows, cols, 1)),
@@ -165,12 +162,9 @@ class PPGSimEnvConfig(EnvConfig):
     @property
     def gym_kwargs(self) -> dict:
         return {
-            "plant": self.plant,
-            "variant": self.variant,
+            "sim": self.sim,
             "rule": self.rule,
             "target_rect": self.target_rect,
-            "n_vines": self.n_vines,
-            "n_leaves": self.n_leaves,
             "max_episode_steps": self.episode_length,
         }
 

@@ -25,6 +25,7 @@ from .franka_arm import ArmFault, Dynamics, FrankaArm, MotionReport, import_fran
 from .rgbd_camera import RGBDCamera, make_rgbd_camera
 
 logger = logging.getLogger(__name__)
+REAL_PLANT_VARIANT_CODE = 0  # a real plant is no simulated variant; datasets store 0
 
 TOOL_MASK_LENGTH_M = 0.30  # how much of the tool (from the tip along +z) is masked out of the image
 
@@ -103,8 +104,8 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
         )
         state = SceneState(
             tool_position=tip,
-            plant_index=self.setup.plant_index,
-            variant_index=0,
+            plant_code=self.setup.plant.code,
+            variant_code=REAL_PLANT_VARIANT_CODE,
             scene_seed=self.trial,
             push_index=self.push_index,
         )

@@ -15,7 +15,7 @@ from ppg_lerobot.features import (
     to_observation,
 )
 from ppg_lerobot.plants import plant_setup
-from ppg_lerobot.sim import VARIANTS, PlantSim
+from ppg_lerobot.sim import PlantSim
 
 from .config_ppg_sim import PPGSimRobotConfig
 from .devices import NothingToCalibrate, log_clipping
@@ -33,15 +33,19 @@ class PPGSimRobot(NothingToCalibrate, Robot):
         super().__init__(config)
         self.config = config
         self.cameras = {}
-        self.setup = plant_setup(config.plant, config.excluded_rect)
+        self.setup = plant_setup(config.sim.plant, config.sim.excluded_rect)
+        plant = self.setup.plant
+        self.scene_codes = plant.code, plant.variant(config.sim.variant).code
         self.sim: PlantSim | None = None
         self.trial = 0
         self.push_index = 0
 
     @property
     def observation_features(self) -> dict:
-        c = self.config
-        return observation_features(self.setup.workspace_map, c.camera_height, c.camera_width, c.publish_camera)
+        sim = self.config.sim
+        return observation_features(
+            self.setup.workspace_map, sim.camera_height, sim.camera_width, self.config.publish_camera
+        )
 
     @property
     def action_features(self) -> dict:
@@ -53,9 +57,9 @@ class PPGSimRobot(NothingToCalibrate, Robot):
 
     @check_if_already_connected
     def connect(self, calibrate: bool = True) -> None:
-        self.sim = PlantSim(self.config.sim_config(self.config.seed))
+        self.sim = PlantSim(self.config.sim)
         self.trial, self.push_index = 0, 0
-        logger.info("Simulated %s (%s) ready, seed %d", self.config.plant, self.config.variant, self.sim.seed)
+        logger.info("Simulated %s (%s) ready, seed %d", self.config.sim.plant, self.config.sim.variant, self.sim.seed)
 
     @property
     def camera(self):
@@ -66,7 +70,8 @@ class PPGSimRobot(NothingToCalibrate, Robot):
         """Replace the plant: by default the next trial's seed (or the same one for fixed-seed trials)."""
         self.trial += 1
         if seed is None:
-            seed = self.config.seed + self.trial if self.config.new_plant_each_trial else self.config.seed
+            first = self.config.sim.seed
+            seed = first + self.trial if self.config.new_plant_each_trial else first
         self.sim.reset(seed)
         self.push_index = 0
 
@@ -75,8 +80,8 @@ class PPGSimRobot(NothingToCalibrate, Robot):
         seen = self.sim.observe()
         state = SceneState(
             tool_position=seen.tool_position,
-            plant_index=self.setup.plant_index,
-            variant_index=VARIANTS[self.config.plant].index(self.config.variant),
+            plant_code=self.scene_codes[0],
+            variant_code=self.scene_codes[1],
             scene_seed=self.sim.seed,
             push_index=self.push_index,
         )

@@ -9,11 +9,11 @@ targeted). Every method sees the same scene seeds, so the comparison is paired.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .geometry import WorkspaceMaps
+from .geometry import MapImages
 from .planner import PushChooser, RevealedSpace
 from .plants import PlantSetup
 from .sim import PlantSim, SimConfig
@@ -21,22 +21,22 @@ from .sim import PlantSim, SimConfig
 
 @dataclass
 class Setting:
-    """Where trials run: a plant and variant, and optionally a target region (targeted revealing)."""
+    """Where trials run: a simulated scene (its plant, variant and size; the seed is each trial's) and
+    optionally a target region (targeted revealing)."""
 
-    plant: str
-    variant: str = "base"
+    sim: SimConfig
     target_rect: list[float] | None = None
-    n_vines: int | None = None
-    n_leaves: int | None = None
+
+    @property
+    def plant(self) -> str:
+        return self.sim.plant
 
     @property
     def name(self) -> str:
-        return f"{self.plant}/{self.variant}" + ("/targeted" if self.target_rect else "")
+        return f"{self.sim.plant}/{self.sim.variant}" + ("/targeted" if self.target_rect else "")
 
     def sim_config(self, seed: int) -> SimConfig:
-        return SimConfig(
-            plant=self.plant, variant=self.variant, seed=seed, n_vines=self.n_vines, n_leaves=self.n_leaves
-        )
+        return replace(self.sim, seed=seed)
 
 
 class RevealedArea:
@@ -47,7 +47,7 @@ class RevealedArea:
         self.setup, self.rule = setup, rule
         self.target = None if target_rect is None else setup.workspace_map.rect_mask(*target_rect)
 
-    def start(self, maps: WorkspaceMaps) -> None:
+    def start(self, maps: MapImages) -> None:
         self.space = RevealedSpace(self.setup, self.rule, self.target)
         self.space.observe(maps)
         self.total_cm2 = 0.0
@@ -57,7 +57,7 @@ class RevealedArea:
         """C_t, as the planner needs it."""
         return self.space.revealed
 
-    def observe(self, maps: WorkspaceMaps) -> float:
+    def observe(self, maps: MapImages) -> float:
         """The area the last push newly revealed; ``total_cm2`` sums them."""
         new = self.space.observe(maps)
         cm2 = self.setup.area_cm2(new if self.target is None else new & self.target)
@@ -66,7 +66,9 @@ class RevealedArea:
 
 
 @dataclass
-class Trial:
+class TrialResult:
+    """One trial's measurements: the revealed area after every push, the pushes, the planning times."""
+
     setting: str
     method: str
     seed: int
@@ -81,7 +83,7 @@ class TrialRunner:
     def __init__(self):
         self.sims: dict[str, PlantSim] = {}
 
-    def run(self, setting: Setting, method: PushChooser, seed: int, steps: int, rule: str) -> Trial:
+    def run(self, setting: Setting, method: PushChooser, seed: int, steps: int, rule: str) -> TrialResult:
         sim = self.sims.get(setting.name)
         if sim is None:
             sim = self.sims[setting.name] = PlantSim(setting.sim_config(seed))
@@ -91,7 +93,7 @@ class TrialRunner:
         maps = sim.observe().maps
         area.start(maps)
         method.reset(np.random.default_rng(seed))
-        trial = Trial(setting.name, method.name, seed, [0.0])
+        trial = TrialResult(setting.name, method.name, seed, [0.0])
         for _ in range(steps):
             t0 = time.perf_counter()
             push = method.choose(maps, area.revealed)

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Throughput of the label rules on simulated push pairs, and of the whole label command on a dataset.
 
-    python scripts/benchmark_labels.py --pairs 40 [--dataset-root data/ppg_vines --dataset-repo-id me/ppg_vines]
+    python scripts/speed_labels.py --pairs 40 [--dataset-root data/ppg_vines --dataset-repo-id me/ppg_vines]
 
 Rule timings exclude simulating and decoding: they time ``ppg_lerobot.labels.reveal`` on maps already in
 memory. The optional dataset run times ``ppg-label`` end to end (decoding, labelling, encoding, writing).

@@ -18,12 +18,12 @@ from pathlib import Path
 import draccus
 import torch
 from draccus.utils import DecodingError
+from lerobot_policy_srpnet.modeling_srpnet import SRPNetPolicy
 
 from ppg_lerobot.training import predict_split, split_average_precision, split_threshold
 
 from .experiment import AP_FILE, DatasetArgs, LabelledDataset, save_checkpoint
 from .labelled_crops import expand, load_crops
-from .modeling_srpnet import SRPNetPolicy
 
 logger = logging.getLogger(__name__)
 

@@ -9,11 +9,11 @@ their length, leafiness, stiffness, yield, friction and colours, the light and t
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from .scene import (
+from ...sim.scene import (
     ALL_STEM_BITS,
     BIT_LEAF,
     BIT_STATIC,
@@ -65,13 +65,6 @@ class VinesParams:
     leaf_val: tuple[float, float] = (0.35, 0.8)
     tool_radius: float = 0.008
     tool_length: float = 0.3
-
-
-VINES_VARIANTS: dict[str, VinesParams] = {
-    "base": VinesParams(),
-    "sparse": VinesParams(n_vines=20),
-    "separated": VinesParams(layout="separated"),
-}
 
 
 def _rail_positions(p: VinesParams, rng: np.random.Generator) -> list[tuple[float, float]]:
@@ -216,11 +209,3 @@ def _leaf_geoms(p, rng, i, x, depth, seg, stem_radius, stems_xy, group_bit, hue,
         f'rgba="0 0 0 0" contype="{BIT_LEAF}" conaffinity="{BIT_TOOL | (ALL_STEM_BITS & ~group_bit)}" '
         f'density="300" friction="{friction:.3f}" group="3"/>',
     ]
-
-
-def vines_params(variant: str, **overrides) -> VinesParams:
-    try:
-        base = VINES_VARIANTS[variant]
-    except KeyError:
-        raise ValueError(f"Unknown vines variant {variant!r}; choose one of {sorted(VINES_VARIANTS)}") from None
-    return replace(base, **overrides)

@@ -12,7 +12,7 @@
 That the float32 path scores exactly like one forward pass per push, and bfloat16 within a stated
 tolerance, are tests (tests/test_planner.py).
 
-    python scripts/benchmark_planning.py [--checkpoint DIR] [--threads 2] [--repeats 3] [--authors-dracaena]
+    python scripts/speed_planning.py [--checkpoint DIR] [--threads 2] [--repeats 3] [--authors-plants vines dracaena]
 
 By default it times the project's SRPNet checkpoints on a fresh full-size plant with C_0 (the space
 visible at the start) already revealed, as in a trial's first step.
@@ -22,19 +22,17 @@ import argparse
 import time
 from pathlib import Path
 
-import lerobot_policy_srpnet
 import numpy as np
 import torch
 import torch.nn.functional as F
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot_policy_srpnet import SRPNetPolicy
+from lerobot_policy_srpnet import PRETRAINED_DIR, SRPNetPolicy
 
-from ppg_lerobot.model import Crops, crop_maps
+from ppg_lerobot.model import Crops, crop_at_pushes
 from ppg_lerobot.planner import CEMSettings, MapState, NetworkModel, PushScorer, RevealedSpace, cem, exhaustive
 from ppg_lerobot.planning_net import CHANNELS_LAST, PlanningDecoder
 from ppg_lerobot.sim import PlantSim, SimConfig
 
-PRETRAINED = Path(lerobot_policy_srpnet.__file__).parent / "pretrained"
 AUTHORS_BATCH = 300
 
 
@@ -66,7 +64,7 @@ def crop_scores(policy, state, pushes, revealed, batch_size: int) -> np.ndarray:
     with torch.no_grad():
         for i in range(0, len(pushes), batch_size):
             part = pushes[i : i + batch_size]
-            cut = crop_maps(setup.workspace_map, maps.expand(len(part), -1, -1, -1), part, policy.config.crop_size)
+            cut = crop_at_pushes(setup.workspace_map, maps.expand(len(part), -1, -1, -1), part, policy.config.crop_size)
             out = policy.model(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, part))
             revealed_there = policy.model.revealed_probability(out) >= policy.config.reveal_threshold
             scores.append((revealed_there & (cut[:, 5] > 0.5)).sum((1, 2)).numpy())
@@ -178,14 +176,14 @@ def main() -> None:
     parser.add_argument("--checkpoint", action="append", default=[], help="SRPNet checkpoints (default: the project's)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2, this machine's cores)")
     parser.add_argument("--repeats", type=int, default=3, help="timed repeats of each planner step (median)")
-    parser.add_argument("--authors-dracaena", action="store_true", help="also the authors' algorithm on the Dracaena (minutes)")
+    parser.add_argument("--authors-plants", nargs="*", default=["vines"], help="plants to time the authors' algorithm on (the Dracaena's takes minutes)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    paths = [Path(p) for p in args.checkpoint] or [PRETRAINED / "vines", PRETRAINED / "dracaena"]
+    paths = [Path(p) for p in args.checkpoint] or [PRETRAINED_DIR / "vines", PRETRAINED_DIR / "dracaena"]
     rows = []
     for path in paths:
         plant = PreTrainedConfig.from_pretrained(path).plant
-        rows += benchmark(path, args.repeats, authors=plant != "dracaena" or args.authors_dracaena)
+        rows += benchmark(path, args.repeats, authors=plant in args.authors_plants)
     print(f"\n{torch.get_num_threads()} torch threads; checkpoints {[str(p) for p in paths]}\n")
     print(table(rows))
 

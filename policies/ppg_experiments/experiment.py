@@ -6,9 +6,8 @@ from pathlib import Path
 
 from lerobot.configs.types import FeatureType
 from lerobot.utils.feature_utils import dataset_to_policy_features
-from ppg_datasets.label import LABELS_FILE
-
-from .configuration_srpnet import SRPNetConfig
+from lerobot_policy_srpnet.configuration_srpnet import SRPNetConfig
+from ppg_datasets.reading import LABELS_FILE
 
 AP_FILE = "ap.json"  # beside a checkpoint: the AP it reached, and on which data
 
@@ -45,12 +44,12 @@ class LabelledDataset:
 
     @classmethod
     def open(cls, args: DatasetArgs) -> "LabelledDataset":
-        from .labelled_crops import split_episodes
+        from .labelled_crops import episodes_by_split
 
         if not args.root:
             raise ValueError("Give the labelled dataset with --dataset.root (and --dataset.repo_id)")
         root = Path(args.root)
-        episodes = split_episodes(root)
+        episodes = episodes_by_split(root)
         info = json.loads((root / "meta" / "info.json").read_text())
         labels = root / LABELS_FILE
         if not labels.is_file():
@@ -70,7 +69,7 @@ class LabelledDataset:
 def save_checkpoint(policy, directory: Path) -> None:
     """A complete LeRobot checkpoint, as lerobot-train writes it: config, weights and both processors, so
     that ``--policy.path`` loads it in lerobot-train, -eval and -rollout."""
-    from .processor_srpnet import make_srpnet_pre_post_processors
+    from lerobot_policy_srpnet.processor_srpnet import make_srpnet_pre_post_processors
 
     policy.save_pretrained(directory)
     for processor in make_srpnet_pre_post_processors(policy.config):

@@ -11,7 +11,7 @@ each for the paper's network (widths 64..512 at 200 px) and the CPU network of t
 channels_last activations) and bfloat16 with ``--policy.compile_model=true``. Prints a markdown table;
 speed-ups are against float32 on the same path in this run.
 
-    python scripts/benchmark_training.py --dataset-root data/ppg_vines_vines_all --steps 10
+    python scripts/speed_training.py --dataset-root data/ppg_vines_vines_all --steps 10
 """
 
 import argparse
@@ -21,8 +21,8 @@ from pathlib import Path
 import torch
 from lerobot.datasets import LeRobotDataset
 from lerobot_policy_srpnet import SRPNetPolicy
-from lerobot_policy_srpnet.experiment import DatasetArgs, LabelledDataset
-from lerobot_policy_srpnet.labelled_crops import expand, load_crops
+from ppg_experiments.experiment import DatasetArgs, LabelledDataset
+from ppg_experiments.labelled_crops import expand, load_crops
 
 NETWORKS = {
     "paper (64-512, 200 px)": {},

@@ -11,19 +11,18 @@ import logging
 from pathlib import Path
 
 import torch
-from ppg_datasets.schema import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED, REVEALED_VALID
+from lerobot_policy_srpnet.configuration_srpnet import SRPNetConfig
+from lerobot_policy_srpnet.modeling_srpnet import check_labelled, crops_from_batch
 from ppg_datasets.splits import SPLITS
 from tqdm import tqdm
 
+from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED, REVEALED_VALID
 from ppg_lerobot.model import Crops
-
-from .configuration_srpnet import SRPNetConfig
-from .modeling_srpnet import check_labelled, crops_from_batch
 
 logger = logging.getLogger(__name__)
 
 
-def split_episodes(root: Path) -> dict[str, list[int]]:
+def episodes_by_split(root: Path) -> dict[str, list[int]]:
     """The episodes of each split, from the ``splits`` ranges that ppg-label writes into meta/info.json."""
     info_path = Path(root) / "meta" / "info.json"
     if not info_path.is_file():

@@ -9,11 +9,11 @@ push: the whole-plant wobble that the paper's Dracaena labels must discount.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from .scene import (
+from ...sim.scene import (
     BIT_LEAF,
     BIT_STATIC,
     BIT_TOOL,
@@ -59,20 +59,6 @@ class DracaenaParams:
     tool_radius: float = 0.008
     tool_length: float = 0.3
 
-
-DRACAENA_VARIANTS: dict[str, DracaenaParams] = {
-    "base": DracaenaParams(),
-    # two months later (the paper's June -> August test): longer leaves
-    "grown": DracaenaParams(leaf_length=(0.31, 0.44), n_leaves=30),
-}
-
-
-def dracaena_params(variant: str, **overrides) -> DracaenaParams:
-    try:
-        base = DRACAENA_VARIANTS[variant]
-    except KeyError:
-        raise ValueError(f"Unknown dracaena variant {variant!r}; choose one of {sorted(DRACAENA_VARIANTS)}") from None
-    return replace(base, **overrides)
 
 
 def _leaf_xml(p: DracaenaParams, rng: np.random.Generator, j: int, azimuth: float, height: float) -> str:

@@ -2,7 +2,7 @@
 """Per-push wall time of the simulator (push + settle + render), next to a baseline run without island
 sleeping in the same process.
 
-    python scripts/benchmark_sim.py --pushes 20 [--baseline-pushes 5] [--profile]
+    python scripts/speed_sim.py --pushes 20 [--baseline-pushes 5] [--profile]
 """
 
 from __future__ import annotations
@@ -41,12 +41,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--pushes", type=int, default=20)
     parser.add_argument("--baseline-pushes", type=int, default=5, help="0 skips the no-sleep baseline")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--profile", action="store_true", help="print where the time of the vines run goes")
+    parser.add_argument("--profile", action="store_true", help="print where the time of the first scene's run goes")
     args = parser.parse_args(argv)
 
     rows = []
-    for name, config in SCENES.items():
-        profiler = cProfile.Profile() if args.profile and config.plant == "vines" else None
+    for k, (name, config) in enumerate(SCENES.items()):
+        profiler = cProfile.Profile() if args.profile and k == 0 else None
         if profiler:
             profiler.enable()
         timings = time_pushes(replace(config, seed=args.seed), args.pushes, seed=args.seed)

@@ -14,28 +14,29 @@ finish), ``exploration.png`` and ``targeted.png`` to ``output_dir``. SRPNet come
 import json
 import logging
 import multiprocessing
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import draccus
 import numpy as np
 import torch
+from lerobot_policy_srpnet import PRETRAINED_DIR
 from tqdm import tqdm
 
-from ppg_lerobot.baselines import BASELINES, baseline_chooser
-from ppg_lerobot.benchmark import Setting, TrialRunner
+from ppg_lerobot.baselines import baseline_chooser, baseline_names
 from ppg_lerobot.evaluation import mean_ci
 from ppg_lerobot.planner import PushChooser
-from ppg_lerobot.plants import PLANTS
+from ppg_lerobot.plants import get_plant, plant_setup
+from ppg_lerobot.sim import SimConfig
+from ppg_lerobot.trials import Setting, TrialRunner
 from ppg_lerobot.visualize import plot_revealed_curves
 
 from .average_precision import load_policy
 
 logger = logging.getLogger(__name__)
 
-PRETRAINED = Path(__file__).parent / "pretrained"
 SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM = "srpnet", "srpnet_no_image", "spaghetti", "tiling", "random"
-METHODS = (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
+BENCHMARK_METHODS = (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
 EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET)  # Fig. 5
 TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET)  # Fig. 6: no tiling
 
@@ -43,12 +44,10 @@ TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET)  # Fig. 6: no tiling
 @dataclass
 class BenchmarkConfig:
     output_dir: str = "outputs/benchmark"
-    # SRPNet checkpoints per plant (full, and without image); default: the project's own
-    vines_policy: str = str(PRETRAINED / "vines")
-    vines_no_image_policy: str = str(PRETRAINED / "vines_no_image")
-    dracaena_policy: str = str(PRETRAINED / "dracaena")
-    dracaena_no_image_policy: str = str(PRETRAINED / "dracaena_no_image")
-    methods: list[str] = field(default_factory=lambda: list(METHODS))
+    # SRPNet checkpoints in place of the plants' defaults (the project's own): each one's config names its
+    # plant, and one without image inputs serves srpnet_no_image
+    checkpoints: list[str] = field(default_factory=list)
+    methods: list[str] = field(default_factory=lambda: list(BENCHMARK_METHODS))
     settings: list[str] = field(
         default_factory=lambda: ["vines/base", "vines/sparse", "vines/separated", "dracaena/base"]
     )
@@ -56,14 +55,16 @@ class BenchmarkConfig:
     single_step_trials: int = 20
     trials: int = 10
     steps: int = 10
+    targeted_setting: str = "vines/base"
     targeted_trials: int = 10
     targeted_steps: int = 10
-    target_rect: list[float] = field(default_factory=lambda: [-0.10, 0.10, -0.05, 0.15])  # vines, m
+    target_rect: list[float] = field(default_factory=lambda: [-0.10, 0.10, -0.05, 0.15])  # m
     planner: str = "cem"  # cem | exhaustive
     seed: int = 90000  # first scene seed; trial i uses seed + i on every method (training used < 10000)
     workers: int = 2  # processes; each runs torch on one thread
-    n_vines: int | None = None  # smaller scenes, for quick runs
-    n_leaves: int | None = None
+    # What every scene shares (--sim.size for smaller scenes, camera, timeline); the plant, variant and
+    # seed come from the settings and the trial
+    sim: SimConfig = field(default_factory=SimConfig)
 
 
 @dataclass
@@ -75,11 +76,19 @@ class Job:
     steps: int
 
 
+def setting_of(cfg: BenchmarkConfig, name: str, target_rect: list[float] | None = None) -> Setting:
+    """``plant/variant`` (or ``plant``: its base variant) on the shared scene settings."""
+    plant, _, variant = name.partition("/")
+    try:
+        return Setting(replace(cfg.sim, plant=plant, variant=variant or "base"), target_rect)
+    except ValueError as err:
+        raise ValueError(f"Setting {name!r}: {err} (write plant/variant, e.g. vines/sparse)") from None
+
+
 def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
-    unknown = [m for m in cfg.methods if m not in METHODS]
+    unknown = [m for m in cfg.methods if m not in BENCHMARK_METHODS]
     if unknown:
-        raise ValueError(f"Unknown methods {unknown}; choose from {list(METHODS)}")
-    sizes = {"n_vines": cfg.n_vines, "n_leaves": cfg.n_leaves}
+        raise ValueError(f"Unknown methods {unknown}; choose from {list(BENCHMARK_METHODS)}")
     jobs = []
 
     def add(experiment, setting, methods, trials, steps):
@@ -87,21 +96,26 @@ def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
             jobs.extend(Job(experiment, setting, m, cfg.seed + i, steps) for m in methods if m in cfg.methods)
 
     for plant in cfg.single_step_plants:
-        add("single_step", Setting(plant, **sizes), METHODS, cfg.single_step_trials, 1)
+        add("single_step", setting_of(cfg, plant), BENCHMARK_METHODS, cfg.single_step_trials, 1)
     for name in cfg.settings:
-        plant, _, variant = name.partition("/")
-        if plant not in PLANTS:
-            raise ValueError(f"Unknown setting {name!r}: write plant/variant, e.g. vines/sparse")
-        add("exploration", Setting(plant, variant or "base", **sizes), EXPLORATION_METHODS, cfg.trials, cfg.steps)
+        add("exploration", setting_of(cfg, name), EXPLORATION_METHODS, cfg.trials, cfg.steps)
     if cfg.targeted_trials:
-        add(
-            "targeted",
-            Setting("vines", "base", cfg.target_rect, **sizes),
-            TARGETED_METHODS,
-            cfg.targeted_trials,
-            cfg.targeted_steps,
-        )
+        targeted = setting_of(cfg, cfg.targeted_setting, cfg.target_rect)
+        add("targeted", targeted, TARGETED_METHODS, cfg.targeted_trials, cfg.targeted_steps)
     return jobs
+
+
+def checkpoint_paths(cfg: BenchmarkConfig) -> dict[tuple[str, str], Path]:
+    """(plant, srpnet | srpnet_no_image) -> checkpoint: the plants' defaults, replaced by ``checkpoints``."""
+    paths: dict[tuple[str, str], Path] = {}
+    for directory in cfg.checkpoints:
+        config_file = Path(directory) / "config.json"
+        if not config_file.is_file():
+            raise FileNotFoundError(f"{directory} is no SRPNet checkpoint: it has no config.json")
+        config = json.loads(config_file.read_text())
+        image_blind = not config.get("use_rgb", True) and not config.get("use_height", True)
+        paths[(config["plant"], SRPNET_NO_IMAGE if image_blind else SRPNET)] = Path(directory)
+    return paths
 
 
 class MethodBook:
@@ -109,6 +123,7 @@ class MethodBook:
 
     def __init__(self, cfg: BenchmarkConfig):
         self.cfg, self.methods = cfg, {}
+        self.checkpoints = checkpoint_paths(cfg)
 
     def get(self, plant: str, method: str) -> PushChooser:
         key = (plant, method)
@@ -116,15 +131,23 @@ class MethodBook:
             self.methods[key] = self._build(plant, method)
         return self.methods[key]
 
+    def checkpoint(self, plant: str, method: str) -> Path:
+        if (plant, method) in self.checkpoints:
+            return self.checkpoints[(plant, method)]
+        default = get_plant(plant).default_checkpoints.get(method)
+        if default is None:
+            raise ValueError(f"The {plant} plant has no default {method} checkpoint; pass --checkpoints=[<dir>]")
+        return PRETRAINED_DIR / default
+
     def _build(self, plant: str, method: str) -> PushChooser:
-        if method in BASELINES:
-            return baseline_chooser(method, PLANTS[plant], planner=self.cfg.planner)
-        path = getattr(self.cfg, f"{plant}_{'no_image_' if method == SRPNET_NO_IMAGE else ''}policy")
-        policy = load_policy(Path(path))
+        if method in baseline_names():
+            return baseline_chooser(method, plant_setup(plant), planner=self.cfg.planner)
+        path = self.checkpoint(plant, method)
+        policy = load_policy(path)
         if policy.config.plant != plant:
             raise ValueError(f"{path} is an SRPNet for {policy.config.plant}, not {plant}")
         policy.config.planner = self.cfg.planner
-        return policy.push_chooser("srpnet")
+        return policy.push_chooser(SRPNET)
 
 
 _worker: tuple[MethodBook, TrialRunner] | None = None
@@ -140,7 +163,7 @@ def _init_worker(cfg: BenchmarkConfig) -> None:
 def _run(job: Job) -> tuple[str, dict]:
     book, runner = _worker
     method = book.get(job.setting.plant, job.method)
-    rule = PLANTS[job.setting.plant].label_rule
+    rule = plant_setup(job.setting.plant).label_rule
     with torch.inference_mode():
         trial = runner.run(job.setting, method, job.seed, job.steps, rule)
     return job.experiment, {**asdict(trial), "key": job.method}

@@ -13,18 +13,18 @@ from pathlib import Path
 import draccus
 import numpy as np
 import torch
+from lerobot_policy_srpnet.modeling_srpnet import SRPNetPolicy
 
 from ppg_lerobot.training import TrainSettings, predict_split, split_average_precision, split_threshold, train
 from ppg_lerobot.visualize import save_prediction_figure
 
 from .experiment import AP_FILE, DatasetArgs, LabelledDataset, ModelArgs, save_checkpoint
 from .labelled_crops import expand, load_crops
-from .modeling_srpnet import SRPNetPolicy
 
 logger = logging.getLogger(__name__)
 
 # The rows of the paper's Table 1: name, label, config overrides.
-VARIANTS: dict[str, tuple[str, dict]] = {
+ABLATIONS: dict[str, tuple[str, dict]] = {
     "full": ("SRPNet (full)", {}),
     "no_action": ("No action", {"use_action": False}),
     "no_height": ("No height map", {"use_height": False}),
@@ -39,7 +39,7 @@ VARIANTS: dict[str, tuple[str, dict]] = {
 class AblationConfig:
     dataset: DatasetArgs = field(default_factory=DatasetArgs)
     output_dir: str = "outputs/ablation"
-    variants: list[str] = field(default_factory=lambda: list(VARIANTS))
+    variants: list[str] = field(default_factory=lambda: list(ABLATIONS))
     model: ModelArgs = field(default_factory=ModelArgs)
     train: TrainSettings = field(default_factory=TrainSettings)
     figure_pushes: int = 4  # test pushes shown in the Fig. S4-like PNG
@@ -47,9 +47,9 @@ class AblationConfig:
 
 
 def run_ablation(cfg: AblationConfig) -> dict:
-    unknown = [v for v in cfg.variants if v not in VARIANTS]
+    unknown = [v for v in cfg.variants if v not in ABLATIONS]
     if unknown:
-        raise ValueError(f"Unknown variants {unknown}; choose from {list(VARIANTS)}")
+        raise ValueError(f"Unknown variants {unknown}; choose from {list(ABLATIONS)}")
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     data = LabelledDataset.open(cfg.dataset)
@@ -64,7 +64,7 @@ def run_ablation(cfg: AblationConfig) -> dict:
     decode_seconds = time.perf_counter() - start
     results, test_probabilities = {}, {}
     for name in cfg.variants:
-        label, overrides = VARIANTS[name]
+        label, overrides = ABLATIONS[name]
         config = data.policy_config(**cfg.model.overrides(), **overrides)
         policy = SRPNetPolicy(config)
         fit = train(policy, crops["train"], crops["val"], cfg.train, expand, desc=name)
@@ -137,7 +137,7 @@ def ablation_table(summaries: dict[str, dict]) -> str:
     """The paper's Table 1 as markdown: test AP (%) per variant (rows) and label rule (columns)."""
     rules = list(summaries)
     lines = ["| Method | " + " | ".join(rules) + " |", "|---|" + "---|" * len(rules)]
-    for name, (label, _) in VARIANTS.items():
+    for name, (label, _) in ABLATIONS.items():
         cells = []
         for rule in rules:
             result = summaries[rule]["results"].get(name)
