@@ -126,11 +126,16 @@ class Plant(draccus.ChoiceRegistry):
         raise NotImplementedError(f"The {self.name} plant has no tiling pattern")
 
     def random_push(self, setup: PlantSetup, rng: np.random.Generator) -> Push:
-        """The random baseline's push. Default: a random grid push."""
+        """The random baseline's push: a random grid start and z, at the plant's ``random_angle``."""
         space = setup.action_space
-        x, y = space.grid_starts()[rng.integers(len(space.grid_starts()))]
-        theta = float(rng.choice(space.angles))
-        return space.clip(Push(float(x), float(y), float(rng.choice(space.z_levels)), theta, space.max_length))
+        x, y = (float(v) for v in space.grid_starts()[rng.integers(len(space.grid_starts()))])
+        theta = self.random_angle(setup, x, y, rng)
+        z = float(rng.choice(space.z_levels))
+        return space.clip(Push(x, y, z, theta, space.max_length))
+
+    def random_angle(self, setup: PlantSetup, x: float, y: float, rng: np.random.Generator) -> float:
+        """The random baseline's push angle from (x, y). Default: any angle of the action space."""
+        return float(rng.choice(setup.action_space.angles))
 
     def spaghetti_mask(self, setup: PlantSetup, push: Push) -> np.ndarray:
         """The hand-crafted model's revealed space for one push, on the workspace map."""

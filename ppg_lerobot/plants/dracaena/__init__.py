@@ -121,13 +121,9 @@ class Dracaena(Plant):
                         pushes.append(push)
         return pushes
 
-    def random_push(self, setup: PlantSetup, rng: np.random.Generator) -> Push:
-        """A random tangential push (either way round the stem) from a random grid start."""
-        space = setup.action_space
-        x, y = space.grid_starts()[rng.integers(len(space.grid_starts()))]
-        theta = math.atan2(y, x) + float(rng.choice([math.pi / 2, -math.pi / 2]))
-        z = float(rng.choice(space.z_levels))
-        return space.clip(Push(float(x), float(y), z, theta, space.max_length))
+    def random_angle(self, setup: PlantSetup, x: float, y: float, rng: np.random.Generator) -> float:
+        """Tangential: either way round the stem."""
+        return math.atan2(y, x) + float(rng.choice([math.pi / 2, -math.pi / 2]))
 
     def spaghetti_mask(self, setup: PlantSetup, push: Push) -> np.ndarray:
         """Radial spaghetti: the sector of the plant circle between the push's start and end polar angles,

@@ -100,13 +100,9 @@ class Vines(Plant):
             pushes += [Push(x, y, space.z_levels[0], theta, space.length_limit(x, y, theta)) for y in ys]
         return pushes
 
-    def random_push(self, setup: PlantSetup, rng: np.random.Generator) -> Push:
-        """A random horizontal push from a random grid start."""
-        space = setup.action_space
-        x, y = space.grid_starts()[rng.integers(len(space.grid_starts()))]
-        theta = float(rng.choice([0.0, math.pi]))
-        z = float(rng.choice(space.z_levels))
-        return space.clip(Push(float(x), float(y), z, theta, space.max_length))
+    def random_angle(self, setup: PlantSetup, x: float, y: float, rng: np.random.Generator) -> float:
+        """Horizontal: right or left."""
+        return float(rng.choice([0.0, math.pi]))
 
     def spaghetti_mask(self, setup: PlantSetup, push: Push) -> np.ndarray:
         """ "Hanging spaghetti": vines hang from the top, so a push drags everything above its path: the
