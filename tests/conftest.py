@@ -12,6 +12,17 @@ import pytest
 from ppg_lerobot.actions import Push
 from ppg_lerobot.sim import PlantSim, SimConfig
 
+# Tests that use these fixtures record or label a dataset first (tens of seconds, once per session).
+RECORDING_FIXTURES = {"recorded_vines", "recorded_dracaena", "labelled_vines", "labelled_dracaena", "labelled_toy"}
+
+
+def pytest_collection_modifyitems(items):
+    """Mark the tests that need a recording as slow (``pytest -m "not slow"`` skips them)."""
+    for item in items:
+        if RECORDING_FIXTURES & set(item.fixturenames):
+            item.add_marker(pytest.mark.slow)
+
+
 BIN = Path(sys.executable).parent
 # Closed GOPs: LeRobot 0.6.1 concatenates episode videos, and x265's default open GOPs then cannot be
 # decoded at the first frames of later episodes.
@@ -105,6 +116,20 @@ TINY_SRPNET = {"widths": [8, 8, 16, 16, 32], "network_size": 50, "action_channel
 TINY_SRPNET_FLAGS = ["--policy.widths=[8,8,16,16,32]", "--policy.network_size=50", "--policy.action_channels=16"]
 
 
+def dataset_config(root: Path, **overrides):
+    """A tiny SRPNet's config, fitted to the labelled dataset at ``root``."""
+    from ppg_experiments.experiment import DatasetArgs, LabelledDataset
+
+    return LabelledDataset.open(DatasetArgs(root.name, str(root))).policy_config(**{**TINY_SRPNET, **overrides})
+
+
+def project_checkpoint(name: str) -> Path:
+    """One of the project's committed SRPNet checkpoints."""
+    from lerobot_policy_srpnet import PRETRAINED_DIR
+
+    return PRETRAINED_DIR / name
+
+
 @pytest.fixture(scope="session")
 def labelled_vines(recorded_vines, tmp_path_factory) -> Path:
     """``recorded_vines`` labelled with vines_all: 3 episodes of 2 pushes, one per split."""
@@ -154,8 +179,15 @@ def franky_sim_server():
 
 @pytest.fixture
 def franky_sim():
-    with franky_sim_server() as running:
-        yield running
+    """A franky-sim server for one test. Connecting franky raises the connecting thread (here pytest's
+    main thread) to SCHED_FIFO 99 where it may, and every process started from it later inherits that;
+    the fixture puts the thread back afterwards, so later tests' subprocesses run at normal priority."""
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        with franky_sim_server() as running:
+            yield running
+    finally:
+        os.sched_setscheduler(0, policy, param)
 
 
 def replay_setup(directory: Path, plant: str, frames: int = 2, camera_size: int = 128) -> tuple[Path, Path, list]:

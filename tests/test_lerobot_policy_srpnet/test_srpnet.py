@@ -1,128 +1,21 @@
 """SRPNet: the model and its inputs, the LeRobot policy plugin under lerobot-train, AP, ablation, sharing."""
 
 import json
-import math
 import subprocess
 
-import numpy as np
 import pytest
 import torch
-from conftest import BIN, TINY_SRPNET, TINY_SRPNET_FLAGS
+from conftest import BIN, TINY_SRPNET, TINY_SRPNET_FLAGS, dataset_config
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset
-from lerobot_policy_srpnet import SRPNetConfig, SRPNetPolicy, make_srpnet_pre_post_processors
-from ppg_experiments.ablation import AblationConfig, run_ablation
+from lerobot_policy_srpnet import SRPNetPolicy, make_srpnet_pre_post_processors
 from ppg_experiments.average_precision import APConfig, evaluate, load_policy
-from ppg_experiments.experiment import DatasetArgs, LabelledDataset, ModelArgs, save_checkpoint
+from ppg_experiments.experiment import DatasetArgs, LabelledDataset, save_checkpoint
 from ppg_experiments.labelled_crops import expand, load_crops
 
 from ppg_lerobot.actions import Push
-from ppg_lerobot.augmentation import Augmentation, flip_crops
-from ppg_lerobot.evaluation import average_precision
 from ppg_lerobot.features import HEIGHT_DROP, REVEALED, REVEALED_VALID
-from ppg_lerobot.model import ActionEncoder, Crops, check_crop_fits, crop_at_pushes
-from ppg_lerobot.plants.dracaena import DRACAENA
 from ppg_lerobot.plants.vines import VINES
-from ppg_lerobot.training import TrainSettings, train
-
-
-def dataset_config(root, **overrides) -> SRPNetConfig:
-    return LabelledDataset.open(DatasetArgs(root.name, str(root))).policy_config(**{**TINY_SRPNET, **overrides})
-
-
-def test_average_precision_matches_a_hand_computed_case():
-    # ranked: 0.9 T, 0.8 F, 0.7 T, 0.6 F -> AP = 0.5 * 1 + 0.5 * 2/3
-    assert average_precision([0.6, 0.9, 0.7, 0.8], [0, 1, 1, 0]) == pytest.approx(0.5 + 0.5 * 2 / 3)
-    # tied scores are one threshold: {0.5: T, F} then 0.1: T -> 0.5 * 0.5 + 0.5 * 2/3
-    assert average_precision([0.5, 0.5, 0.1], [1, 0, 1]) == pytest.approx(0.25 + 1 / 3)
-    assert average_precision([0.1, 0.2, 0.9], [0, 0, 1]) == 1.0
-    with pytest.raises(ValueError, match="without a single positive"):
-        average_precision([0.3, 0.4], [0, 0])
-
-
-def test_the_action_vector_is_one_hot_angle_and_height_and_the_end_point():
-    vines = ActionEncoder(VINES.action_space)(torch.tensor([[0.0, 0.0, 0.012, math.pi / 2, 0.15]]))
-    assert vines.shape == (1, 9) and vines[0, :7].tolist() == [0, 0, 0, 1, 0, 0, 0]
-    assert vines[0, 7:].tolist() == pytest.approx([0.5, 1.0], abs=1e-6)  # (d cos + .15) / .3, (d sin + .15) / .3
-    z = DRACAENA.action_space.z_levels[2]
-    dracaena = ActionEncoder(DRACAENA.action_space)(torch.tensor([[0.1, 0.1, z, 7 * math.pi / 4, 0.0]]))
-    assert dracaena.shape == (1, 13) and dracaena[0, 7] == 1 and dracaena[0, 8:11].tolist() == [0, 0, 1]
-
-
-def push_stroke(actions: torch.Tensor, size: int, resolution: float) -> torch.Tensor:
-    """Crop pixels on the segment from each push's start (the crop centre) along its direction."""
-    rows, cols = torch.meshgrid(torch.arange(size) + 0.5, torch.arange(size) + 0.5, indexing="ij")
-    x, y = (cols - size / 2) * resolution, (size / 2 - rows) * resolution
-    masks = []
-    for _, _, _, theta, length in actions.tolist():
-        along = x * math.cos(theta) + y * math.sin(theta)
-        across = -x * math.sin(theta) + y * math.cos(theta)
-        masks.append((along >= 0) & (along <= length) & (across.abs() <= 3 * resolution))
-    return torch.stack(masks)
-
-
-def test_flipping_maps_the_push_and_its_label_consistently():
-    actions = torch.tensor([[0.0, 0.0, 0.012, a, 0.1] for a in VINES.action_space.angles])
-    n, size = len(actions), 100
-    label = push_stroke(actions, size, VINES.workspace_map.resolution)
-    crops = Crops(
-        torch.rand(n, 3, size, size),
-        torch.rand(n, 1, size, size),
-        torch.ones(n, size, size, dtype=bool),
-        actions,
-        label,
-        torch.ones(n, size, size, dtype=bool),
-        torch.rand(n, size, size),
-    )
-    flipped = flip_crops(crops, torch.ones(n, dtype=bool))
-    # the label of a flipped crop is the stroke of its flipped push (theta -> pi - theta), pixel for pixel
-    assert torch.equal(flipped.revealed, push_stroke(flipped.actions, size, VINES.workspace_map.resolution))
-    assert flipped.actions[:, 3].tolist() == pytest.approx([math.pi - a for a in VINES.action_space.angles], abs=1e-6)
-    assert torch.equal(flipped.rgb, crops.rgb.flip(-1)) and torch.equal(flipped.height_drop, crops.height_drop.flip(-1))
-    assert torch.equal(flipped.actions[:, [0, 1, 2, 4]], actions[:, [0, 1, 2, 4]])
-    # the one-hot angle follows: vines index i -> 6 - i
-    encode = ActionEncoder(VINES.action_space)
-    assert torch.equal(encode(flipped.actions)[:, :7], encode(actions)[:, :7].flip(-1))
-    # colour jitter touches RGB only, and only on the training path's random half
-    jittered = Augmentation(flip=False)(crops, torch.Generator().manual_seed(0))
-    assert torch.equal(jittered.height, crops.height) and torch.equal(jittered.revealed, crops.revealed)
-    changed = (jittered.rgb != crops.rgb).flatten(1).any(1)
-    assert 0 < int(changed.sum()) < n
-
-
-def test_crops_are_centred_at_the_push_start_and_must_fit_the_map():
-    wmap = VINES.workspace_map
-    maps = torch.zeros(1, 1, *wmap.shape)
-    row, col = (int(round(float(v))) for v in wmap.pixel_of(0.1, -0.05))
-    maps[0, 0, row, col] = 1.0
-    crop = crop_at_pushes(wmap, maps, torch.tensor([[0.1, -0.05, 0.012, 0.0, 0.1]]), 200)
-    assert crop.shape == (1, 1, 200, 200) and crop[0, 0, 99:101, 99:101].sum() == 1.0
-    check_crop_fits(wmap, VINES.action_space, 200)  # the default fits both plants exactly
-    check_crop_fits(DRACAENA.workspace_map, DRACAENA.action_space, 200)
-    with pytest.raises(ValueError, match="leaves the 400 x 400 workspace map"):
-        check_crop_fits(wmap, VINES.action_space, 202)
-    config = SRPNetConfig(crop_size=240, network_size=60)
-    config.input_features = dataset_features_of_vines()
-    config.output_features = {"action": action_feature()}
-    with pytest.raises(ValueError, match="choose a smaller crop_size"):
-        config.validate_features()
-    with pytest.raises(ValueError, match="multiple of network_size"):
-        SRPNetConfig(crop_size=200, network_size=60)
-
-
-def dataset_features_of_vines():
-    from lerobot.configs.types import FeatureType, PolicyFeature
-
-    return {
-        "observation.images.map_rgb": PolicyFeature(FeatureType.VISUAL, (3, 400, 400)),
-        "observation.images.map_depth": PolicyFeature(FeatureType.VISUAL, (1, 400, 400)),
-    }
-
-
-def action_feature():
-    from lerobot.configs.types import FeatureType, PolicyFeature
-
-    return PolicyFeature(FeatureType.ACTION, (5,))
 
 
 def test_the_plant_is_inferred_from_the_maps_and_the_labels_leave_the_inputs(labelled_vines, labelled_dracaena):
@@ -199,6 +92,7 @@ def lerobot_train(dataset_root, output, *flags, steps: int = 3):
     )
 
 
+@pytest.mark.slow
 def test_lerobot_train_trains_srpnet_and_fine_tunes_its_checkpoint(labelled_vines, tmp_path):
     result = lerobot_train(labelled_vines, tmp_path / "run", "--policy.type=srpnet", *TINY_SRPNET_FLAGS)
     assert result.returncode == 0, result.stderr[-3000:]
@@ -215,6 +109,7 @@ def test_lerobot_train_trains_srpnet_and_fine_tunes_its_checkpoint(labelled_vine
     assert ap["rule"] == "vines_all" and ap["checkpoints_scored"] == 1 and 0 < ap["test_ap"] <= 1
 
 
+@pytest.mark.slow
 def test_a_checkpoint_trained_in_bfloat16_records_it_and_plans_in_float32(labelled_vines, tmp_path):
     result = lerobot_train(labelled_vines, tmp_path / "run", "--policy.type=srpnet", "--policy.dtype=bfloat16", *TINY_SRPNET_FLAGS)
     assert result.returncode == 0, result.stderr[-3000:]
@@ -229,6 +124,7 @@ def test_a_checkpoint_trained_in_bfloat16_records_it_and_plans_in_float32(labell
     assert VINES.action_space.is_feasible(Push.from_array(push[0].numpy()))
 
 
+@pytest.mark.slow
 def test_a_raw_dataset_is_refused_for_training(recorded_vines, tmp_path):
     result = lerobot_train(recorded_vines, tmp_path / "o", "--policy.type=srpnet", *TINY_SRPNET_FLAGS, steps=1)
     assert result.returncode != 0
@@ -265,95 +161,6 @@ def test_save_and_load_round_trip_and_a_mismatched_checkpoint_is_named(labelled_
     (tmp_path / "wider" / "config.json").write_text(json.dumps({**saved, "n_layers": 3}))
     with pytest.raises(ValueError, match="`n_layers` are not valid for SRPNetConfig"):
         load_policy(tmp_path / "wider")
-
-
-def test_the_ablation_command_writes_table_1_checkpoints_and_the_figure(labelled_vines, tmp_path):
-    cfg = AblationConfig(
-        dataset=DatasetArgs("local/vines_all", str(labelled_vines)),
-        output_dir=str(tmp_path / "ablation"),
-        variants=["full", "no_action", "no_image"],
-        model=ModelArgs(**TINY_SRPNET),
-        train=TrainSettings(steps=4, batch_size=2, eval_every=2),
-        figure_pushes=2,
-    )
-    summary = run_ablation(cfg)
-    out = tmp_path / "ablation"
-    table = (out / "table1.md").read_text()
-    assert "| SRPNet (full) |" in table and "| No action |" in table and "| No colour jitter | — |" in table
-    for name in cfg.variants:
-        result = summary["results"][name]
-        assert 0 < result["test_ap"] <= 1 and result["best_step"] in (2, 4)
-        assert json.loads((out / name / "ap.json").read_text())["test_ap"] == result["test_ap"]
-        assert load_policy(out / name).config.use_action == (name != "no_action")
-    assert (out / "predictions.png").stat().st_size > 10_000
-    # the variants differ in what they see: no_image ignores the maps
-    policy = load_policy(out / "no_image")
-    crops = expand(load_crops("local/vines_all", labelled_vines, policy.config, [0], num_workers=0))
-    blank = Crops(**{**crops.__dict__, "rgb": torch.zeros_like(crops.rgb), "height": torch.zeros_like(crops.height)})
-    assert torch.equal(policy.predict_revealed(crops), policy.predict_revealed(blank))
-
-
-def test_training_keeps_the_checkpoint_of_best_validation_ap(labelled_vines):
-    config = dataset_config(labelled_vines)
-    episodes = LabelledDataset.open(DatasetArgs("x", str(labelled_vines))).episodes
-    crops = {s: load_crops("local/vines_all", labelled_vines, config, e, num_workers=0) for s, e in episodes.items()}
-    policy = SRPNetPolicy(config)
-    result = train(policy, crops["train"], crops["val"], TrainSettings(steps=6, batch_size=2, eval_every=2), expand)
-    best = max(result.history, key=lambda h: h["val_ap"])
-    assert result.best_step == best["step"] and result.best_val_ap == best["val_ap"]
-    from ppg_lerobot.training import predict_split, split_average_precision
-
-    again = split_average_precision(predict_split(policy.predict_revealed, crops["val"], expand), crops["val"])
-    assert again == pytest.approx(result.best_val_ap, abs=1e-6)
-    assert np.isfinite(result.samples_per_second) and result.samples_per_second > 0
-
-
-class StubHfApi:
-    """The network boundary: records what would be uploaded, copying the folder before it is deleted."""
-
-    uploads: list
-
-    def __init__(self, *args, **kwargs):
-        pass
-
-    def create_repo(self, repo_id, **kwargs):
-        return type("RepoUrl", (), {"repo_id": repo_id})()
-
-    def upload_folder(self, folder_path, **kwargs):
-        from pathlib import Path
-
-        files = {p.name: p.read_bytes() for p in Path(folder_path).iterdir()}
-        StubHfApi.uploads.append((kwargs, files))
-
-
-def test_publishing_a_checkpoint_uploads_it_with_a_card_carrying_its_ap(labelled_vines, tmp_path, monkeypatch):
-    import ppg_experiments.hub as hub
-
-    config = dataset_config(labelled_vines)
-    save_checkpoint(SRPNetPolicy(config), tmp_path / "ckpt")
-    ap = {"rule": "vines_all", "dataset": "me/ppg_vines_all", "val_ap": 0.4321, "test_ap": 0.4012}
-    (tmp_path / "ckpt" / "ap.json").write_text(json.dumps(ap))
-    StubHfApi.uploads = []
-    monkeypatch.setattr(hub, "HfApi", StubHfApi)
-    hub.publish(tmp_path / "ckpt", "me/srpnet_vines", tags=["sim"])
-    ((kwargs, files),) = StubHfApi.uploads
-    assert kwargs["repo_id"] == "me/srpnet_vines" and kwargs["repo_type"] == "model"
-    assert {
-        "config.json",
-        "model.safetensors",
-        "policy_preprocessor.json",
-        "policy_postprocessor.json",
-        "ap.json",
-        "README.md",
-    } <= set(files)
-    card = files["README.md"].decode()
-    assert "| `vines_all` | `me/ppg_vines_all` | 43.2 | 40.1 |" in card
-    assert "library_name: lerobot" in card and "- srpnet" in card and "- sim" in card
-    # what was uploaded loads back as the same policy
-    (tmp_path / "downloaded").mkdir()
-    for name, data in files.items():
-        (tmp_path / "downloaded" / name).write_bytes(data)
-    assert load_policy(tmp_path / "downloaded").config.widths == TINY_SRPNET["widths"]
 
 
 def test_select_action_plans_a_feasible_push_and_keeps_the_revealed_space(labelled_vines):

@@ -2,7 +2,7 @@
 a change to the network, its inputs or its loss shows up here, and is either a bug or a deliberate change
 that regenerates the artifacts:
 
-    PPG_REGENERATE_ARTIFACTS=1 .venv/bin/python -m pytest tests/test_srpnet_regression.py
+    PPG_REGENERATE_ARTIFACTS=1 .venv/bin/python -m pytest tests/test_lerobot_policy_srpnet/test_srpnet_regression.py
 """
 
 import os
@@ -19,7 +19,7 @@ from ppg_lerobot.features import ACTION_KEY, MAP_DEPTH_KEY, MAP_RGB_KEY
 from ppg_lerobot.model import Crops
 from ppg_lerobot.plants import plant_setup
 
-ARTIFACTS = Path(__file__).parent / "artifacts"
+ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
 TINY = {"widths": [8, 8, 16, 16, 32], "network_size": 50, "action_channels": 16, "crop_size": 100}
 BATCH = 3
 

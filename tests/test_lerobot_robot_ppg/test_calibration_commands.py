@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 from conftest import CALIBRATIONS, replay_setup, run_command
 from lerobot_robot_ppg.rgbd_camera import open_recording
 
@@ -24,6 +25,7 @@ def arm_flags(example: ArmCalibration, output) -> list[str]:
     ]
 
 
+@pytest.mark.slow
 def test_arm_calibration_from_touched_points_recovers_the_frame(tmp_path):
     example = ArmCalibration.load(CALIBRATIONS / "franky_sim_vines.json")
     surface = np.array([[*m, 0.0] for m in MARKS])
@@ -43,6 +45,7 @@ def test_arm_calibration_from_touched_points_recovers_the_frame(tmp_path):
     assert output.read_text() == before
 
 
+@pytest.mark.slow
 def test_arm_calibration_touching_with_the_arm_refuses_untouched_marks(tmp_path, franky_sim):
     """Interactive mode on franky-sim: nobody moves the arm between the prompts, so every mark reads the
     same tip position, and the fit must refuse it rather than write a calibration."""
@@ -65,6 +68,7 @@ def test_arm_calibration_touching_with_the_arm_refuses_untouched_marks(tmp_path,
     assert not (tmp_path / "x.json").exists()
 
 
+@pytest.mark.slow
 def test_camera_pose_from_marked_pixels(tmp_path):
     recording, calibration, _ = replay_setup(tmp_path, "vines", frames=1, camera_size=480)
     truth = ArmCalibration.load(calibration).workspace_from_camera
@@ -91,6 +95,7 @@ def test_camera_pose_from_marked_pixels(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_camera_capture_writes_a_replayable_recording(tmp_path):
     recording, _, _ = replay_setup(tmp_path, "dracaena", frames=1)
     result = run_command(
@@ -105,6 +110,7 @@ def test_camera_capture_writes_a_replayable_recording(tmp_path):
     assert len(frames) == 2 and intrinsics == open_recording(recording)[0]
 
 
+@pytest.mark.slow
 def test_arm_calibration_checks_home_before_asking_for_marks(tmp_path):
     example = ArmCalibration.load(CALIBRATIONS / "franky_sim_vines.json")
     flags = [f for f in arm_flags(example, tmp_path / "x.json") if not f.startswith("--home")]

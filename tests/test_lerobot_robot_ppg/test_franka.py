@@ -107,6 +107,7 @@ def test_envelope_restricts_the_action_space_to_whole_cells():
 
 
 # ---- franky-sim: accuracy, observations, faults ------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("plant", ["vines", "dracaena"])
 def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant):
     host, _ = franky_sim
@@ -138,6 +139,7 @@ def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant)
         robot.disconnect()
 
 
+@pytest.mark.slow
 def test_a_fault_mid_push_recovers_retracts_and_is_not_counted(tmp_path, franky_sim):
     host, server = franky_sim
     robot, _ = make_robot(tmp_path, "dracaena", host)
@@ -157,6 +159,7 @@ def test_a_fault_mid_push_recovers_retracts_and_is_not_counted(tmp_path, franky_
     robot.arm.disconnect()
 
 
+@pytest.mark.slow
 def test_losing_the_arm_mid_push_is_a_clear_error(tmp_path, franky_sim):
     host, server = franky_sim
     robot, _ = make_robot(tmp_path, "vines", host)
@@ -233,6 +236,7 @@ class RecordingMotion(franky.CartesianWaypointMotion):
         super().register_callback(callback)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("plant", ["vines", "dracaena"])
 def test_ten_thousand_fuzzed_actions_never_send_a_target_outside_the_envelope(tmp_path, monkeypatch, plant):
     example = ArmCalibration.load(CALIBRATIONS / f"franky_sim_{plant}.json").envelope
@@ -267,6 +271,7 @@ def test_ten_thousand_fuzzed_actions_never_send_a_target_outside_the_envelope(tm
 
 
 # ---- lerobot-record on franky-sim --------------------------------------------------------------------
+@pytest.mark.slow
 def test_killing_the_arm_under_lerobot_record_keeps_the_finished_episodes(tmp_path, franky_sim):
     import subprocess
     import time
@@ -317,6 +322,7 @@ def test_killing_the_arm_under_lerobot_record_keeps_the_finished_episodes(tmp_pa
     assert set(dataset.meta.features) >= {"action", "observation.state", "observation.images.camera_rgb"}
 
 
+@pytest.mark.slow
 def test_lerobot_rollout_runs_srpnet_on_franky_sim(tmp_path, franky_sim):
     from conftest import run_command
 

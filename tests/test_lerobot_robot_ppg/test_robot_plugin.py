@@ -136,12 +136,14 @@ def test_every_trial_is_one_episode_on_a_fresh_plant(recorded_vines):
     assert per_episode == [{0.0}, {1.0}, {2.0}]
 
 
+@pytest.mark.slow
 def test_lerobot_record_logs_no_traceback(tmp_path):
     result = lerobot_record(tmp_path / "dataset", pushes=1)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "Traceback" not in result.stderr
 
 
+@pytest.mark.slow
 def test_lerobot_record_names_a_bad_robot_option(tmp_path):
     result = lerobot_record(tmp_path / "dataset", "--robot.sim.variant=dense")
     assert result.returncode != 0

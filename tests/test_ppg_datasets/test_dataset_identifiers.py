@@ -5,12 +5,13 @@ import json
 import shutil
 from pathlib import Path
 
+import pytest
 from ppg_datasets.hub import describe
 from ppg_datasets.label import LabelConfig, label_dataset
 
 from ppg_lerobot.plants import get_plant, plant_with_code
 
-LEGACY = Path(__file__).parent / "data" / "legacy_dracaena_grown"
+LEGACY = Path(__file__).resolve().parents[1] / "data" / "legacy_dracaena_grown"
 
 
 def test_the_code_table_is_the_order_older_recordings_stored():
@@ -22,6 +23,7 @@ def test_the_code_table_is_the_order_older_recordings_stored():
     assert plant_with_code(1).name == "dracaena"
 
 
+@pytest.mark.slow
 def test_a_recording_from_before_the_codes_labels_as_the_plant_it_was(tmp_path):
     source = tmp_path / "legacy"
     shutil.copytree(LEGACY, source)  # the committed copy is only read

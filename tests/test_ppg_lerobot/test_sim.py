@@ -36,6 +36,7 @@ def fingerprint(config: dict) -> str:
     return out.stdout.strip().splitlines()[-1]
 
 
+@pytest.mark.slow
 def test_same_seed_and_pushes_give_bit_identical_images_across_processes():
     config = {"plant": "vines", "size": 8, "camera_width": 96, "camera_height": 96, "seed": 5}
     first, second = fingerprint(config), fingerprint(config)
