@@ -1,3 +1,4 @@
+import json
 import math
 
 import numpy as np
@@ -156,3 +157,14 @@ def test_dracaena_pushes_never_start_in_the_configured_stem_rectangle():
     executed = Push.from_action(robot.send_action(Push(0.02, 0.09, 0.3, 0.0, 0.15).to_action()))
     robot.disconnect()
     assert (executed.x, executed.y) == pytest.approx((0.02, 0.1))
+
+
+@pytest.mark.slow
+def test_lerobot_record_resumes_a_recording(tmp_path):
+    """--resume=true (LeRobot's deepdiff extra, which the install brings) appends episodes."""
+    root = tmp_path / "dataset"
+    assert lerobot_record(root, episodes=1).returncode == 0
+    resumed = lerobot_record(root, "--resume=true", "--robot.sim.seed=100", episodes=1)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    info = json.loads((root / "meta" / "info.json").read_text())
+    assert info["total_episodes"] == 2 and info["total_frames"] == 6  # 2 pushes and an end, twice

@@ -1,0 +1,31 @@
+"""Every command a user runs prints its help: LeRobot's CLIs with each of the project's plugin types,
+and every ppg-* command (a '%' in a config comment once crashed lerobot-train --help)."""
+
+import pytest
+from conftest import run_command
+
+COMMANDS = [
+    ("lerobot-train", "--policy.type=srpnet"),
+    ("lerobot-eval", "--env.type=ppg_sim", "--policy.type=srpnet"),
+    ("lerobot-record", "--robot.type=ppg_sim", "--teleop.type=ppg_random_push"),
+    ("lerobot-record", "--robot.type=ppg_franka", "--teleop.type=ppg_random_push"),
+    ("lerobot-rollout", "--robot.type=ppg_sim", "--policy.type=srpnet"),
+    ("lerobot-rollout", "--robot.type=ppg_franka", "--policy.type=srpnet"),
+    ("ppg-label",),
+    ("ppg-publish-dataset",),
+    ("ppg-srpnet-ap",),
+    ("ppg-srpnet-ablation",),
+    ("ppg-publish-policy",),
+    ("ppg-benchmark",),
+    ("ppg-franka-calibrate",),
+    ("ppg-camera-capture",),
+    ("ppg-camera-calibrate",),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", COMMANDS, ids=" ".join)
+def test_help_prints_and_exits_cleanly(command):
+    result = run_command(*command, "--help", timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "usage:" in result.stdout and "Traceback" not in result.stderr
