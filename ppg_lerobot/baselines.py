@@ -18,6 +18,7 @@ from .actions import Push
 from .model import Crops, crop_at_pushes
 from .planner import PPG, CropModel, PushChooser
 from .plants import PlantSetup
+from .registry import registered
 
 SPAGHETTI_CROP = 200  # map px scored around each push start (the masks reach no further)
 
@@ -104,10 +105,7 @@ def baseline_names() -> tuple[str, ...]:
 
 @functools.cache
 def get_baseline(name: str) -> Baseline:
-    try:
-        return Baseline.get_choice_class(name)()
-    except KeyError:
-        raise ValueError(f"Unknown baseline {name!r}; choose one of {list(baseline_names())}") from None
+    return registered(Baseline, name, "baseline")
 
 
 def baseline_chooser(name: str, setup: PlantSetup, **planner) -> PushChooser:

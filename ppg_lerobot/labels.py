@@ -21,6 +21,7 @@ import numpy as np
 from .geometry import MapImages, WorkspaceMap
 from .plants.base import PlantSetup, load_plant_plugins
 from .registration import Registration
+from .registry import registered
 
 REVEAL_HEIGHT_M = 0.05  # the paper's 5 cm: a surface that moved back this far counts as revealed
 MEDIAN_KERNEL_PX = 5  # the median filter the Dracaena labels and height channel apply (paper Sec. S2.3)
@@ -110,14 +111,7 @@ def register_rule(name: str):
 
 @functools.cache
 def get_rule(name: str) -> LabelRule:
-    if name not in LabelRule.get_known_choices():
-        load_plant_plugins()  # plant modules register their rules
-    try:
-        return LabelRule.get_choice_class(name)()
-    except KeyError:
-        raise ValueError(
-            f"Unknown label rule {name!r}; choose one of {sorted(LabelRule.get_known_choices())}"
-        ) from None
+    return registered(LabelRule, name, "label rule", load_plant_plugins)  # plant modules register rules
 
 
 def check_rule(rule: str, setup: PlantSetup) -> LabelRule:

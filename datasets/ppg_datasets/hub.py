@@ -14,7 +14,7 @@ import numpy as np
 from ppg_lerobot.features import ACTION_KEY, SCENE_SEED, SCENE_VARIANT, STATE
 
 from .reading import LABELS_FILE, open_dataset
-from .schema import check_interaction_log, scene_of
+from .schema import check_interaction_log, scenes_of
 from .splits import SPLITS
 
 logger = logging.getLogger(__name__)
@@ -37,7 +37,7 @@ def describe(root: Path, repo_id: str = "local/dataset") -> tuple[str, list[str]
     columns = dataset.hf_dataset.with_format("numpy")
     states, actions = np.asarray(columns[STATE]), np.asarray(columns[ACTION_KEY])
     variants: dict[str, set[str]] = {}
-    for plant, variant in {scene_of(log, s) for s in states}:
+    for plant, variant in scenes_of(log, states):
         variants.setdefault(plant.name, set()).add(variant)
     plants = sorted(variants)
     scenes = len({(log.value(s, SCENE_VARIANT), log.value(s, SCENE_SEED)) for s in states})

@@ -66,7 +66,7 @@ def plant_of(log: InteractionLog, first_state) -> PlantSetup:
     return plant.setup
 
 
-def scene_of(log: InteractionLog, state) -> tuple[Plant, str]:
-    """The plant and the variant name of one recorded state."""
-    plant = plant_with_code(int(round(log.value(state, SCENE_PLANT))))
-    return plant, plant.variant_with_code(int(round(log.value(state, SCENE_VARIANT))))
+def scenes_of(log: InteractionLog, states) -> set[tuple[Plant, str]]:
+    """The plants and variant names that recorded ``states`` hold (each distinct code pair resolved once)."""
+    codes = {(int(round(log.value(s, SCENE_PLANT))), int(round(log.value(s, SCENE_VARIANT)))) for s in states}
+    return {(plant_with_code(p), plant_with_code(p).variant_with_code(v)) for p, v in codes}

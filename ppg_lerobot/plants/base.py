@@ -25,6 +25,7 @@ import numpy as np
 from ..actions import ActionSpace, Push, Rect
 from ..geometry import WorkspaceMap
 from ..model import HeightScaling
+from ..registry import registered
 
 if TYPE_CHECKING:
     from ..sim.scene import SceneModel
@@ -107,6 +108,10 @@ class Plant(draccus.ChoiceRegistry):
                 return name
         raise ValueError(f"No {self.name} variant has code {code}; known: {self.variant_codes}")
 
+    def scene_codes(self, variant: str) -> tuple[int, int]:
+        """What a recording stores for this plant and ``variant``: ``scene_plant.pos``, ``scene_variant.pos``."""
+        return self.code, self.variant(variant).code
+
     @property
     def variant_codes(self) -> dict[str, int]:
         return {name: v.code for name, v in self.variants.items()}
@@ -187,12 +192,7 @@ def known_plants() -> dict[str, Plant]:
 
 @functools.cache
 def get_plant(name: str) -> Plant:
-    if name not in Plant.get_known_choices():
-        load_plant_plugins()
-    try:
-        return Plant.get_choice_class(name)()
-    except KeyError:
-        raise ValueError(f"Unknown plant {name!r}; choose one of {sorted(Plant.get_known_choices())}") from None
+    return registered(Plant, name, "plant", load_plant_plugins)
 
 
 def plant_with_code(code: int) -> Plant:

@@ -47,7 +47,7 @@ class PPGRevealEnv(gym.Env):
         self.rule = rule or self.setup.label_rule
         check_rule(self.rule, self.setup)
         plant = self.setup.plant
-        self.scene_codes = plant.code, plant.variant(self.sim_config.variant).code
+        self.scene_codes = plant.scene_codes(self.sim_config.variant)
         wmap = self.setup.workspace_map
         self.area = RevealedArea(self.setup, self.rule, target_rect)
         self.render_mode = render_mode

@@ -34,8 +34,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
         self.config = config
         self.cameras = {}
         self.setup = plant_setup(config.sim.plant, config.sim.excluded_rect)
-        plant = self.setup.plant
-        self.scene_codes = plant.code, plant.variant(config.sim.variant).code
+        self.scene_codes = self.setup.plant.scene_codes(config.sim.variant)
         self.sim: PlantSim | None = None
         self.trial = 0
         self.push_index = 0
