@@ -154,6 +154,14 @@ CALIBRATIONS = Path(__file__).resolve().parents[1] / "robots" / "calibration"
 _next_host = iter(range(2, 250))
 
 
+def _real_time_if_allowed() -> None:
+    """Run the simulated arm's controller at real-time priority where the OS allows it, as a real arm's
+    controller runs: at normal priority a loaded machine delays its 1 kHz loop, and recovering from a
+    frozen connection then fails at random."""
+    with contextlib.suppress(PermissionError):
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(os.sched_get_priority_max(os.SCHED_FIFO)))
+
+
 @contextlib.contextmanager
 def franky_sim_server():
     """franky-sim's FR3 behind the libfranka protocol, in its own process on a fresh loopback address
@@ -164,6 +172,7 @@ def franky_sim_server():
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        preexec_fn=_real_time_if_allowed,
     )
     try:
         for line in server.stdout:
