@@ -34,13 +34,12 @@ from ppg_lerobot.features import (
     MAP_DEPTH_KEY,
     MAP_RGB_KEY,
     PUSH_INDEX,
-    REVEALED,
-    REVEALED_VALID,
     SCENE_SEED,
     SCENE_VARIANT,
     STATE,
 )
 from ppg_lerobot.geometry import MapImages
+from ppg_lerobot.label_storage import label_features, label_frame
 from ppg_lerobot.labels import Label, LabelRule, check_rule
 from ppg_lerobot.plants import PlantSetup
 
@@ -50,6 +49,8 @@ from .schema import InteractionLog, SchemaError, check_interaction_log, plant_of
 from .splits import SPLITS, split_episodes
 
 logger = logging.getLogger(__name__)
+MAP_STORAGES = ("image", "video")
+MM_PER_M = 1000.0
 # x265 with closed GOPs: LeRobot 0.6.1 concatenates episode videos by stream copy, and the default open
 # GOPs then cannot be decoded at the first frames of later episodes.
 DEPTH_X265_PARAMS = "lossless=1:open-gop=0:bframes=0:log-level=error"
@@ -69,6 +70,9 @@ class LabelConfig:
     rule: str | None = None  # one of the plant's rules (vines: vines_all | vines_5cm; dracaena); default: its first
     split_seed: int = 0
     keep_camera: bool = False  # also copy the raw camera RGB-D streams
+    # How the map streams are stored: image (PNG colour, 16-bit mm TIFF depth: lerobot-train decodes it
+    # about 7x faster) or video (AV1 colour, lossless HEVC depth: about 5x smaller on disk)
+    map_storage: str = "image"
     overwrite: bool = False
     push_to_hub: bool = False
     private: bool = False
@@ -96,7 +100,7 @@ def frame_maps(item: dict, setup: PlantSetup, where: str) -> MapImages:
     return MapImages(rgb=rgb, height=height, valid=valid)
 
 
-def target_features(source: dict, setup: PlantSetup, rule: LabelRule, keep_camera: bool) -> dict:
+def target_features(source: dict, setup: PlantSetup, rule: LabelRule, keep_camera: bool, map_storage: str) -> dict:
     streams = [MAP_RGB_KEY, MAP_DEPTH_KEY]
     if keep_camera:
         streams += [k for k in (CAMERA_RGB_KEY, CAMERA_DEPTH_KEY) if k in source]
@@ -104,13 +108,10 @@ def target_features(source: dict, setup: PlantSetup, rule: LabelRule, keep_camer
     for key in [ACTION_KEY, STATE, *streams]:
         spec = source[key]
         features[key] = {"dtype": spec["dtype"], "shape": tuple(spec["shape"]), "names": spec.get("names")}
-        if spec["dtype"] in ("video", "image"):
+        if key in streams:
+            features[key]["dtype"] = map_storage
             features[key]["info"] = {"is_depth_map": bool((spec.get("info") or {}).get("is_depth_map", False))}
-    shape = setup.workspace_map.shape
-    features[REVEALED] = {"dtype": "bool", "shape": shape, "names": None}
-    features[REVEALED_VALID] = {"dtype": "bool", "shape": shape, "names": None}
-    if rule.regresses_height_drop:
-        features[HEIGHT_DROP] = {"dtype": "float32", "shape": shape, "names": None}
+    features.update(label_features(setup.workspace_map.shape, rule.regresses_height_drop))
     return features
 
 
@@ -120,14 +121,13 @@ def _output_frame(item: dict, features: dict, label: Label) -> dict:
         if key in LABEL_KEYS:
             continue
         value = item[key]
-        if spec["dtype"] in ("video", "image"):
+        if spec["dtype"] == "image" and spec["info"]["is_depth_map"]:
+            frame[key] = np.round(_hwc(value) * MM_PER_M).astype(np.uint16)  # LeRobot reads uint16 as mm
+        elif spec["dtype"] in ("video", "image"):
             frame[key] = _hwc(value)  # uint8 colour, float32 metres for depth
         else:
             frame[key] = value.numpy().astype(np.float32)
-    frame[REVEALED] = label.revealed
-    frame[REVEALED_VALID] = label.valid
-    if HEIGHT_DROP in features:
-        frame[HEIGHT_DROP] = label.height_drop
+    frame.update(label_frame(label, HEIGHT_DROP in features))
     frame["task"] = item["task"]
     return frame
 
@@ -220,7 +220,7 @@ class LabelJob:
         setup = plant_of(log, columns[0][STATE])
         name = cfg.rule or setup.label_rule
         rule = check_rule(name, setup)
-        features = target_features(source.meta.features, setup, rule, cfg.keep_camera)
+        features = target_features(source.meta.features, setup, rule, cfg.keep_camera, cfg.map_storage)
         return cls(source, root, log, columns, setup, name, rule, features)
 
     def origin(self, k: int, trial: RecordedTrial) -> dict:
@@ -240,6 +240,8 @@ def _check_paths(cfg: LabelConfig) -> tuple[Path, Path]:
     source_root, target_root = Path(cfg.source_root), Path(cfg.target_root)
     if target_root.resolve() == source_root.resolve():
         raise ValueError("The target must differ from the source: the source is never modified")
+    if cfg.map_storage not in MAP_STORAGES:
+        raise ValueError(f"--map_storage must be one of {MAP_STORAGES}, got {cfg.map_storage!r}")
     if target_root.exists() and not cfg.overwrite:
         raise FileExistsError(f"{target_root} exists; pass --overwrite=true to replace it")
     return source_root, target_root

@@ -13,8 +13,9 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 
 from ppg_lerobot.augmentation import Augmentation
 from ppg_lerobot.baselines import baseline_chooser
-from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED, REVEALED_VALID
+from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED
 from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, MapImages
+from ppg_lerobot.label_storage import batch_labels, has_labels
 from ppg_lerobot.model import Crops, RevealPredictor, crop_at_pushes, median_blur
 from ppg_lerobot.planner import PPG, NetworkModel, PushChooser, RevealedSpace
 
@@ -69,9 +70,8 @@ class SRPNetPolicy(PreTrainedPolicy):
         return crops_from_batch(batch, self.config)
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
-        missing = [k for k in (REVEALED, REVEALED_VALID) if k not in batch]
-        if missing:
-            raise KeyError(f"The batch has no labels {missing}: train on a dataset labelled by ppg-label")
+        if not has_labels(batch):
+            raise KeyError(f"The batch has no labels ({REVEALED}): train on a dataset labelled by ppg-label")
         return self.loss_on_crops(self.crops(batch))
 
     def loss_on_crops(self, crops: Crops, generator: torch.Generator | None = None) -> tuple[torch.Tensor, dict]:
@@ -183,7 +183,7 @@ def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Ma
 
 def check_labelled(features: dict, config: SRPNetConfig) -> None:
     """Raise a ValueError naming the missing label streams of a dataset SRPNet is to train on."""
-    needed = [REVEALED, REVEALED_VALID] + ([HEIGHT_DROP] if config.predicts_height_drop else [])
+    needed = [REVEALED] + ([HEIGHT_DROP] if config.predicts_height_drop else [])
     missing = [k for k in needed if k not in features]
     if missing:
         raise ValueError(
@@ -213,24 +213,31 @@ def map_height(depth: torch.Tensor, depth_unit: str, depth_plane: float) -> tupl
 
 
 def crops_from_batch(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Crops:
+    """Crop each stream at the pushes first, then convert it: a batch of full maps is large, its crops
+    are a quarter of it."""
     for key in (MAP_RGB_KEY, MAP_DEPTH_KEY, "action"):
         if key not in batch:
             raise KeyError(f"SRPNet needs {key!r} in its batch (a ppg workspace map and the push)")
     wmap, size = config.setup.workspace_map, config.crop_size
     actions = batch["action"].float()
-    height, depth_valid = map_height(batch[MAP_DEPTH_KEY], config.depth_unit, wmap.depth_plane)
-    height = median_blur(height, config.model_inputs.height_scaling.median_blur)
-    maps = [batch[MAP_RGB_KEY].float(), height, depth_valid[:, None].float()]
-    labels = [k for k in (REVEALED, REVEALED_VALID, HEIGHT_DROP) if k in batch]
-    maps += [batch[k].float()[:, None] for k in labels]
-    cut = crop_at_pushes(wmap, torch.cat(maps, 1), actions, size)
-    cropped = {key: cut[:, 5 + i] for i, key in enumerate(labels)}
-    return Crops(
-        rgb=cut[:, :3],
-        height=cut[:, 3:4],
-        depth_valid=cut[:, 4] > 0.5,
-        actions=actions,
-        revealed=cropped[REVEALED] > 0.5 if REVEALED in cropped else None,
-        valid=(cropped[REVEALED_VALID] > 0.5) & (cut[:, 4] > 0.5) if REVEALED_VALID in cropped else None,
-        height_drop=cropped.get(HEIGHT_DROP),
-    )
+
+    def crop(maps: torch.Tensor) -> torch.Tensor:
+        return crop_at_pushes(wmap, maps, actions, size)
+
+    blur = config.model_inputs.height_scaling.median_blur
+    depth = batch[MAP_DEPTH_KEY]
+    if blur:  # the median sees the whole map, as at planning time
+        height, depth_valid = map_height(depth, config.depth_unit, wmap.depth_plane)
+        height, depth_valid = crop(median_blur(height, blur)), crop(depth_valid[:, None])[:, 0]
+    else:
+        height, depth_valid = map_height(crop(depth), config.depth_unit, wmap.depth_plane)
+    rgb = crop(batch[MAP_RGB_KEY])
+    rgb = rgb.float() / 255 if not rgb.is_floating_point() else rgb.float()
+    crops = Crops(rgb=rgb, height=height, depth_valid=depth_valid, actions=actions)
+    if has_labels(batch):
+        labels = batch_labels(batch, DEPTH_UNITS[config.depth_unit])
+        crops.revealed = crop(labels.revealed[:, None])[:, 0]
+        crops.valid = crop(labels.valid[:, None])[:, 0] & depth_valid
+        if labels.height_drop is not None:
+            crops.height_drop = crop(labels.height_drop[:, None])[:, 0]
+    return crops

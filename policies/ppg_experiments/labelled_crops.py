@@ -1,7 +1,7 @@
 """Crops of a labelled dataset's split, decoded once and kept in memory in compact form.
 
-``lerobot-train`` decodes every sample's video frames again at every step; on a CPU that, not the
-network, limits training. The ablation and AP commands decode each split once instead.
+``lerobot-train`` decodes every sample's maps and labels again at every step; the ablation and AP
+commands decode each split once instead.
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from lerobot_policy_srpnet.modeling_srpnet import check_labelled, crops_from_bat
 from ppg_datasets.splits import SPLITS
 from tqdm import tqdm
 
-from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED, REVEALED_VALID
+from ppg_lerobot.features import MAP_DEPTH_KEY, MAP_RGB_KEY
+from ppg_lerobot.label_storage import label_keys
 from ppg_lerobot.model import Crops
 
 logger = logging.getLogger(__name__)
@@ -77,9 +78,7 @@ def load_crops(
         raise ValueError(f"Nothing to decode for {desc!r}: the split of {root} is empty (too few trials labelled?)")
     dataset = LeRobotDataset(repo_id, root=root, episodes=episodes, depth_output_unit=config.depth_unit)
     check_labelled(dataset.meta.features, config)
-    keys = [MAP_RGB_KEY, MAP_DEPTH_KEY, "action", REVEALED, REVEALED_VALID]
-    if config.predicts_height_drop:
-        keys.append(HEIGHT_DROP)
+    keys = [MAP_RGB_KEY, MAP_DEPTH_KEY, "action", *label_keys(dataset.meta.features)]
     loader = torch.utils.data.DataLoader(dataset, batch_size=16, num_workers=num_workers)
     parts = []
     for batch in tqdm(loader, desc=desc, unit="batch"):

@@ -15,6 +15,7 @@ from ppg_experiments.labelled_crops import expand, load_crops
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.features import HEIGHT_DROP, REVEALED, REVEALED_VALID
+from ppg_lerobot.label_storage import batch_labels
 from ppg_lerobot.plants.vines import VINES
 
 
@@ -34,12 +35,19 @@ def test_labels_reach_forward_unchanged_through_srpnets_processor(labelled_vines
     preprocessor, _ = make_srpnet_pre_post_processors(config, labelled.meta.stats)
     batch = next(iter(torch.utils.data.DataLoader(labelled, batch_size=2)))
     processed = preprocessor(batch)
-    for key in (REVEALED, REVEALED_VALID, "observation.images.map_rgb", "observation.images.map_depth", "action"):
+    for key in (REVEALED, "observation.images.map_rgb", "observation.images.map_depth", "action"):
         assert torch.equal(processed[key], batch[key]), key  # SRPNet scales its own inputs
-    assert processed[REVEALED].dtype == torch.bool and processed[REVEALED].shape == (2, 400, 400)
+    assert processed[REVEALED].shape == (2, 3, 400, 400)  # the label image: red revealed, green valid
     policy = SRPNetPolicy(config)
     loss, parts = policy.forward(processed)
     assert torch.isfinite(loss) and set(parts) == {"ce"}
+    # an earlier version's layout (bool arrays) trains to the same loss
+    labels = batch_labels(processed, 1e-3)
+    legacy = {**processed, REVEALED: labels.revealed, REVEALED_VALID: labels.valid}
+    assert torch.allclose(policy.eval().forward(legacy)[0], policy.forward(processed)[0])
+    jittered = {**processed, REVEALED: processed[REVEALED] * 0.9}  # what LeRobot's image transforms do
+    with pytest.raises(ValueError, match="image_transforms"):
+        policy.forward(jittered)
 
 
 def test_the_dracaena_model_learns_the_height_decrease_too(labelled_dracaena):
@@ -128,7 +136,7 @@ def test_a_checkpoint_trained_in_bfloat16_records_it_and_plans_in_float32(labell
 def test_a_raw_dataset_is_refused_for_training(recorded_vines, tmp_path):
     result = lerobot_train(recorded_vines, tmp_path / "o", "--policy.type=srpnet", *TINY_SRPNET_FLAGS, steps=1)
     assert result.returncode != 0
-    assert "lacks the label streams ['observation.revealed', 'observation.revealed_valid']" in result.stderr
+    assert "lacks the label streams ['observation.revealed']" in result.stderr
 
 
 def test_depth_in_the_wrong_unit_is_named(labelled_vines):

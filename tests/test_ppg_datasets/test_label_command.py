@@ -6,13 +6,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from conftest import BIN
 from lerobot.datasets import LeRobotDataset
 from ppg_datasets.label import DatasetReadError, LabelConfig, label_dataset
 from ppg_datasets.schema import SchemaError
 from ppg_datasets.splits import split_episodes
 
-from ppg_lerobot.features import HEIGHT_DROP, REVEALED, REVEALED_VALID
+from ppg_lerobot.features import MAP_DEPTH_KEY, MAP_RGB_KEY
+from ppg_lerobot.label_storage import frame_labels
+
+MM = 1e-3  # LeRobot decodes depth images (the height drop among them) in millimetres by default
 
 
 def tree_digest(root: Path) -> dict[str, str]:
@@ -41,10 +45,11 @@ def test_ppg_label_cli_labels_every_executed_push_and_leaves_the_source_alone(re
     assert tree_digest(recorded_vines) == before
     labelled = LeRobotDataset("local/ppg_sim_test_vines_all", root=target)
     assert labelled.num_episodes == 3 and len(labelled) == 6  # 3 trials x 2 pushes; end-of-trial frames dropped
-    item = labelled[0]
-    assert item[REVEALED].shape == (400, 400) and item[REVEALED].dtype.is_floating_point is False
-    assert item[REVEALED_VALID].float().mean() > 0.9
-    assert not (item[REVEALED] & ~item[REVEALED_VALID]).any()
+    labels = frame_labels(labelled[0], MM)
+    assert labels.revealed.shape == (400, 400) and labels.revealed.dtype == torch.bool
+    assert labels.valid.float().mean() > 0.9
+    assert not (labels.revealed & ~labels.valid).any()
+    assert labelled.meta.features[MAP_RGB_KEY]["dtype"] == "image"  # the layout lerobot-train reads fastest
     summary = json.loads((target / "meta" / "ppg_labels.json").read_text())
     assert summary["rule"] == "vines_all" and summary["pushes"] == 6
     assert summary["skipped_frames"]["end_of_trial"] == 3 and summary["skipped_frames"]["no_after_frame"] == 0
@@ -69,8 +74,24 @@ def test_labels_are_the_rule_applied_to_consecutive_frames(recorded_vines, tmp_p
     source = open_dataset("local/ppg_sim_test", recorded_vines)
     start = summary["episodes"][0][0]["source_frames"][0]
     expected = revealed_board(frame_maps(source[start], VINES, "a"), frame_maps(source[start + 1], VINES, "b"))
-    assert np.array_equal(labelled[0][REVEALED].numpy(), expected.revealed)
-    assert np.array_equal(labelled[0][REVEALED_VALID].numpy(), expected.valid)
+    labels = frame_labels(labelled[0], MM)
+    assert np.array_equal(labels.revealed.numpy(), expected.revealed)
+    assert np.array_equal(labels.valid.numpy(), expected.valid)
+
+
+def test_both_map_layouts_hold_the_same_maps_and_labels(recorded_vines, tmp_path):
+    image = label_dataset(LabelConfig("local/x", str(recorded_vines), str(tmp_path / "image")))
+    video = label_dataset(LabelConfig("local/x", str(recorded_vines), str(tmp_path / "video"), map_storage="video"))
+    assert image["pushes"] == video["pushes"]
+    a = LeRobotDataset("x", root=tmp_path / "image")[0]
+    b = LeRobotDataset("x", root=tmp_path / "video")[0]
+    assert LeRobotDataset("x", root=tmp_path / "video").meta.features[MAP_RGB_KEY]["dtype"] == "video"
+    assert torch.equal(frame_labels(a, MM).revealed, frame_labels(b, MM).revealed)
+    valid = (a[MAP_DEPTH_KEY] > 0) & (b[MAP_DEPTH_KEY] > 0)
+    assert (a[MAP_DEPTH_KEY] - b[MAP_DEPTH_KEY])[valid].abs().max() <= 0.5  # mm: the image stores whole mm
+    assert (a[MAP_RGB_KEY] - b[MAP_RGB_KEY]).abs().mean() < 0.03  # the video is lossy AV1, the image exact
+    with pytest.raises(ValueError, match="--map_storage must be one of"):
+        label_dataset(LabelConfig("local/x", str(recorded_vines), str(tmp_path / "z"), map_storage="zarr"))
 
 
 def test_the_5cm_rule_and_an_existing_target(recorded_vines, tmp_path):
@@ -89,10 +110,10 @@ def test_dracaena_labels_carry_the_height_drop(recorded_dracaena, tmp_path):
     summary = label_dataset(LabelConfig("local/d", str(recorded_dracaena), str(tmp_path / "d")))
     assert summary["rule"] == "dracaena" and summary["pushes"] == 3
     labelled = LeRobotDataset("x", root=tmp_path / "d")
-    item = labelled[0]
-    assert item[HEIGHT_DROP].shape == (386, 400) and item[HEIGHT_DROP].dtype.is_floating_point
-    drop, revealed = item[HEIGHT_DROP].numpy(), item[REVEALED].numpy()
-    assert np.all(drop[revealed] >= 0.05)
+    labels = frame_labels(labelled[0], MM)
+    assert labels.height_drop.shape == (386, 400) and labels.height_drop.dtype.is_floating_point
+    drop, revealed = labels.height_drop.numpy(), labels.revealed.numpy()
+    assert np.all(drop[revealed] >= 0.05 - 1e-6)
 
 
 def test_an_interrupted_run_leaves_nothing_that_loads(recorded_vines, tmp_path, monkeypatch):
