@@ -11,6 +11,7 @@ from pathlib import Path
 import draccus
 import numpy as np
 
+from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.features import ACTION_KEY, SCENE_SEED, SCENE_VARIANT, STATE
 
 from .reading import LABELS_FILE, open_dataset
@@ -113,6 +114,7 @@ class PublishConfig:
     license: str = "apache-2.0"
 
 
+@user_errors_exit_cleanly
 @draccus.wrap()
 def main(cfg: PublishConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s")

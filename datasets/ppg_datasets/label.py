@@ -25,6 +25,7 @@ import draccus
 import numpy as np
 from tqdm import tqdm
 
+from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.features import (
     ACTION_KEY,
     CAMERA_DEPTH_KEY,
@@ -369,6 +370,7 @@ def _summary(cfg, repo_id, job: LabelJob, split, origin, stats: list[PushStats],
     }
 
 
+@user_errors_exit_cleanly
 @draccus.wrap()
 def main(cfg: LabelConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s")

@@ -5,7 +5,7 @@ from pathlib import Path
 LABELS_FILE = "meta/ppg_labels.json"  # what ppg-label writes beside a labelled dataset's metadata
 
 
-class DatasetReadError(RuntimeError):
+class DatasetReadError(ValueError):
     """A dataset file that cannot be read (missing, truncated, corrupt)."""
 
 

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from lerobot_policy_srpnet.modeling_srpnet import SRPNetPolicy
 
+from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.training import TrainSettings, predict_split, split_average_precision, split_threshold, train
 from ppg_lerobot.visualize import save_prediction_figure
 
@@ -153,6 +154,7 @@ def ablation_table(summaries: dict[str, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+@user_errors_exit_cleanly
 @draccus.wrap()
 def main(cfg: AblationConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # LeRobot configures logging on import

@@ -20,6 +20,7 @@ import torch
 from draccus.utils import DecodingError
 from lerobot_policy_srpnet.modeling_srpnet import SRPNetPolicy
 
+from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.training import predict_split, split_average_precision, split_threshold
 
 from .experiment import AP_FILE, DatasetArgs, LabelledDataset, save_checkpoint
@@ -106,6 +107,7 @@ def evaluate(cfg: APConfig) -> dict:
     return result
 
 
+@user_errors_exit_cleanly
 @draccus.wrap()
 def main(cfg: APConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # LeRobot configures logging on import

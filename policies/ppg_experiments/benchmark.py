@@ -23,6 +23,7 @@ import torch
 from lerobot_policy_srpnet import PRETRAINED_DIR
 from tqdm import tqdm
 
+from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.baselines import baseline_chooser, baseline_names
 from ppg_lerobot.evaluation import mean_ci
 from ppg_lerobot.planner import PushChooser
@@ -227,6 +228,7 @@ def results_table(trials: dict[str, list[dict]]) -> str:
     return "\n".join(lines)
 
 
+@user_errors_exit_cleanly
 @draccus.wrap()
 def main(cfg: BenchmarkConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)

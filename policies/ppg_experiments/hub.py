@@ -19,6 +19,7 @@ from ppg_datasets.hub import CITATION, PAPER, PROJECT_URL
 
 from .average_precision import load_policy
 from .experiment import AP_FILE
+from ppg_lerobot.cli import user_errors_exit_cleanly
 
 logger = logging.getLogger(__name__)
 
@@ -110,6 +111,7 @@ class PublishPolicyConfig:
     tags: list[str] = field(default_factory=list)
 
 
+@user_errors_exit_cleanly
 @draccus.wrap()
 def main(cfg: PublishPolicyConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # LeRobot configures logging on import

@@ -16,6 +16,7 @@ import draccus
 import numpy as np
 from lerobot.cameras import CameraConfig
 
+from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.arm import ArmCalibration, Envelope, fit_rigid_transform, rms
 
 from .config_rgbd_camera import RealSenseRGBDCameraConfig
@@ -58,6 +59,7 @@ def touch_marks(cfg: ArmCalibrationConfig, workspace_points: np.ndarray) -> np.n
     return np.array(touched)
 
 
+@user_errors_exit_cleanly
 @draccus.wrap()
 def calibrate_arm(cfg: ArmCalibrationConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
@@ -101,6 +103,7 @@ class CaptureConfig:
     frames: int = 1
 
 
+@user_errors_exit_cleanly
 @draccus.wrap()
 def capture(cfg: CaptureConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
@@ -144,6 +147,7 @@ def camera_pose(points: np.ndarray, pixels: np.ndarray, intrinsics) -> tuple[np.
     return np.linalg.inv(camera_from_workspace), reprojection
 
 
+@user_errors_exit_cleanly
 @draccus.wrap()
 def calibrate_camera(cfg: CameraCalibrationConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)

@@ -1,0 +1,60 @@
+"""A user error in a ppg-* command is one or two lines and exit status 2; a bug keeps its traceback."""
+
+import os
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import BIN
+
+from ppg_lerobot.cli import USER_ERROR_EXIT, user_errors_exit_cleanly
+from ppg_lerobot.plants import get_plant
+
+USER_ERRORS = {  # command line -> what the message must name
+    "missing dataset": (["ppg-label", "--source_repo_id=me/x", "--source_root=/nonexistent/ppg", "--target_root=/tmp/x"],
+                        "No LeRobot dataset at /nonexistent/ppg"),
+    "unknown plant": (["ppg-benchmark", "--sim.plant=cactus", "--output_dir=/tmp/x"],
+                      "Unknown plant 'cactus'; choose one of"),
+    "missing checkpoint": (["ppg-publish-policy", "--policy_path=/nonexistent/run", "--repo_id=me/srpnet"],
+                           "Cannot load an SRPNet policy from /nonexistent/run"),
+}
+
+
+def run(argv: list[str], **env) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [str(BIN / argv[0]), *argv[1:]], capture_output=True, text=True, timeout=120, env={**os.environ, **env}
+    )
+
+
+@pytest.mark.parametrize("case", sorted(USER_ERRORS))
+def test_a_user_error_is_two_lines_and_exit_2(case):
+    argv, names = USER_ERRORS[case]
+    result = run(argv)
+    assert result.returncode == USER_ERROR_EXIT, result.stderr[-2000:]
+    lines = result.stderr.strip().splitlines()
+    assert lines[-2].startswith(f"{argv[0]}: error: ") and names in lines[-2], result.stderr[-2000:]
+    assert lines[-1] == "(set PPG_DEBUG=1 for the traceback)"
+    assert "Traceback" not in result.stderr
+
+
+def test_ppg_debug_shows_the_traceback():
+    argv, names = USER_ERRORS["missing dataset"]
+    result = run(argv, PPG_DEBUG="1")
+    assert result.returncode != 0 and "Traceback" in result.stderr and names in result.stderr
+
+
+def test_a_bug_keeps_its_traceback():
+    @user_errors_exit_cleanly
+    def buggy():
+        return np.zeros(2).reshape(3)  # a ValueError raised inside numpy: not an error about the input
+
+    with pytest.raises(ValueError, match="cannot reshape"):
+        buggy()
+
+    @user_errors_exit_cleanly
+    def refuses():
+        return get_plant("cactus")  # the project's own error about an argument
+
+    with pytest.raises(SystemExit) as exit_info:
+        refuses()
+    assert exit_info.value.code == USER_ERROR_EXIT
