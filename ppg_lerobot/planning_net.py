@@ -238,7 +238,7 @@ class PlanningDecoder:
         else:
             m = (first.shape[-1] + 1) // 2
             shape = (len(crop_of), 4 * first.shape[1], m, m)
-            y = torch.zeros(shape, dtype=self.dtype, device=self.device, memory_format=CHANNELS_LAST)
+            y = torch.zeros(shape, dtype=self.dtype, device=self.device).contiguous(memory_format=CHANNELS_LAST)
         for i in range(1, len(self.levels)):
             size = crop_maps[i - 1].shape[-1]
             y = self.add_relu(y, crop_maps[i - 1], crop_of, self._bias_map(i - 1, size), size)

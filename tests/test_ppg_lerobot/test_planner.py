@@ -188,13 +188,15 @@ def test_the_radial_model_fills_a_sector_and_ppg_uses_it_like_srpnet():
     assert scores[0] > 1000 and scores[1] == 0
 
 
-def random_policy_and_state(setup, dtype: str):
+def random_policy_and_state(setup, dtype: str, **overrides):
     """A small SRPNet with random weights (in ``dtype``) and a random observation of ``setup``'s map."""
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot_policy_srpnet import SRPNetConfig, SRPNetPolicy
 
     rows, cols = setup.workspace_map.shape
-    config = SRPNetConfig(widths=[8, 8, 16, 16, 32], network_size=50, action_channels=16, device="cpu", dtype=dtype)
+    config = SRPNetConfig(
+        widths=[8, 8, 16, 16, 32], network_size=50, action_channels=16, device="cpu", dtype=dtype, **overrides
+    )
     config.input_features = {
         "observation.images.map_rgb": PolicyFeature(FeatureType.VISUAL, (3, rows, cols)),
         "observation.images.map_depth": PolicyFeature(FeatureType.VISUAL, (1, rows, cols)),
@@ -234,9 +236,10 @@ def some_pushes_and_c_t(setup):
     return pushes, revealed
 
 
+@pytest.mark.parametrize("use_action", [True, False], ids=["full", "no_action"])
 @pytest.mark.parametrize("setup", [VINES, DRACAENA], ids=lambda s: s.name)
-def test_the_fast_planning_path_scores_as_one_forward_pass_per_push(setup):
-    policy, state = random_policy_and_state(setup, "float32")
+def test_the_fast_planning_path_scores_as_one_forward_pass_per_push(setup, use_action):
+    policy, state = random_policy_and_state(setup, "float32", use_action=use_action)
     pushes, revealed = some_pushes_and_c_t(setup)
     naive_model = CropModel(setup, policy.predict_revealed, 200, threshold=0.5)
     naive = PushScorer(setup, naive_model)(state, pushes, revealed)
