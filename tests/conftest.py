@@ -116,6 +116,33 @@ TINY_SRPNET = {"widths": [8, 8, 16, 16, 32], "network_size": 50, "action_channel
 TINY_SRPNET_FLAGS = ["--policy.widths=[8,8,16,16,32]", "--policy.network_size=50", "--policy.action_channels=16"]
 
 
+def lerobot_train(
+    dataset_root, output, *flags, steps: int = 3, batch_size: int = 2, launcher: tuple[str, ...] = ()
+) -> subprocess.CompletedProcess:
+    """The stock lerobot-train on a tiny dataset, CPU, a checkpoint at the last step (``launcher``: e.g.
+    ``accelerate launch ...`` in front of it)."""
+    return subprocess.run(
+        [
+            *launcher,
+            str(BIN / "lerobot-train"),
+            *flags,
+            f"--dataset.repo_id=local/{dataset_root.name}",
+            f"--dataset.root={dataset_root}",
+            f"--steps={steps}",
+            f"--batch_size={batch_size}",
+            "--log_freq=1",
+            f"--save_freq={steps}",
+            f"--output_dir={output}",
+            "--policy.device=cpu",
+            "--num_workers=0",
+            "--wandb.enable=false",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
 def dataset_config(root: Path, **overrides):
     """A tiny SRPNet's config, fitted to the labelled dataset at ``root``."""
     from ppg_experiments.experiment import DatasetArgs, LabelledDataset

@@ -42,6 +42,13 @@ class SRPNetPolicy(PreTrainedPolicy):
         if config.compile_model:
             self.model.net.compile()  # in place: the state dict (and so checkpoints) keeps its keys
         self.augmentation = Augmentation(config.flip_augmentation, config.color_jitter)
+        if torch.distributed.is_available() and torch.distributed.is_initialized():  # accelerate launch
+            logger.info(
+                "SRPNet trains in process %d of %d (%s)",
+                torch.distributed.get_rank(),
+                torch.distributed.get_world_size(),
+                torch.distributed.get_backend(),
+            )
         self.chooser = self.push_chooser()
         self.reset()
 

@@ -5,7 +5,7 @@ import subprocess
 
 import pytest
 import torch
-from conftest import BIN, TINY_SRPNET, TINY_SRPNET_FLAGS, dataset_config
+from conftest import BIN, TINY_SRPNET, TINY_SRPNET_FLAGS, dataset_config, lerobot_train
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset
 from lerobot_policy_srpnet import SRPNetPolicy, make_srpnet_pre_post_processors
@@ -75,29 +75,6 @@ def test_loss_falls_when_overfitting_a_handful_of_pushes(labelled_vines):
         optimizer.step()
         losses.append(loss.item())
     assert losses[-1] < 0.5 * losses[0], losses
-
-
-def lerobot_train(dataset_root, output, *flags, steps: int = 3):
-    """The stock lerobot-train on a tiny dataset, CPU, a checkpoint at the last step."""
-    return subprocess.run(
-        [
-            str(BIN / "lerobot-train"),
-            *flags,
-            f"--dataset.repo_id=local/{dataset_root.name}",
-            f"--dataset.root={dataset_root}",
-            f"--steps={steps}",
-            "--batch_size=2",
-            "--log_freq=1",
-            f"--save_freq={steps}",
-            f"--output_dir={output}",
-            "--policy.device=cpu",
-            "--num_workers=0",
-            "--wandb.enable=false",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
 
 
 @pytest.mark.slow

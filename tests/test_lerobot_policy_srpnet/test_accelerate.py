@@ -1,0 +1,66 @@
+"""lerobot-train under accelerate with two CPU processes (gloo), as a multi-GPU user runs it."""
+
+import re
+import socket
+
+import pytest
+import torch
+from conftest import BIN, TINY_SRPNET_FLAGS, lerobot_train
+from lerobot.datasets import LeRobotDataset
+from lerobot_policy_srpnet import SRPNetPolicy
+
+from ppg_lerobot.actions import Push
+
+VARIANTS = {  # name: (labelled dataset fixture, flags)
+    "vines, full": ("labelled_vines", []),
+    "vines, no action, no image": (
+        "labelled_vines",
+        ["--policy.use_action=false", "--policy.use_rgb=false", "--policy.use_height=false"],
+    ),
+    "dracaena, height head": ("labelled_dracaena", []),
+}
+TRAIN = ["--policy.type=srpnet", *TINY_SRPNET_FLAGS, "--policy.optimizer_lr=1e-3", "--seed=0"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def accelerate_two_processes() -> tuple[str, ...]:
+    """accelerate 1.16 has no --multi_cpu, and --cpu starts one process; --multi_gpu on a CPU-only host
+    starts two processes that choose gloo."""
+    return (
+        str(BIN / "accelerate"), "launch", "--multi_gpu", "--num_processes=2", "--num_machines=1",
+        "--mixed_precision=no", "--dynamo_backend=no", f"--main_process_port={free_port()}",
+    )
+
+
+def losses(log: str) -> list[float]:
+    return [float(v) for v in re.findall(r"step:\d+ .*? loss:([0-9.]+)", log)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_two_processes_train_srpnet_to_a_checkpoint_that_plans(request, tmp_path, variant):
+    fixture, variant_flags = VARIANTS[variant]
+    labelled = request.getfixturevalue(fixture)
+    flags = [*TRAIN, *variant_flags]
+    result = lerobot_train(labelled, tmp_path / "ddp", *flags, steps=4, batch_size=2, launcher=accelerate_two_processes())
+    log = result.stdout + result.stderr
+    assert result.returncode == 0, log[-3000:]
+    assert "Effective batch size: 2 x 2 = 4" in log  # batch per process x world size
+    assert "SRPNet trains in process 0 of 2" in log
+    policy = SRPNetPolicy.from_pretrained(tmp_path / "ddp" / "checkpoints" / "000004" / "pretrained_model")
+    assert policy.config.predicts_height_drop == (fixture == "labelled_dracaena")
+    frame = LeRobotDataset("local/x", root=labelled)[0]
+    push = policy.select_action({k: v[None] for k, v in frame.items() if isinstance(v, torch.Tensor)})
+    assert policy.config.setup.action_space.is_feasible(Push.from_array(push[0].numpy()))
+    if variant == "vines, full":  # the same total batch in one process learns alike
+        single = lerobot_train(labelled, tmp_path / "one", *flags, steps=4, batch_size=4)
+        assert single.returncode == 0, single.stderr[-3000:]
+        assert "Effective batch size: 4 x 1 = 4" in single.stdout + single.stderr
+        ddp, one = losses(log), losses(single.stdout + single.stderr)
+        assert len(ddp) == len(one) == 4
+        assert max(abs(a - b) for a, b in zip(ddp, one, strict=True)) < 0.05 * one[0], (ddp, one)
