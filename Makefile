@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-PACKAGES := -e '.[test]' -e './robots[franka]' -e ./policies
+PACKAGES := -e '.[test,viz]' -e './robots[franka]' -e ./policies
 
 .PHONY: setup demo test
 

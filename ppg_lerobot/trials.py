@@ -9,10 +9,12 @@ targeted). Every method sees the same scene seeds, so the comparison is paired.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .actions import Push
 from .geometry import MapImages
 from .planner import PushChooser, RevealedSpace
 from .plants import PlantSetup
@@ -51,6 +53,12 @@ class RevealedArea:
         self.space = RevealedSpace(self.setup, self.rule, self.target)
         self.space.observe(maps)
         self.total_cm2 = 0.0
+        self.hidden_cm2 = self.setup.area_cm2(~self.space.revealed)  # what the trial could reveal
+
+    @property
+    def revealed_fraction(self) -> float:
+        """The share of the space hidden at the start (in the region of interest, or the target) revealed."""
+        return self.total_cm2 / self.hidden_cm2 if self.hidden_cm2 > 0 else 1.0
 
     @property
     def revealed(self) -> np.ndarray:
@@ -58,9 +66,10 @@ class RevealedArea:
         return self.space.revealed
 
     def observe(self, maps: MapImages) -> float:
-        """The area the last push newly revealed; ``total_cm2`` sums them."""
+        """The area the last push newly revealed; ``total_cm2`` sums them, ``newly_revealed`` is its mask."""
         new = self.space.observe(maps)
-        cm2 = self.setup.area_cm2(new if self.target is None else new & self.target)
+        self.newly_revealed = new if self.target is None else new & self.target
+        cm2 = self.setup.area_cm2(self.newly_revealed)
         self.total_cm2 += cm2
         return cm2
 
@@ -77,13 +86,35 @@ class TrialResult:
     planning_s: list[float] = field(default_factory=list)
 
 
+@dataclass
+class TrialStep:
+    """One push of a trial as a picture needs it: the maps before and after, the executed push, what it
+    revealed, and C_t after it."""
+
+    before: MapImages
+    push: Push
+    after: MapImages
+    newly_revealed: np.ndarray
+    revealed_so_far: np.ndarray
+    revealed_cm2: float
+
+
 class TrialRunner:
     """Runs trials in one process, keeping one simulator per setting."""
 
     def __init__(self):
         self.sims: dict[str, PlantSim] = {}
 
-    def run(self, setting: Setting, method: PushChooser, seed: int, steps: int, rule: str) -> TrialResult:
+    def run(
+        self,
+        setting: Setting,
+        method: PushChooser,
+        seed: int,
+        steps: int,
+        rule: str,
+        on_step: Callable[[TrialStep], None] | None = None,
+    ) -> TrialResult:
+        """One trial; ``on_step`` sees every push (for pictures of the trial)."""
         sim = self.sims.get(setting.name)
         if sim is None:
             sim = self.sims[setting.name] = PlantSim(setting.sim_config(seed))
@@ -99,8 +130,10 @@ class TrialRunner:
             push = method.choose(maps, area.revealed)
             trial.planning_s.append(time.perf_counter() - t0)
             executed = sim.push(push).executed
-            maps = sim.observe().maps
-            area.observe(maps)
+            before, maps = maps, sim.observe().maps
+            cm2 = area.observe(maps)
+            if on_step is not None:
+                on_step(TrialStep(before, executed, maps, area.newly_revealed, area.revealed.copy(), cm2))
             trial.revealed_cm2.append(area.total_cm2)
             trial.pushes.append(executed.to_array().round(4).tolist())
         return trial

@@ -134,3 +134,92 @@ def plot_revealed_curves(path: str | Path, curves: dict[str, dict[str, np.ndarra
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def tinted(rgb: np.ndarray, mask: np.ndarray, colour: tuple[int, int, int], alpha: float = 0.6) -> np.ndarray:
+    out = rgb.astype(np.float32).copy()
+    out[mask] = (1 - alpha) * out[mask] + alpha * np.array(colour, dtype=np.float32)
+    return out.clip(0, 255).astype(np.uint8)
+
+
+C_T_RGB = (255, 150, 0)
+PREDICTED_RGB = (255, 230, 0)
+
+
+def predicted_overlay(rgb: np.ndarray, probability: np.ndarray, threshold: float) -> np.ndarray:
+    """The predicted probability of revealing as a yellow tint (full at ``threshold``, the planner's), with
+    the threshold's contour in white."""
+    alpha = 0.75 * np.clip(probability / threshold, 0.0, 1.0)[..., None]
+    out = (1 - alpha) * rgb.astype(np.float32) + alpha * np.array(PREDICTED_RGB, dtype=np.float32)
+    out = np.ascontiguousarray(out.clip(0, 255).astype(np.uint8))
+    contours, _ = cv2.findContours((probability >= threshold).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    cv2.drawContours(out, contours, -1, (255, 255, 255), 2)
+    return out
+
+
+def revealed_so_far_overlay(rgb: np.ndarray, revealed: np.ndarray) -> np.ndarray:
+    """C_t tinted orange; everything still hidden dimmed."""
+    out = tinted(rgb, revealed, C_T_RGB, 0.55).astype(np.float32)
+    out[~revealed] *= 0.4
+    return out.astype(np.uint8)
+
+
+def save_trial_strip(
+    path: str | Path,
+    wmap,
+    steps,
+    predicted: list[np.ndarray | None] | None = None,
+    threshold: float = 0.5,
+    tile_px: int = 240,
+) -> Path:
+    """One trial, a row per push: the scene before with the push arrow; the model's predicted reveal for
+    that push (yellow, when given; white: ``threshold``); the scene after with what the push revealed
+    (red); and C_t, the space revealed so far (orange). ``steps``: ``ppg_lerobot.trials.TrialStep`` s;
+    ``wmap``: their workspace map."""
+
+    def tile(image: np.ndarray, text: str) -> np.ndarray:
+        size = (tile_px, tile_px * image.shape[0] // image.shape[1])
+        return labelled(cv2.resize(image, size, interpolation=cv2.INTER_AREA), text)
+
+    rows, total = [], 0.0
+    for k, step in enumerate(steps):
+        total += step.revealed_cm2
+        start, end = wmap.pixel_of(*step.push.start), wmap.pixel_of(*step.push.end)
+        row = [tile(draw_push(step.before.rgb, start, end), f"push {k + 1}")]
+        if predicted is not None:
+            image = step.before.rgb if predicted[k] is None else predicted_overlay(step.before.rgb, predicted[k], threshold)
+            row.append(tile(draw_push(image, start, end), "predicted"))
+        row.append(tile(tinted(step.after.rgb, step.newly_revealed, REVEALED_RGB), f"+{step.revealed_cm2:.0f} cm2"))
+        row.append(tile(revealed_so_far_overlay(step.after.rgb, step.revealed_so_far), f"C_t, {total:.0f} cm2"))
+        rows.append(row)
+    return write_grid(rows, path)
+
+
+def save_trial_rerun(
+    path: str | Path, wmap, steps, predicted: list[np.ndarray | None] | None = None, threshold: float = 0.5
+) -> Path:
+    """The trial of ``save_trial_strip`` as a rerun recording (``rerun <path>``), one time step per push:
+    the maps before and after, the push arrow, the predicted and the revealed space, C_t and the revealed
+    area. Needs the ``[viz]`` extra (rerun-sdk)."""
+    try:
+        import rerun as rr
+    except ImportError as err:
+        raise ImportError("A rerun recording needs rerun-sdk: pip install -e '.[viz]'") from err
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    recording = rr.RecordingStream("ppg_trial")
+    recording.save(str(path))
+    total = 0.0
+    for k, step in enumerate(steps):
+        total += step.revealed_cm2
+        recording.set_time("push", sequence=k + 1)
+        (r0, c0), (r1, c1) = wmap.pixel_of(*step.push.start), wmap.pixel_of(*step.push.end)
+        recording.log("before/rgb", rr.Image(step.before.rgb))
+        recording.log("before/push", rr.Arrows2D(origins=[[c0, r0]], vectors=[[c1 - c0, r1 - r0]]))
+        if predicted is not None and predicted[k] is not None:
+            recording.log("predicted", rr.Image(predicted_overlay(step.before.rgb, predicted[k], threshold)))
+        recording.log("after/revealed", rr.Image(tinted(step.after.rgb, step.newly_revealed, REVEALED_RGB)))
+        recording.log("C_t", rr.Image(revealed_so_far_overlay(step.after.rgb, step.revealed_so_far)))
+        recording.log("revealed_cm2", rr.Scalars(total))
+    recording.flush()
+    return path

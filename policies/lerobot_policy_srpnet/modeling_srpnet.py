@@ -16,8 +16,9 @@ from ppg_lerobot.baselines import baseline_chooser
 from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED
 from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, MapImages
 from ppg_lerobot.label_storage import batch_labels, has_labels
-from ppg_lerobot.model import Crops, RevealPredictor, crop_at_pushes, median_blur
-from ppg_lerobot.planner import PPG, NetworkModel, PushChooser, RevealedSpace
+from ppg_lerobot.actions import Push
+from ppg_lerobot.model import Crops, RevealPredictor, crop_at_pushes, crop_origin, crops_of_one_map, median_blur
+from ppg_lerobot.planner import PPG, MapState, NetworkModel, PushChooser, RevealedSpace
 
 from .configuration_srpnet import DEPTH_UNITS, SRPNET, SRPNetConfig
 
@@ -101,6 +102,24 @@ class SRPNetPolicy(PreTrainedPolicy):
         with self.autocast():
             out = self.model(crops)
         return self.model.revealed_probability(out)
+
+    @torch.no_grad()
+    def predicted_reveal(self, maps: MapImages, push: Push) -> np.ndarray:
+        """The probability that ``push`` reveals each pixel of the workspace map (0 outside its crop), as
+        the planner's model sees the maps."""
+        config, wmap = self.config, self.config.setup.workspace_map
+        state = MapState.from_maps(maps, config.model_inputs.height_scaling.median_blur)
+        actions = torch.as_tensor(push.to_array(), dtype=torch.float32)[None]
+        planes = torch.cat([state.rgb, state.height, state.depth_valid[None].float()])
+        cut = crops_of_one_map(wmap, planes, actions, config.crop_size)
+        was_training = self.training
+        probability = self.eval().predict_revealed(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, actions))
+        self.train(was_training)
+        rows, cols = crop_origin(wmap, actions[:, 0], actions[:, 1], config.crop_size)
+        full = np.zeros(wmap.shape, dtype=np.float32)
+        r, c = int(rows[0]), int(cols[0])
+        full[r : r + config.crop_size, c : c + config.crop_size] = probability[0].float().numpy()
+        return full
 
     def reveal_model(self) -> NetworkModel:
         """The network as the planner uses it (see ``ppg_lerobot.planner.NetworkModel``; plans in eval mode)."""

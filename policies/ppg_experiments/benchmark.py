@@ -6,7 +6,8 @@
 - targeted revealing (Fig. 6): as exploration on the vines, counting only the space inside ``target_rect``.
 
 Writes ``results.md`` (the tables), ``results.json`` (every trial; ``trials.jsonl`` grows as they
-finish), ``exploration.png`` and ``targeted.png`` to ``output_dir``. SRPNet comes from the project's checkpoints by default:
+finish), ``exploration.png``, ``targeted.png`` and ``trial_strip.png`` (one SRPNet trial, push by push;
+``trial.rrd`` for rerun with the ``[viz]`` extra) to ``output_dir``. SRPNet comes from the project's checkpoints by default:
 
     ppg-benchmark --output_dir=outputs/benchmark
 """
@@ -30,7 +31,7 @@ from ppg_lerobot.planner import PushChooser
 from ppg_lerobot.plants import get_plant, plant_setup
 from ppg_lerobot.sim import SimConfig
 from ppg_lerobot.trials import Setting, TrialRunner
-from ppg_lerobot.visualize import plot_revealed_curves
+from ppg_lerobot.visualize import plot_revealed_curves, save_trial_rerun, save_trial_strip
 
 from .average_precision import load_policy
 
@@ -66,6 +67,9 @@ class BenchmarkConfig:
     # What every scene shares (--sim.size for smaller scenes, camera, timeline); the plant, variant and
     # seed come from the settings and the trial
     sim: SimConfig = field(default_factory=SimConfig)
+    # Pictures of the first SRPNet trial of the first setting: trial_strip.png (and, with the [viz]
+    # extra, trial.rrd for rerun)
+    trial_strip: bool = True
 
 
 @dataclass
@@ -191,7 +195,39 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
     for experiment, title in (("exploration", "Exploration"), ("targeted", "Targeted revealing")):
         if trials[experiment]:
             plot_revealed_curves(out / f"{experiment}.png", curves(trials[experiment]), title)
+    if cfg.trial_strip and SRPNET in cfg.methods and cfg.settings:
+        write_trial_pictures(cfg, out)
     return summary
+
+
+def write_trial_pictures(cfg: BenchmarkConfig, out: Path) -> Path:
+    """Run the first SRPNet trial of the first setting again, keeping every push, and draw it: before and
+    after each push, the push, SRPNet's predicted reveal and C_t."""
+    setting = setting_of(cfg, cfg.settings[0])
+    book = MethodBook(cfg)
+    chooser = book.get(setting.plant, SRPNET)
+    policy = load_policy(book.checkpoint(setting.plant, SRPNET))
+    steps, predicted = [], []
+
+    def keep(step) -> None:
+        steps.append(step)
+        predicted.append(policy.predicted_reveal(step.before, step.push))
+
+    runner = TrialRunner()
+    try:
+        with torch.inference_mode():
+            runner.run(setting, chooser, cfg.seed, cfg.steps, plant_setup(setting.plant).label_rule, on_step=keep)
+    finally:
+        runner.close()
+    wmap = plant_setup(setting.plant).workspace_map
+    threshold = policy.config.reveal_threshold
+    strip = save_trial_strip(out / "trial_strip.png", wmap, steps, predicted, threshold)
+    logger.info("Trial strip (%s, seed %d, %s): %s", setting.name, cfg.seed, chooser.name, strip)
+    try:
+        logger.info("Rerun recording of the same trial: %s", save_trial_rerun(out / "trial.rrd", wmap, steps, predicted, threshold))
+    except ImportError as err:
+        logger.info("No rerun recording: %s", err)
+    return strip
 
 
 def curves(records: list[dict]) -> dict[str, dict[str, np.ndarray]]:
