@@ -140,6 +140,7 @@ class RecordedTrial:
     first: int  # global frame indices [first, last)
     last: int
     pushes: list[int]  # global indices of executed pushes; each one's after-image is the next frame
+    ended: bool = False  # it holds an end-of-trial frame (the teleoperator finished it)
 
 
 def trials(log: InteractionLog, states: np.ndarray, actions: np.ndarray) -> tuple[list[RecordedTrial], dict[str, int]]:
@@ -154,18 +155,46 @@ def trials(log: InteractionLog, states: np.ndarray, actions: np.ndarray) -> tupl
     starts = [0] + [i for i in range(1, len(states)) if scene[i] != scene[i - 1] or count[i] < count[i - 1]]
     found, skipped = [], {"end_of_trial": 0, "no_after_frame": 0, "not_executed": 0}
     for first, last in zip(starts, [*starts[1:], len(states)], strict=True):
-        pushes = []
+        pushes, ended = [], False
         for i in range(first, last):
             if log.push(actions[i]).is_end_of_trial:
                 skipped["end_of_trial"] += 1
+                ended = True
             elif i + 1 == last:
                 skipped["no_after_frame"] += 1
             elif count[i + 1] != count[i] + 1:
                 skipped["not_executed"] += 1
             else:
                 pushes.append(i)
-        found.append(RecordedTrial(first, last, pushes))
+        found.append(RecordedTrial(first, last, pushes, ended))
     return found, skipped
+
+
+def incomplete_trials(log: InteractionLog, found: list[RecordedTrial], states: np.ndarray) -> list[dict]:
+    """Trials of a recording made in trials (with end-of-trial frames) that have none: the recording
+    stopped before the teleoperator finished them. Their pushes are labelled all the same."""
+    if not any(t.ended for t in found):
+        return []  # not recorded in trials (e.g. lerobot-rollout): nothing to compare with
+    return [
+        {"scene_seed": log.value(states[t.first], SCENE_SEED), "source_frames": [t.first, t.last], "pushes": len(t.pushes)}
+        for t in found
+        if not t.ended
+    ]
+
+
+def warn_incomplete(incomplete: list[dict], root: Path) -> None:
+    for trial in incomplete:
+        logger.warning(
+            "WARNING: the trial on scene seed %g (frames %d-%d of %s) has %d pushes and no end-of-trial frame: "
+            "the recording stopped before it finished. Its pushes are labelled; record longer next time "
+            "(README: one episode per trial, episode_time_s >= 1.6 * (pushes_per_trial + 1) / fps)",
+            trial["scene_seed"],
+            trial["source_frames"][0],
+            trial["source_frames"][1] - 1,
+            root,
+            trial["pushes"],
+        )
+
 
 
 def episode_groups(split: dict[str, list[int]], pushes: list[int]) -> dict[str, list[list[int]]]:
@@ -252,7 +281,10 @@ def label_dataset(cfg: LabelConfig) -> dict:
     """Label ``cfg.source_root`` into ``cfg.target_root``; returns the summary written to ppg_labels.json."""
     source_root, target_root = _check_paths(cfg)
     job = LabelJob.open(cfg)
-    found, skipped = trials(job.log, np.asarray(job.columns[STATE]), np.asarray(job.columns[ACTION_KEY]))
+    states = np.asarray(job.columns[STATE])
+    found, skipped = trials(job.log, states, np.asarray(job.columns[ACTION_KEY]))
+    incomplete = incomplete_trials(job.log, found, states)
+    warn_incomplete(incomplete, source_root)
     labelled_trials = [t for t in found if t.pushes]
     if not labelled_trials:
         raise SchemaError(f"The dataset at {source_root} holds no executed push with an after-image")
@@ -263,7 +295,7 @@ def label_dataset(cfg: LabelConfig) -> dict:
     shutil.rmtree(partial, ignore_errors=True)
     partial.parent.mkdir(parents=True, exist_ok=True)
     origin, stats = _write_labelled(job, repo_id, partial, groups, labelled_trials)
-    summary = _summary(cfg, repo_id, job, groups, origin, stats, skipped)
+    summary = _summary(cfg, repo_id, job, groups, origin, stats, skipped, incomplete)
     (partial / LABELS_FILE).write_text(json.dumps(summary, indent=2))
     if target_root.exists():
         shutil.rmtree(target_root)
@@ -342,7 +374,7 @@ def _read(source, index: int, where: str) -> dict:
         raise DatasetReadError(f"Cannot read {where}: {type(err).__name__}: {err}{hint}") from err
 
 
-def _summary(cfg, repo_id, job: LabelJob, split, origin, stats: list[PushStats], skipped) -> dict:
+def _summary(cfg, repo_id, job: LabelJob, split, origin, stats: list[PushStats], skipped, incomplete) -> dict:
     by_angle: dict[str, dict] = {}
     for angle in job.setup.action_space.angles:
         areas = [s.revealed_cm2 for s in stats if abs(s.theta_deg - math.degrees(angle)) < 0.5]
@@ -361,6 +393,7 @@ def _summary(cfg, repo_id, job: LabelJob, split, origin, stats: list[PushStats],
         "episodes": origin,  # per labelled episode, the trials it holds and where they came from
         "pushes": len(stats),
         "skipped_frames": skipped,
+        "incomplete_trials": incomplete,
         "statistics": {
             "mean_revealed_cm2": round(float(np.mean(areas)), 2) if areas else None,
             "mean_revealed_px": round(float(np.mean([s.revealed_px for s in stats])), 1) if stats else None,
@@ -375,7 +408,8 @@ def _summary(cfg, repo_id, job: LabelJob, split, origin, stats: list[PushStats],
 def main(cfg: LabelConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     summary = label_dataset(cfg)
-    print(json.dumps({k: summary[k] for k in ("repo_id", "rule", "pushes", "skipped_frames", "statistics")}, indent=2))
+    shown = ("repo_id", "rule", "pushes", "skipped_frames", "incomplete_trials", "statistics")
+    print(json.dumps({k: summary[k] for k in shown}, indent=2))
 
 
 if __name__ == "__main__":

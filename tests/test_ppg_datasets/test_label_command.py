@@ -277,3 +277,36 @@ def test_one_push_trials_share_an_episode_and_tiny_splits_join_train():
     assert episode_groups(split, pushes) == {"train": [[0], [1, 2], [3, 4]], "val": [], "test": [[5], [6]]}
     with pytest.raises(SchemaError, match="at least two executed pushes"):
         episode_groups({"train": [0], "val": [], "test": []}, [1])
+
+
+@pytest.mark.slow
+def test_a_trial_the_recording_cut_short_is_reported_loudly(tmp_path):
+    from conftest import lerobot_record
+
+    # 2 trials of 3 pushes need 8 ticks; 7 s of recording ends the second one early
+    recorded = lerobot_record(tmp_path / "raw", "--teleop.trials=2", "--dataset.episode_time_s=7", pushes=3)
+    assert recorded.returncode == 0, recorded.stderr[-3000:]
+    result = subprocess.run(
+        [str(BIN / "ppg-label"), "--source_repo_id=local/x", f"--source_root={tmp_path / 'raw'}",
+         f"--target_root={tmp_path / 'labelled'}"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads((tmp_path / "labelled" / "meta" / "ppg_labels.json").read_text())
+    assert len(summary["incomplete_trials"]) == 1
+    cut = summary["incomplete_trials"][0]
+    assert cut["scene_seed"] == 1.0 and cut["pushes"] < 3
+    assert "WARNING: the trial on scene seed 1" in result.stderr and "no end-of-trial frame" in result.stderr
+    assert summary["pushes"] == 3 + cut["pushes"]  # the finished trial's pushes and the cut one's
+
+
+@pytest.mark.slow
+def test_lerobot_dataset_viz_shows_raw_and_labelled_datasets(recorded_vines, labelled_vines, tmp_path):
+    for name, root in (("raw", recorded_vines), ("labelled", labelled_vines)):
+        result = subprocess.run(
+            [str(BIN / "lerobot-dataset-viz"), "--repo-id=local/x", f"--root={root}", "--episode-index=0",
+             "--save=1", f"--output-dir={tmp_path / name}", "--num-workers=0"],
+            capture_output=True, text=True, timeout=300,
+        )
+        assert result.returncode == 0, result.stderr[-3000:]
+        assert (tmp_path / name / "local_x_episode_0.rrd").stat().st_size > 10_000, name
