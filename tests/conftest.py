@@ -117,14 +117,20 @@ TINY_SRPNET_FLAGS = ["--policy.widths=[8,8,16,16,32]", "--policy.network_size=50
 
 
 def lerobot_train(
-    dataset_root, output, *flags, steps: int = 3, batch_size: int = 2, launcher: tuple[str, ...] = ()
+    dataset_root,
+    output,
+    *flags,
+    steps: int = 3,
+    batch_size: int = 2,
+    launcher: tuple[str, ...] = (),
+    command: str | None = None,
 ) -> subprocess.CompletedProcess:
     """The stock lerobot-train on a tiny dataset, CPU, a checkpoint at the last step (``launcher``: e.g.
-    ``accelerate launch ...`` in front of it)."""
+    ``accelerate launch ...`` in front of it, which then gets ``command``, default the script's path)."""
     return subprocess.run(
         [
             *launcher,
-            str(BIN / "lerobot-train"),
+            command or str(BIN / "lerobot-train"),
             *flags,
             f"--dataset.repo_id=local/{dataset_root.name}",
             f"--dataset.root={dataset_root}",

@@ -12,6 +12,7 @@ import draccus
 import numpy as np
 
 from ppg_lerobot.cli import user_errors_exit_cleanly
+from ppg_lerobot.paper import CITATION, PAPER, PROJECT_URL
 from ppg_lerobot.features import ACTION_KEY, SCENE_SEED, SCENE_VARIANT, STATE
 
 from .reading import LABELS_FILE, open_dataset
@@ -19,15 +20,6 @@ from .schema import check_interaction_log, scenes_of
 from .splits import SPLITS
 
 logger = logging.getLogger(__name__)
-
-PROJECT_URL = "https://sites.google.com/view/pushpastgreen/"
-PAPER = "Zhang & Gupta, Push Past Green: Learning to Look Behind Plant Foliage by Moving It, CoRL 2023"
-CITATION = """@inproceedings{zhang2023pushpastgreen,
-  title     = {Push Past Green: Learning to Look Behind Plant Foliage by Moving It},
-  author    = {Zhang, Xiaoyu and Gupta, Saurabh},
-  booktitle = {Conference on Robot Learning (CoRL)},
-  year      = {2023}
-}"""
 
 
 def describe(root: Path, repo_id: str = "local/dataset") -> tuple[str, list[str]]:
@@ -70,7 +62,8 @@ def describe(root: Path, repo_id: str = "local/dataset") -> tuple[str, list[str]
             "## Labels",
             "",
             f"- **Rule:** `{labels['rule']}` (the paper's Table 1), from `{labels['source_repo_id']}`; every frame "
-            "is one executed push with `observation.revealed` and `observation.revealed_valid` on the workspace map",
+            "is one executed push with its label image `observation.revealed` on the workspace map (red: revealed, "
+            "green: valid)",
             f"- **Split (by trial, one episode each, seed {labels['split_seed']}):** "
             + ", ".join(f"{name} {sizes[name]} episodes (`{splits.get(name, '-')}`)" for name in SPLITS),
             f"- **Mean revealed per push:** {stats['mean_revealed_cm2']} cm^2 in the region of interest "

@@ -21,6 +21,7 @@ from ppg_lerobot.model import Crops, RevealPredictor, crop_at_pushes, crop_origi
 from ppg_lerobot.planner import PPG, MapState, NetworkModel, PushChooser, RevealedSpace
 
 from .configuration_srpnet import DEPTH_UNITS, SRPNET, SRPNetConfig
+from .model_card import model_card
 
 logger = logging.getLogger(__name__)
 
@@ -64,6 +65,18 @@ class SRPNetPolicy(PreTrainedPolicy):
                 f"The SRPNet weights at {pretrained_name_or_path} do not fit its config.json (was config.json edited, "
                 f"or copied from another run?): {str(err).splitlines()[1].strip() if len(str(err).splitlines()) > 1 else err}"
             ) from err
+
+    def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
+        """SRPNet's own card for ``lerobot-train --policy.push_to_hub=true`` (LeRobot's generic one would
+        describe no inputs, outputs or use)."""
+        training = None
+        if cfg is not None:
+            processes = torch.distributed.get_world_size() if torch.distributed.is_initialized() else 1
+            training = {"steps": cfg.steps, "batch_size": cfg.batch_size, "processes": processes}
+        card = model_card(self, None, self.config.repo_id, tags or [], dataset_repo_id, training)
+        if license:
+            card.data.license = license
+        return card
 
     def get_optim_params(self) -> dict:
         return self.parameters()

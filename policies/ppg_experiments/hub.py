@@ -14,8 +14,8 @@ from pathlib import Path
 from tempfile import TemporaryDirectory
 
 import draccus
-from huggingface_hub import HfApi, ModelCard, ModelCardData
-from ppg_datasets.hub import CITATION, PAPER, PROJECT_URL
+from huggingface_hub import HfApi
+from lerobot_policy_srpnet.model_card import model_card
 
 from .average_precision import load_policy
 from .experiment import AP_FILE
@@ -24,61 +24,6 @@ from ppg_lerobot.cli import user_errors_exit_cleanly
 logger = logging.getLogger(__name__)
 
 PROCESSOR_FILES = ("policy_preprocessor*", "policy_postprocessor*")
-
-
-def model_card(policy, ap: dict | None, repo_id: str, extra_tags: list[str] = ()) -> ModelCard:
-    config = policy.config
-    inputs = [
-        name for name, on in (("RGB", config.use_rgb), ("height", config.use_height), ("push", config.use_action)) if on
-    ]
-    lines = [
-        f"# SRPNet for {config.plant}",
-        "",
-        f"Predicts where a push reveals the space behind plant foliage ([Push Past Green]({PROJECT_URL}), {PAPER}); "
-        "made with ppg-lerobot.",
-        "",
-        f"- **Inputs:** a {config.crop_size} x {config.crop_size} px workspace-map crop at the push start "
-        f"({', '.join(inputs) or 'none'}), network at {config.network_size} px, widths {list(config.widths)}",
-        "- **Outputs:** per-pixel probability of being revealed"
-        + (" and the height decrease" if config.predicts_height_drop else ""),
-    ]
-    if ap:
-        lines += [
-            "",
-            "## Average precision",
-            "",
-            "The paper's protocol: AP over all valid pixels of a split, checkpoint chosen on validation AP.",
-            "",
-            "| label rule | dataset | val AP | test AP | trained and evaluated in |",
-            "|---|---|---|---|---|",
-            f"| `{ap['rule']}` | `{ap['dataset']}` | {100 * ap['val_ap']:.1f} | {100 * ap['test_ap']:.1f} "
-            f"| {ap.get('dtype', 'float32')} |",
-        ]
-    lines += [
-        "",
-        "## Use",
-        "",
-        "```bash",
-        f"ppg-srpnet-ap --policy_path={repo_id} --dataset.root=<labelled dataset>",
-        f"lerobot-train --policy.path={repo_id} --dataset.root=<labelled dataset> --dataset.repo_id=<id>  # fine-tune",
-        "```",
-        "",
-        "```bibtex",
-        CITATION,
-        "```",
-    ]
-    tags = ["robotics", "lerobot", "srpnet", "ppg-lerobot", "push-past-green", config.plant]
-    if ap:
-        tags.append(ap["rule"])
-    tags += [t for t in extra_tags if t not in tags]
-    data = ModelCardData(
-        license="apache-2.0",
-        library_name="lerobot",
-        pipeline_tag="robotics",
-        tags=tags,
-        datasets=[ap["dataset"]] if ap else None,
-    )
-    return ModelCard(f"---\n{data.to_yaml()}\n---\n\n" + "\n".join(lines) + "\n")
 
 
 def publish(policy_path: Path, repo_id: str, private: bool = False, tags: list[str] = ()) -> str:

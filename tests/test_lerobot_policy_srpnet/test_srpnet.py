@@ -2,6 +2,8 @@
 
 import json
 import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -190,3 +192,22 @@ def test_lerobot_rollout_runs_the_planner_on_the_simulated_robot(labelled_vines,
     assert result.returncode == 0, result.stderr[-3000:]
     assert result.stderr.count("SRPNet plans push") >= 2 and "Traceback" not in result.stderr
     assert "Push clipped" not in result.stderr  # the planner's pushes are feasible as they are
+
+
+@pytest.mark.slow
+def test_lerobot_train_pushes_srpnet_with_its_card_to_the_hub(labelled_vines, tmp_path):
+    record = tmp_path / "calls.json"
+    flags = ["--policy.type=srpnet", *TINY_SRPNET_FLAGS, "--policy.push_to_hub=true", "--policy.repo_id=me/srpnet_vines"]
+    launcher = (sys.executable, str(Path(__file__).parents[1] / "stubbed_hub.py"), str(record))
+    result = lerobot_train(labelled_vines, tmp_path / "run", *flags, launcher=launcher, command="lerobot-train")
+    assert result.returncode == 0, result.stderr[-3000:]
+    calls = json.loads(record.read_text())
+    uploads = [c for c in calls if c["call"] == "upload_folder"]
+    policy_upload = uploads[0]  # then the pre- and postprocessor, each its own upload
+    assert policy_upload["repo_id"] == "me/srpnet_vines"
+    assert {"config.json", "model.safetensors", "train_config.json", "README.md"} <= set(policy_upload["files"])
+    card = policy_upload["readme"]
+    assert "# SRPNet for vines" in card and "library_name: lerobot" in card and "- srpnet" in card
+    assert "`lerobot-train` on `local/vines`, 3 steps, batch 2 per process x 1 process(es)" in card
+    assert "Not evaluated yet" in card
+    assert any("policy_preprocessor.json" in u["files"] for u in uploads[1:])
