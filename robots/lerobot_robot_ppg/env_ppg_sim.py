@@ -5,6 +5,9 @@ is a trial of ``episode_length`` pushes on a fresh plant (the seed that ``lerobo
     lerobot-eval --env.type=ppg_sim --env.sim.plant=vines --policy.path=... --eval.n_episodes=10 --eval.batch_size=1
 
 ``lerobot-eval``'s summed reward is then the cumulative revealed area of the paper's 10-step trials.
+A trial succeeds (``is_success``, lerobot-eval's ``pc_success``) once it has revealed ``success_fraction``
+of the space hidden at its start, in the region of interest or the target (default: the plant's, vines
+0.3 and Dracaena 0.2); ``info`` also carries ``revealed_cm2`` and ``revealed_fraction``.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ class PPGRevealEnv(gym.Env):
         rule: str | None = None,
         target_rect: list[float] | None = None,
         render_mode: str = "rgb_array",
+        success_fraction: float | None = None,
     ):
         self.sim_config = sim or SimConfig()
         self.setup = plant_setup(self.sim_config.plant, self.sim_config.excluded_rect)
@@ -50,6 +54,7 @@ class PPGRevealEnv(gym.Env):
         self.scene_codes = plant.scene_codes(self.sim_config.variant)
         wmap = self.setup.workspace_map
         self.area = RevealedArea(self.setup, self.rule, target_rect)
+        self.success_fraction = plant.success_fraction if success_fraction is None else success_fraction
         self.render_mode = render_mode
         self.observation_space = gym.spaces.Dict(
             {
@@ -77,7 +82,7 @@ class PPGRevealEnv(gym.Env):
         self.pushes = 0
         observation, maps = self._observe()
         self.area.start(maps)
-        return observation, {"revealed_cm2": 0.0, "is_success": False}
+        return observation, self._info()
 
     def step(self, action):
         push = Push.from_array(np.asarray(action, dtype=np.float64).reshape(-1)[:5])  # refuses NaN, names it
@@ -85,8 +90,15 @@ class PPGRevealEnv(gym.Env):
         self.pushes += 1
         observation, maps = self._observe()
         reward = self.area.observe(maps)
-        info = {"revealed_cm2": self.area.total_cm2, "executed": executed.to_array(), "is_success": False}
-        return observation, reward, False, False, info
+        return observation, reward, False, False, {**self._info(), "executed": executed.to_array()}
+
+    def _info(self) -> dict:
+        fraction = self.area.revealed_fraction
+        return {
+            "revealed_cm2": self.area.total_cm2,
+            "revealed_fraction": fraction,
+            "is_success": bool(fraction >= self.success_fraction),
+        }
 
     def _observe(self) -> tuple[dict, MapImages]:
         seen = self.sim.observe()
@@ -137,6 +149,9 @@ class PPGSimEnvConfig(EnvConfig):
     episode_length: int = 10  # pushes per trial
     rule: str | None = None  # how revealed space is measured; None: the plant's label rule
     target_rect: list[float] | None = None
+    # is_success: the trial revealed this share of the space hidden at its start (ROI or target);
+    # None: the plant's (vines 0.3, Dracaena 0.2)
+    success_fraction: float | None = None
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -158,6 +173,8 @@ class PPGSimEnvConfig(EnvConfig):
             raise ValueError(f"episode_length must be at least one push, got {self.episode_length}")
         if self.target_rect is not None and len(self.target_rect) != 4:
             raise ValueError(f"target_rect needs [x_min, x_max, y_min, y_max] in metres, got {self.target_rect}")
+        if self.success_fraction is not None and not 0.0 < self.success_fraction <= 1.0:
+            raise ValueError(f"success_fraction must lie in (0, 1], got {self.success_fraction}")
 
     @property
     def gym_kwargs(self) -> dict:
@@ -165,6 +182,7 @@ class PPGSimEnvConfig(EnvConfig):
             "sim": self.sim,
             "rule": self.rule,
             "target_rect": self.target_rect,
+            "success_fraction": self.success_fraction,
             "max_episode_steps": self.episode_length,
         }
 

@@ -24,6 +24,7 @@ def test_lerobot_eval_runs_trials_and_sums_the_revealed_area(tmp_path, method, c
         "--policy.device=cpu",
         "--eval.n_episodes=2",
         "--eval.batch_size=1",
+        "--env.success_fraction=0.001",  # two pushes reveal that much of the hidden space
         f"--output_dir={tmp_path / 'eval'}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
@@ -31,6 +32,7 @@ def test_lerobot_eval_runs_trials_and_sums_the_revealed_area(tmp_path, method, c
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
     rewards = info["per_task"][0]["metrics"]["sum_rewards"]
     assert len(rewards) == 2 and all(r > 0 for r in rewards)  # two pushes on dense vines reveal something
+    assert info["per_task"][0]["metrics"]["successes"] == [True, True]
 
 
 def test_the_env_rewards_new_space_and_refuses_a_nan_push():
@@ -42,8 +44,12 @@ def test_the_env_rewards_new_space_and_refuses_a_nan_push():
         obs, info = env.reset(seed=3)
         assert obs["pixels"]["map_rgb"].shape == (*VINES.workspace_map.shape, 3)
         assert obs["map_depth"].max() > 100  # mm, as LeRobot decodes depth from datasets
+        assert info["revealed_fraction"] == 0 and not info["is_success"]
         _, reward, _, truncated, info = env.step(np.array([0.0, 0.1, 0.012, 0.0, 0.15]))
         assert reward > 0 and info["revealed_cm2"] == pytest.approx(reward) and not truncated
+        hidden = env.unwrapped.area.hidden_cm2
+        assert info["revealed_fraction"] == pytest.approx(reward / hidden) and hidden > 100
+        assert info["is_success"] == (info["revealed_fraction"] >= VINES.plant.success_fraction)
         with pytest.raises(ValueError, match="not finite: push_x"):
             env.step(np.array([np.nan, 0.1, 0.012, 0.0, 0.15]))
         _, _, _, truncated, _ = env.step(np.array([0.1, 0.0, 0.012, np.pi, 0.1]))
