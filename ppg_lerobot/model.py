@@ -239,7 +239,14 @@ class ModelInputs:
 class RevealPredictor(nn.Module):
     """SRPNet with its input encoding: map crops and pushes in, per-pixel logits over the crop out."""
 
-    def __init__(self, space: ActionSpace, inputs: ModelInputs, widths: tuple[int, ...], height_head: bool):
+    def __init__(
+        self,
+        space: ActionSpace,
+        inputs: ModelInputs,
+        widths: tuple[int, ...],
+        height_head: bool,
+        action_channels: int = 128,
+    ):
         super().__init__()
         if inputs.crop_size % inputs.network_size:
             raise ValueError(f"crop_size {inputs.crop_size} must be a multiple of network_size {inputs.network_size}")
@@ -248,7 +255,9 @@ class RevealPredictor(nn.Module):
         self.channels_last = False  # run the convolutions on channels_last activations (oneDNN's bf16 layout)
         self.encode_action = ActionEncoder(space)
         action_size = self.encode_action.size if inputs.use_action else 0
-        self.net = SRPNet(inputs.network_size, tuple(widths), inputs.channels, action_size, height_head=height_head)
+        self.net = SRPNet(
+            inputs.network_size, tuple(widths), inputs.channels, action_size, action_channels, height_head=height_head
+        )
 
     def image(self, crops: Crops) -> torch.Tensor:
         factor = self.inputs.crop_size // self.inputs.network_size

@@ -31,7 +31,7 @@ from ppg_lerobot.features import MAP_RGB_KEY
 
 NETWORKS = {  # name: (table label, SRPNet config)
     "paper": ("paper (64-512, 200 px)", {}),
-    "cpu": ("CPU (16-128, 100 px)", {"widths": [16, 16, 32, 64, 128], "network_size": 100, "action_channels": 32}),
+    "cpu": ("CPU (16-128, 100 px)", {"widths": [16, 16, 32, 64, 128], "network_size": 100, "action_channels": 128}),
 }
 PRECISIONS = {
     "float32": {"dtype": "float32"},

@@ -38,7 +38,11 @@ class SRPNetPolicy(PreTrainedPolicy):
             check_labelled(dataset_meta.features, config)
         self.config = config
         self.model = RevealPredictor(
-            config.setup.action_space, config.model_inputs, tuple(config.widths), config.predicts_height_drop
+            config.setup.action_space,
+            config.model_inputs,
+            tuple(config.widths),
+            config.predicts_height_drop,
+            config.action_channels,
         )
         self.model.channels_last = config.dtype == "bfloat16"  # oneDNN's bf16 kernels want channels_last
         if config.compile_model:
