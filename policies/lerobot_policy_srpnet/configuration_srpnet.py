@@ -19,6 +19,24 @@ from ppg_lerobot.planning_net import bf16_is_fast
 from ppg_lerobot.plants import PlantSetup, get_plant, known_plants
 
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
+
+
+@dataclass(frozen=True)
+class NetworkPreset:
+    """A network size: what --policy.preset fills in for the fields left unset."""
+
+    widths: tuple[int, ...]
+    network_size: int
+    action_channels: int
+    optimizer_lr: float
+
+
+NETWORK_PRESETS = {
+    # the authors': Adam at 1e-5 for 100 epochs on a GPU
+    "paper": NetworkPreset((64, 64, 128, 256, 512), network_size=200, action_channels=128, optimizer_lr=1e-5),
+    # the project's checkpoints: a quarter of the widths at half the resolution, trained briefly at 1e-3
+    "cpu": NetworkPreset((16, 16, 32, 64, 128), network_size=100, action_channels=128, optimizer_lr=1e-3),
+}
 DTYPES = {"bfloat16": torch.bfloat16, "float32": torch.float32}
 SRPNET = "srpnet"  # the method that plans with this network; the others are ppg_lerobot.baselines'
 
@@ -29,9 +47,12 @@ class SRPNetConfig(PreTrainedConfig):
     # Plant (a registered one: vines | dracaena); None infers it from the workspace map's shape.
     plant: str | None = None
     crop_size: int = 200  # map pixels around the push start (vines 2 mm/px, Dracaena 3 mm/px)
-    network_size: int = 200  # the crop is average-pooled to this size before the UNet
-    widths: list[int] = field(default_factory=lambda: [64, 64, 128, 256, 512])  # encoder levels
-    action_channels: int = 128  # channels of the action branch at the bottleneck
+    # Network size: paper (widths 64..512 at 200 px, lr 1e-5) | cpu (16..128 at 100 px, lr 1e-3); the four
+    # network_size, widths, action_channels and optimizer_lr, when given, override it
+    preset: str = "paper"
+    network_size: int | None = None  # the crop is average-pooled to this size before the UNet
+    widths: list[int] | None = None  # encoder levels
+    action_channels: int | None = None  # channels of the action branch at the bottleneck
     height_head: bool | None = None  # predict the height decrease too; None: where the label rule gives one
 
     # Ablation switches, one per row of the paper's Table 1 (all on = the full model).
@@ -68,8 +89,8 @@ class SRPNetConfig(PreTrainedConfig):
     target_rect: list[float] | None = None  # targeted revealing: [x_min, x_max, y_min, y_max] in metres
     target_mask: str | None = None  # or a workspace-map mask file (.npy, or an image: nonzero = target)
 
-    # The authors: Adam, lr 1e-5, weight decay 1e-8, batch 64, 100 epochs on a GPU.
-    optimizer_lr: float = 1e-5
+    # The authors: Adam, weight decay 1e-8, batch 64, 100 epochs on a GPU; lr from the preset
+    optimizer_lr: float | None = None
     optimizer_weight_decay: float = 1e-8
 
     normalization_mapping: dict[str, NormalizationMode] = field(
@@ -83,6 +104,13 @@ class SRPNetConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        if self.preset not in NETWORK_PRESETS:
+            raise ValueError(f"preset must be one of {sorted(NETWORK_PRESETS)}, got {self.preset!r}")
+        preset = NETWORK_PRESETS[self.preset]
+        self.widths = list(preset.widths) if self.widths is None else self.widths
+        for name in ("network_size", "action_channels", "optimizer_lr"):
+            if getattr(self, name) is None:
+                setattr(self, name, getattr(preset, name))
         if self.plant is not None:
             get_plant(self.plant)  # an unknown plant fails here, naming the known ones
         if self.dtype == "auto":

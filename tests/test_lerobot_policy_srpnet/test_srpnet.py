@@ -211,3 +211,15 @@ def test_lerobot_train_pushes_srpnet_with_its_card_to_the_hub(labelled_vines, tm
     assert "`lerobot-train` on `local/vines`, 3 steps, batch 2 per process x 1 process(es)" in card
     assert "Not evaluated yet" in card
     assert any("policy_preprocessor.json" in u["files"] for u in uploads[1:])
+
+
+def test_a_preset_sizes_the_network_and_explicit_fields_override_it():
+    from lerobot_policy_srpnet import SRPNetConfig
+
+    cpu = SRPNetConfig(preset="cpu")
+    assert (cpu.widths, cpu.network_size, cpu.action_channels, cpu.optimizer_lr) == ([16, 16, 32, 64, 128], 100, 128, 1e-3)
+    paper = SRPNetConfig()
+    assert (paper.widths, paper.network_size, paper.optimizer_lr) == ([64, 64, 128, 256, 512], 200, 1e-5)
+    assert SRPNetConfig(preset="cpu", network_size=50).network_size == 50
+    with pytest.raises(ValueError, match="preset must be one of"):
+        SRPNetConfig(preset="huge")
