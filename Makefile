@@ -19,7 +19,8 @@ $(STAMP): pyproject.toml robots/pyproject.toml policies/pyproject.toml scripts/i
 setup: $(STAMP)
 
 # The main job: PPG with the project's SRPNet against the baselines, 3 trials of 10 pushes on simulated
-# vines; writes outputs/demo/exploration.png and results.md (ppg-benchmark without flags: the full study).
+# vines; writes outputs/demo/results.md, exploration.png, trial_strip.png and trial.rrd (ppg-benchmark
+# without flags: the full study).
 demo: setup
 	$(BIN)/ppg-benchmark --output_dir=outputs/demo --settings='[vines/base]' --trials=3 \
 	  --single_step_plants='[]' --targeted_trials=0

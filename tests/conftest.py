@@ -71,11 +71,10 @@ def record_dataset_flags(repo_id: str, root: Path, episodes: int, episode_time_s
     ]
 
 
-def lerobot_record(root: Path, *options: str, plant: str = "vines", pushes: int = 2, episodes: int = 1):
-    """The stock lerobot-record on a tiny simulated plant, with the random-push teleoperator."""
+def lerobot_record_command(root: Path, *options: str, plant: str = "vines", pushes: int = 2, episodes: int = 1):
+    """The stock lerobot-record on a tiny simulated plant, with the random-push teleoperator (argv)."""
     size = "--robot.sim.size=6" if plant == "vines" else "--robot.sim.size=8"  # vines, or Dracaena leaves
-    return subprocess.run(
-        [
+    return [
             str(BIN / "lerobot-record"),
             "--robot.type=ppg_sim",
             f"--robot.sim.plant={plant}",
@@ -87,11 +86,13 @@ def lerobot_record(root: Path, *options: str, plant: str = "vines", pushes: int 
             f"--teleop.pushes_per_trial={pushes}",
             *record_dataset_flags("local/ppg_sim_test", root, episodes, episode_time_s=pushes + 1),
             *options,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    ]
+
+
+def lerobot_record(root: Path, *options: str, plant: str = "vines", pushes: int = 2, episodes: int = 1):
+    """``lerobot_record_command``, run to its end."""
+    command = lerobot_record_command(root, *options, plant=plant, pushes=pushes, episodes=episodes)
+    return subprocess.run(command, capture_output=True, text=True, timeout=600)
 
 
 @pytest.fixture(scope="session")

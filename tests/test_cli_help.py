@@ -6,11 +6,16 @@ from conftest import run_command
 
 COMMANDS = [
     ("lerobot-train", "--policy.type=srpnet"),
+    ("lerobot-train", "--policy.type=srpnet", "--policy.preset=cpu", "--policy.method=tiling"),
     ("lerobot-eval", "--env.type=ppg_sim", "--policy.type=srpnet"),
+    ("lerobot-eval", "--env.type=ppg_sim", "--policy.type=srpnet", "--policy.method=spaghetti"),
     ("lerobot-record", "--robot.type=ppg_sim", "--teleop.type=ppg_random_push"),
     ("lerobot-record", "--robot.type=ppg_franka", "--teleop.type=ppg_random_push"),
+    ("lerobot-record", "--robot.type=ppg_franka", "--robot.camera.type=ppg_replay", "--teleop.type=ppg_random_push"),
+    ("lerobot-record", "--robot.type=ppg_franka", "--robot.camera.type=ppg_realsense", "--teleop.type=ppg_random_push"),
     ("lerobot-rollout", "--robot.type=ppg_sim", "--policy.type=srpnet"),
     ("lerobot-rollout", "--robot.type=ppg_franka", "--policy.type=srpnet"),
+    ("lerobot-rollout", "--robot.type=ppg_sim", "--policy.type=srpnet", "--policy.method=random"),
     ("ppg-label",),
     ("ppg-publish-dataset",),
     ("ppg-srpnet-ap",),

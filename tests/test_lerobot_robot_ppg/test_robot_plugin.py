@@ -1,15 +1,20 @@
 import json
 import math
+import signal
+import subprocess
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import lerobot_record
+from conftest import lerobot_record, lerobot_record_command
+from lerobot.datasets import LeRobotDataset
 from lerobot.robots.utils import make_robot_from_config
 from lerobot.teleoperators.utils import make_teleoperator_from_config
 from lerobot_robot_ppg import PPGSimRobot, PPGSimRobotConfig, RandomPushTeleop, RandomPushTeleopConfig
 
 from ppg_lerobot.actions import ACTION_NAMES, Push
-from ppg_lerobot.features import STATE_KEYS, maps_from_observation
+from ppg_lerobot.features import PUSH_INDEX, SCENE_SEED, STATE_KEYS, maps_from_observation
 from ppg_lerobot.plants.vines import VINES
 from ppg_lerobot.sim import SimConfig
 
@@ -168,3 +173,51 @@ def test_lerobot_record_resumes_a_recording(tmp_path):
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     info = json.loads((root / "meta" / "info.json").read_text())
     assert info["total_episodes"] == 2 and info["total_frames"] == 6  # 2 pushes and an end, twice
+
+
+def complete_pushes(root: Path) -> int:
+    """Pushes of a raw recording whose after-image (the next frame, same plant, one push later) is there."""
+    columns = LeRobotDataset("local/x", root=root).hf_dataset.with_format("numpy")
+    state, action = np.asarray(columns["observation.state"]), np.asarray(columns["action"])
+    seed, count = state[:, STATE_KEYS.index(SCENE_SEED)], state[:, STATE_KEYS.index(PUSH_INDEX)]
+    return sum(
+        1
+        for i in range(len(state) - 1)
+        if action[i, 4] >= 0 and seed[i + 1] == seed[i] and count[i + 1] == count[i] + 1
+    )
+
+
+@pytest.mark.slow
+def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tmp_path):
+    """Ctrl-C (SIGINT) in the middle of a trial: LeRobot keeps the finished episodes; resuming appends."""
+    from ppg_datasets.label import LabelConfig, label_dataset
+
+    root = tmp_path / "dataset"
+    # trials of 3 pushes in 3 s episodes: trials straddle episodes, so the kill cuts one
+    command = lerobot_record_command(root, "--teleop.trials=4", "--dataset.episode_time_s=3", pushes=3, episodes=6)
+    recording = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    info = root / "meta" / "info.json"
+    deadline = time.monotonic() + 240
+    while not (info.is_file() and json.loads(info.read_text())["total_episodes"] >= 2):
+        assert recording.poll() is None and time.monotonic() < deadline, "the recording never saved 2 episodes"
+        time.sleep(0.2)
+    time.sleep(1.5)  # into the third episode
+    recording.send_signal(signal.SIGINT)
+    recording.wait(timeout=120)
+    before = LeRobotDataset("local/x", root=root)
+    episodes_before, frames_before = before.num_episodes, len(before)
+    kept = {k: np.asarray(before.hf_dataset.with_format("numpy")[k]) for k in ("action", "observation.state")}
+    assert episodes_before >= 2
+    resumed = lerobot_record(root, "--resume=true", "--robot.sim.seed=100", "--teleop.seed=100",
+                             "--teleop.trials=1", "--dataset.episode_time_s=5", pushes=3, episodes=1)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    after = LeRobotDataset("local/x", root=root)
+    assert after.num_episodes == episodes_before + 1 and len(after) > frames_before
+    columns = after.hf_dataset.with_format("numpy")
+    for key, values in kept.items():  # the finished episodes, unchanged
+        assert np.array_equal(np.asarray(columns[key])[:frames_before], values), key
+    summary = label_dataset(LabelConfig("local/x", str(root), str(tmp_path / "labelled")))
+    assert summary["pushes"] == complete_pushes(root)  # each complete push once, none against another scene
+    print(f"episodes {episodes_before} -> {after.num_episodes}, frames {frames_before} -> {len(after)}, "
+          f"{summary['pushes']} pushes labelled of {complete_pushes(root)} complete, "
+          f"incomplete trials {summary['incomplete_trials']}")
