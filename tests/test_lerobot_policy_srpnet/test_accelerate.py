@@ -1,5 +1,6 @@
 """lerobot-train under accelerate with two CPU processes (gloo), as a multi-GPU user runs it."""
 
+import random
 import re
 import socket
 
@@ -23,9 +24,17 @@ TRAIN = ["--policy.type=srpnet", *TINY_SRPNET_FLAGS, "--policy.optimizer_lr=1e-3
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    """A free port below the kernel's ephemeral range (32768 and up here), which outgoing connections,
+    gloo's own among them, take from: a port from there can be taken again before accelerate binds it,
+    and the other rank then waits for a rendezvous that never comes."""
+    for port in random.Random().sample(range(20000, 32000), 200):
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError("No free port in 20000-32000")
 
 
 def accelerate_two_processes() -> tuple[str, ...]:
