@@ -175,6 +175,14 @@ def test_lerobot_record_resumes_a_recording(tmp_path):
     assert info["total_episodes"] == 2 and info["total_frames"] == 6  # 2 pushes and an end, twice
 
 
+def saved_episodes(root: Path) -> int:
+    """Episodes a recording in progress has saved (0 while LeRobot rewrites its info.json)."""
+    try:
+        return json.loads((root / "meta" / "info.json").read_text())["total_episodes"]
+    except (FileNotFoundError, json.JSONDecodeError):
+        return 0
+
+
 def complete_pushes(root: Path) -> int:
     """Pushes of a raw recording whose after-image (the next frame, same plant, one push later) is there."""
     columns = LeRobotDataset("local/x", root=root).hf_dataset.with_format("numpy")
@@ -196,9 +204,8 @@ def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tm
     # trials of 3 pushes in 3 s episodes: trials straddle episodes, so the kill cuts one
     command = lerobot_record_command(root, "--teleop.trials=4", "--dataset.episode_time_s=3", pushes=3, episodes=6)
     recording = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    info = root / "meta" / "info.json"
     deadline = time.monotonic() + 240
-    while not (info.is_file() and json.loads(info.read_text())["total_episodes"] >= 2):
+    while saved_episodes(root) < 2:
         assert recording.poll() is None and time.monotonic() < deadline, "the recording never saved 2 episodes"
         time.sleep(0.2)
     time.sleep(1.5)  # into the third episode
