@@ -23,6 +23,7 @@ from .config_ppg_franka import PPGFrankaRobotConfig
 from .devices import NothingToCalibrate, log_clipping
 from .franka_arm import ArmFault, Dynamics, FrankaArm, MotionReport, import_franky
 from .rgbd_camera import RGBDCamera, make_rgbd_camera
+from .stopping import stop_like_ctrl_c_on_sigterm
 
 logger = logging.getLogger(__name__)
 REAL_PLANT_VARIANT_CODE = 0  # a real plant is no simulated variant; datasets store 0
@@ -78,6 +79,7 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
 
     @check_if_already_connected
     def connect(self, calibrate: bool = True) -> None:
+        stop_like_ctrl_c_on_sigterm()  # a killed recording keeps its finished episodes
         self.camera.connect()
         self.camera_model = self.camera.intrinsics.camera_model(self.calibration.workspace_from_camera)
         if self.setup.workspace_map.projection == "board":

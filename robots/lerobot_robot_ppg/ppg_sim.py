@@ -19,6 +19,7 @@ from ppg_lerobot.sim import PlantSim
 
 from .config_ppg_sim import PPGSimRobotConfig
 from .devices import NothingToCalibrate, log_clipping
+from .stopping import stop_like_ctrl_c_on_sigterm
 
 logger = logging.getLogger(__name__)
 
@@ -56,6 +57,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
 
     @check_if_already_connected
     def connect(self, calibrate: bool = True) -> None:
+        stop_like_ctrl_c_on_sigterm()  # a killed recording keeps its finished episodes
         self.sim = PlantSim(self.config.sim)
         self.trial, self.push_index = 0, 0
         logger.info("Simulated %s (%s) ready, seed %d", self.config.sim.plant, self.config.sim.variant, self.sim.seed)

@@ -196,8 +196,10 @@ def complete_pushes(root: Path) -> int:
 
 
 @pytest.mark.slow
-def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tmp_path):
-    """Ctrl-C (SIGINT) in the middle of a trial: LeRobot keeps the finished episodes; resuming appends."""
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tmp_path, stop):
+    """Ctrl-C, or SIGTERM (which the ppg robots turn into Ctrl-C), in the middle of a trial: LeRobot keeps
+    the finished episodes, resuming appends, and every complete push is labelled once."""
     from ppg_datasets.label import LabelConfig, label_dataset
 
     root = tmp_path / "dataset"
@@ -209,7 +211,7 @@ def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tm
         assert recording.poll() is None and time.monotonic() < deadline, "the recording never saved 2 episodes"
         time.sleep(0.2)
     time.sleep(1.5)  # into the third episode
-    recording.send_signal(signal.SIGINT)
+    recording.send_signal(stop)
     recording.wait(timeout=120)
     before = LeRobotDataset("local/x", root=root)
     episodes_before, frames_before = before.num_episodes, len(before)
