@@ -70,6 +70,8 @@ class BenchmarkConfig:
     # Pictures of the first SRPNet trial of the first setting: trial_strip.png (and, with the [viz]
     # extra, trial.rrd for rerun)
     trial_strip: bool = True
+    # Start again even if output_dir holds finished trials (by default a rerun skips them)
+    overwrite: bool = False
 
 
 @dataclass
@@ -174,15 +176,60 @@ def _run(job: Job) -> tuple[str, dict]:
     return job.experiment, {**asdict(trial), "key": job.method}
 
 
+TRIALS_FILE, CONFIG_FILE = "trials.jsonl", "benchmark_config.json"
+# What may change between a run and its resumption without changing any trial
+RESUMABLE_FIELDS = ("output_dir", "workers", "trial_strip", "overwrite")
+
+
+def job_key(experiment: str, setting: str, method: str, seed: int, steps: int) -> tuple:
+    return experiment, setting, method, seed, steps
+
+
+def finished_trials(out: Path, cfg: BenchmarkConfig) -> list[dict]:
+    """The trials an earlier run into ``out`` finished, checked to come from the same configuration; a
+    line cut short by a kill is dropped (its trial runs again) and the log rewritten without it."""
+    log, saved = out / TRIALS_FILE, out / CONFIG_FILE
+    config = {k: v for k, v in asdict(cfg).items() if k not in RESUMABLE_FIELDS}
+    if cfg.overwrite or not log.is_file():
+        saved.write_text(json.dumps(config, indent=1))
+        log.write_text("")
+        return []
+    if saved.is_file():
+        earlier = json.loads(saved.read_text())
+        differs = sorted(k for k in set(config) | set(earlier) if config.get(k) != earlier.get(k))
+        if differs:
+            raise ValueError(
+                f"{out} holds trials of another configuration (it differs in {differs}); "
+                "pass another --output_dir, or --overwrite=true to start again"
+            )
+    records, lines = [], log.read_text().splitlines()
+    for number, line in enumerate(lines, 1):
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            logger.warning("%s line %d was cut short (the run was killed while writing it): that trial runs again", log, number)
+    log.write_text("".join(json.dumps(r) + "\n" for r in records))
+    saved.write_text(json.dumps(config, indent=1))
+    return records
+
+
 def run_benchmark(cfg: BenchmarkConfig) -> dict:
     jobs = jobs_of(cfg)
     out = Path(cfg.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     trials: dict[str, list[dict]] = {"single_step": [], "exploration": [], "targeted": []}
+    done = set()
+    for record in finished_trials(out, cfg):
+        experiment = record.pop("experiment")
+        trials[experiment].append(record)
+        done.add(job_key(experiment, record["setting"], record["key"], record["seed"], len(record["revealed_cm2"]) - 1))
+    todo = [j for j in jobs if job_key(j.experiment, j.setting.name, j.method, j.seed, j.steps) not in done]
+    if done:
+        logger.info("Resuming %s: %d of %d trials finished before, %d to run", out, len(jobs) - len(todo), len(jobs), len(todo))
     context = multiprocessing.get_context("spawn")  # MuJoCo's EGL renderer does not survive fork
-    log = out / "trials.jsonl"  # every finished trial at once, so an interrupted run keeps them
-    with context.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg,)) as pool, log.open("w") as sink:
-        for experiment, trial in tqdm(pool.imap_unordered(_run, jobs), total=len(jobs), desc="trials", unit="trial"):
+    log = out / TRIALS_FILE  # every finished trial at once, so an interrupted run keeps them
+    with context.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg,)) as pool, log.open("a") as sink:
+        for experiment, trial in tqdm(pool.imap_unordered(_run, todo), total=len(todo), desc="trials", unit="trial"):
             trials[experiment].append(trial)
             sink.write(json.dumps({"experiment": experiment, **trial}) + "\n")
             sink.flush()

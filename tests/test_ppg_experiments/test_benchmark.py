@@ -56,3 +56,58 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path):
 def test_ppg_benchmark_names_an_unknown_method(tmp_path):
     result = run_command("ppg-benchmark", f"--output_dir={tmp_path}", "--methods=[srpnet,magic]", timeout=120)
     assert result.returncode != 0 and "Unknown methods ['magic']" in result.stderr
+
+
+TINY_BENCHMARK = [
+    "--methods=[tiling,spaghetti]",
+    "--settings=[vines/base]",
+    "--single_step_plants=[]",
+    "--trials=4",
+    "--steps=2",
+    "--targeted_trials=0",
+    "--sim.size=6",
+    "--workers=1",
+]
+
+
+def trial_results(out) -> list[dict]:
+    """Every trial of a finished benchmark, without the timings."""
+    summary = json.loads((out / "results.json").read_text())
+    return [{k: v for k, v in t.items() if k != "planning_s"} for e in summary["trials"].values() for t in e]
+
+
+@pytest.mark.slow
+def test_a_killed_benchmark_resumes_where_it_stopped_and_ends_as_an_uninterrupted_one(tmp_path):
+    import signal
+    import subprocess
+    import time
+
+    from conftest import BIN
+
+    whole = run_command("ppg-benchmark", f"--output_dir={tmp_path / 'whole'}", *TINY_BENCHMARK)
+    assert whole.returncode == 0, whole.stderr[-3000:]
+    out = tmp_path / "killed"
+    run = subprocess.Popen([str(BIN / "ppg-benchmark"), f"--output_dir={out}", *TINY_BENCHMARK],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    log = out / "trials.jsonl"
+    deadline = time.monotonic() + 240
+    while not (log.is_file() and len(log.read_text().splitlines()) >= 3):
+        assert run.poll() is None and time.monotonic() < deadline
+        time.sleep(0.1)
+    run.send_signal(signal.SIGKILL)
+    run.wait()
+    with log.open("a") as sink:
+        sink.write('{"experiment": "explor')  # a line the kill cut short
+    finished = len(log.read_text().splitlines()) - 1
+    start = time.monotonic()
+    resumed = run_command("ppg-benchmark", f"--output_dir={out}", *TINY_BENCHMARK)
+    seconds = time.monotonic() - start
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert f"{finished} of 8 trials finished before, {8 - finished} to run" in resumed.stderr
+    assert "line" in resumed.stderr and "cut short" in resumed.stderr
+    assert len(log.read_text().splitlines()) == 8
+    key = lambda t: (t["setting"], t["key"], t["seed"])  # noqa: E731
+    assert sorted(trial_results(out), key=key) == sorted(trial_results(tmp_path / "whole"), key=key)
+    print(f"resumed run: {8 - finished} trials in {seconds:.1f} s")
+    changed = run_command("ppg-benchmark", f"--output_dir={out}", *TINY_BENCHMARK[:-1], "--steps=3", "--workers=1")
+    assert changed.returncode == 2 and "differs in ['steps']" in changed.stderr
