@@ -122,7 +122,9 @@ class NetworkModel:
         if self.predictor.training:
             raise RuntimeError("Planning folds batch norm's running statistics: call .eval() first")
         device = next(self.predictor.parameters()).device
-        planning_map = self.predictor.planning_map(state.rgb.to(device), state.height.to(device), state.depth_valid.to(device))
+        planning_map = self.predictor.planning_map(
+            state.rgb.to(device), state.height.to(device), state.depth_valid.to(device)
+        )
         return PreparedMap(planning_map, self.decoder(device))
 
     def decoder(self, device: torch.device) -> PlanningDecoder:
@@ -154,7 +156,9 @@ class NetworkModel:
         crop_of = rows[start_of]
 
         def batch(part: slice) -> torch.Tensor:
-            return decoder.count(crop_maps, crop_of[part], encoded[part] if encoded is not None else None, counted[part], self.margin)
+            return decoder.count(
+                crop_maps, crop_of[part], encoded[part] if encoded is not None else None, counted[part], self.margin
+            )
 
         return in_batches(batch, len(actions), self.batch_size).cpu()
 
@@ -192,7 +196,9 @@ class PreparedMap:
             maps = encode(starts[fresh])
             if not self._bank:
                 self._bank = [
-                    torch.empty(self.capacity, *m.shape[1:], dtype=m.dtype, device=m.device, memory_format=torch.channels_last)
+                    torch.empty(
+                        self.capacity, *m.shape[1:], dtype=m.dtype, device=m.device, memory_format=torch.channels_last
+                    )
                     for m in maps
                 ]
             first = len(self._rows)
@@ -234,8 +240,15 @@ class PushScorer:
         """(N,) countable pixels in each push's crop, from a summed-area table (four look-ups a push)."""
         size = self.model.crop_size
         rows, cols = (v.numpy() for v in crop_origin(self.setup.workspace_map, pushes[:, 0], pushes[:, 1], size))
-        if rows.min() < 0 or cols.min() < 0 or rows.max() + size > countable.shape[0] or cols.max() + size > countable.shape[1]:
-            crops_of_one_map(self.setup.workspace_map, countable[None], torch.from_numpy(pushes).float(), size)  # names it
+        if (
+            rows.min() < 0
+            or cols.min() < 0
+            or rows.max() + size > countable.shape[0]
+            or cols.max() + size > countable.shape[1]
+        ):
+            crops_of_one_map(
+                self.setup.workspace_map, countable[None], torch.from_numpy(pushes).float(), size
+            )  # names it
         table = np.pad(countable.numpy().cumsum(0, dtype=np.int32).cumsum(1, dtype=np.int32), ((1, 0), (1, 0)))
         return table[rows + size, cols + size] - table[rows, cols + size] - table[rows + size, cols] + table[rows, cols]
 

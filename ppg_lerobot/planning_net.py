@@ -154,7 +154,9 @@ class PlanningDecoder:
                     {
                         "phases": self._kernel(phase_kernel(kernel)),
                         # level 0 splits its input into the bottleneck (per crop) and the action branch (per push)
-                        "bottleneck": self._kernel(phase_kernel(kernel[: self.bottleneck_channels])) if i == 0 else None,
+                        "bottleneck": self._kernel(phase_kernel(kernel[: self.bottleneck_channels]))
+                        if i == 0
+                        else None,
                         "branch": self._kernel(phase_kernel(kernel[self.bottleneck_channels :])) if i == 0 else None,
                         "skip": self._kernel(skip),
                         "up_bias": up.bias.detach(),
@@ -222,7 +224,9 @@ class PlanningDecoder:
         for i, (level, skip) in enumerate(zip(self.levels, skips, strict=True)):
             crop_map = F.conv2d(skip, level["skip"], None, padding=1)
             if i == 0:
-                crop_map = crop_map + shuffle(_phase_up(levels[-1], level["bottleneck"], skip.shape[-1]), skip.shape[-1])
+                crop_map = crop_map + shuffle(
+                    _phase_up(levels[-1], level["bottleneck"], skip.shape[-1]), skip.shape[-1]
+                )
             maps.append(crop_map)
         return maps
 

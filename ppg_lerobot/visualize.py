@@ -152,7 +152,9 @@ def predicted_overlay(rgb: np.ndarray, probability: np.ndarray, threshold: float
     alpha = 0.75 * np.clip(probability / threshold, 0.0, 1.0)[..., None]
     out = (1 - alpha) * rgb.astype(np.float32) + alpha * np.array(PREDICTED_RGB, dtype=np.float32)
     out = np.ascontiguousarray(out.clip(0, 255).astype(np.uint8))
-    contours, _ = cv2.findContours((probability >= threshold).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    contours, _ = cv2.findContours(
+        (probability >= threshold).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
+    )
     cv2.drawContours(out, contours, -1, (255, 255, 255), 2)
     return out
 
@@ -187,7 +189,9 @@ def save_trial_strip(
         start, end = wmap.pixel_of(*step.push.start), wmap.pixel_of(*step.push.end)
         row = [tile(draw_push(step.before.rgb, start, end), f"push {k + 1}")]
         if predicted is not None:
-            image = step.before.rgb if predicted[k] is None else predicted_overlay(step.before.rgb, predicted[k], threshold)
+            image = (
+                step.before.rgb if predicted[k] is None else predicted_overlay(step.before.rgb, predicted[k], threshold)
+            )
             row.append(tile(draw_push(image, start, end), "predicted"))
         row.append(tile(tinted(step.after.rgb, step.newly_revealed, REVEALED_RGB), f"+{step.revealed_cm2:.0f} cm2"))
         row.append(tile(revealed_so_far_overlay(step.after.rgb, step.revealed_so_far), f"C_t, {total:.0f} cm2"))

@@ -46,9 +46,9 @@ def agreement(plant: str, trials: int, steps: int) -> dict:
                 state = MapState.from_maps(maps, blur)
                 scored = []
 
-                def score(pushes, state=state, scored=scored):
+                def score(pushes, state=state, scored=scored, revealed=area.revealed):
                     scored.append(pushes)
-                    return scorers[torch.bfloat16](state, pushes, area.revealed)
+                    return scorers[torch.bfloat16](state, pushes, revealed)
 
                 with torch.no_grad():
                     pick = cem(score, setup.action_space, rng, config.cem_settings).push
@@ -63,7 +63,12 @@ def agreement(plant: str, trials: int, steps: int) -> dict:
                 area.observe(maps)
                 progress.update()
     sim.close()
-    return {"steps": len(same), "same_pick": float(np.mean(same)), "mean_ratio": float(np.mean(ratios)), "worst_ratio": float(np.min(ratios))}
+    return {
+        "steps": len(same),
+        "same_pick": float(np.mean(same)),
+        "mean_ratio": float(np.mean(ratios)),
+        "worst_ratio": float(np.min(ratios)),
+    }
 
 
 def main() -> None:
@@ -77,7 +82,9 @@ def main() -> None:
     print("\n| plant | planning steps | bf16 picks fp32's pick | fp32 score of bf16's pick / fp32 best: mean | worst |")
     print("|---|---|---|---|---|")
     for plant, r in rows.items():
-        print(f"| {plant} | {r['steps']} | {100 * r['same_pick']:.1f} % | {100 * r['mean_ratio']:.2f} % | {100 * r['worst_ratio']:.1f} % |")
+        print(
+            f"| {plant} | {r['steps']} | {100 * r['same_pick']:.1f} % | {100 * r['mean_ratio']:.2f} % | {100 * r['worst_ratio']:.1f} % |"
+        )
 
 
 if __name__ == "__main__":

@@ -101,7 +101,9 @@ def conv_flops(decoder: PlanningDecoder, image: torch.Tensor) -> tuple[float, fl
 
 def probe_gflops(shapes, batch_size: int, dtype: torch.dtype, repeats: int = 20) -> float:
     """The per-push convolutions alone, at the planner's batch size: this CPU's conv speed on them."""
-    inputs = [torch.randn(batch_size, c, s, s).to(dtype).contiguous(memory_format=CHANNELS_LAST) for (c, s), _ in shapes]
+    inputs = [
+        torch.randn(batch_size, c, s, s).to(dtype).contiguous(memory_format=CHANNELS_LAST) for (c, s), _ in shapes
+    ]
     flops = sum(2 * w[0].numel() * w.shape[0] * s * s * batch_size for (_, s), w in shapes)
 
     def run():
@@ -120,7 +122,9 @@ def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
     settings = CEMSettings()
     rows = []
     for dtype in (torch.float32, torch.bfloat16):
-        model = NetworkModel(setup, policy.model, policy.config.reveal_threshold, dtype, policy.config.planner_batch_size)
+        model = NetworkModel(
+            setup, policy.model, policy.config.reveal_threshold, dtype, policy.config.planner_batch_size
+        )
 
         def scorer(model=model):
             """A planning step's scorer: nothing carried over from an earlier step (as in PPG.choose)."""
@@ -131,11 +135,23 @@ def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
         name = "float32" if dtype == torch.float32 else "bfloat16"
         for search, plan in (
             ("exhaustive", lambda scorer=scorer: exhaustive(scorer(), space)),
-            (f"CEM {settings.iterations} x {settings.samples}", lambda scorer=scorer: cem(scorer(), space, np.random.default_rng(0), settings)),
+            (
+                f"CEM {settings.iterations} x {settings.samples}",
+                lambda scorer=scorer: cem(scorer(), space, np.random.default_rng(0), settings),
+            ),
         ):
             result, seconds = timed(plan, repeats)
-            rows.append({"plant": setup.name, "method": f"PPG planner, {name}", "search": search, "seconds": seconds,
-                         "scored": result.evaluated, "best": result.score, "push": result.push})
+            rows.append(
+                {
+                    "plant": setup.name,
+                    "method": f"PPG planner, {name}",
+                    "search": search,
+                    "seconds": seconds,
+                    "scored": result.evaluated,
+                    "best": result.score,
+                    "push": result.push,
+                }
+            )
         if dtype == torch.bfloat16:
             image = torch.zeros(1, policy.model.inputs.channels, *(policy.config.network_size,) * 2)
             per_crop, per_push, shapes = conv_flops(model.decoder(torch.device("cpu")), image)
@@ -147,13 +163,28 @@ def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
     cem_candidates = grid[np.random.default_rng(0).integers(0, len(grid), settings.iterations * settings.samples)]
     with torch.no_grad():
         _, seconds = timed(lambda: crop_scores(policy, state, cem_candidates, revealed, 1))
-    rows.append({"plant": setup.name, "method": "naive loop, batch 1, float32", "search": "CEM's 900 candidates",
-                 "seconds": seconds, "scored": len(cem_candidates)})
+    rows.append(
+        {
+            "plant": setup.name,
+            "method": "naive loop, batch 1, float32",
+            "search": "CEM's 900 candidates",
+            "seconds": seconds,
+            "scored": len(cem_candidates),
+        }
+    )
     if authors:
         scores, seconds = timed(lambda: crop_scores(policy, state, grid, revealed, AUTHORS_BATCH))
-        rows.append({"plant": setup.name, "method": "authors' algorithm, batches of 300, float32",
-                     "search": "exhaustive", "seconds": seconds, "scored": len(grid), "best": int(scores.max()),
-                     "push": grid[int(np.argmax(scores))]})
+        rows.append(
+            {
+                "plant": setup.name,
+                "method": "authors' algorithm, batches of 300, float32",
+                "search": "exhaustive",
+                "seconds": seconds,
+                "scored": len(grid),
+                "best": int(scores.max()),
+                "push": grid[int(np.argmax(scores))],
+            }
+        )
     return rows
 
 
@@ -165,9 +196,15 @@ def table(rows: list[dict]) -> str:
     authors = {r["plant"]: r["seconds"] for r in rows if r["method"].startswith("authors")}
     for r in rows:
         best = f"{r['best']} ({np.round(r['push'], 3).tolist()})" if "best" in r else "-"
-        ratio = f"{authors[r['plant']] / r['seconds']:.0f}x faster" if r["plant"] in authors and r["search"] == "exhaustive" and not r["method"].startswith("authors") else "-"
+        ratio = (
+            f"{authors[r['plant']] / r['seconds']:.0f}x faster"
+            if r["plant"] in authors and r["search"] == "exhaustive" and not r["method"].startswith("authors")
+            else "-"
+        )
         flops = f"{r['gflops']:.0f} ({r['probe_gflops']:.0f})" if "gflops" in r else "-"
-        lines.append(f"| {r['plant']} | {r['method']} | {r['search']} | {r['seconds']:.3f} s | {r['scored']} | {best} | {ratio} | {flops} |")
+        lines.append(
+            f"| {r['plant']} | {r['method']} | {r['search']} | {r['seconds']:.3f} s | {r['scored']} | {best} | {ratio} | {flops} |"
+        )
     return "\n".join(lines)
 
 
@@ -176,7 +213,12 @@ def main() -> None:
     parser.add_argument("--checkpoint", action="append", default=[], help="SRPNet checkpoints (default: the project's)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2, this machine's cores)")
     parser.add_argument("--repeats", type=int, default=3, help="timed repeats of each planner step (median)")
-    parser.add_argument("--authors-plants", nargs="*", default=["vines"], help="plants to time the authors' algorithm on (the Dracaena's takes minutes)")
+    parser.add_argument(
+        "--authors-plants",
+        nargs="*",
+        default=["vines"],
+        help="plants to time the authors' algorithm on (the Dracaena's takes minutes)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     paths = [Path(p) for p in args.checkpoint] or [PRETRAINED_DIR / "vines", PRETRAINED_DIR / "dracaena"]

@@ -115,7 +115,9 @@ def main() -> None:
             first.policy_config(**size, dtype="float32"),
             first.episodes["train"][: max(1, args.cache_pushes // 10)],
         )
-        paths = [("in-memory", first)] + ([] if args.skip_lerobot else [(f"lerobot-train, {layout(d)} maps", d) for d in datasets])
+        paths = [("in-memory", first)] + (
+            [] if args.skip_lerobot else [(f"lerobot-train, {layout(d)} maps", d) for d in datasets]
+        )
         for path, data in paths:
             speeds = {}
             for precision in args.precisions:
@@ -134,12 +136,17 @@ def main() -> None:
             rows.append((network, path, speeds))
             if path != "in-memory" and path not in data_only:
                 data_only[path] = data_only_samples_per_second(policy, data, args.batch_size, args.workers, args.steps)
-    print(f"\nbatch {args.batch_size}, {args.steps} timed steps, {torch.get_num_threads()} torch threads, "
-          f"{args.workers} DataLoader workers\n")
+    print(
+        f"\nbatch {args.batch_size}, {args.steps} timed steps, {torch.get_num_threads()} torch threads, "
+        f"{args.workers} DataLoader workers\n"
+    )
     print("| network | path | " + " | ".join(args.precisions) + " |")
     print("|---|---|" + "---|" * len(args.precisions))
     for network, path, speeds in rows:
-        cells = [f"{speeds[p]:.1f} ({speeds[p] / speeds[args.precisions[0]]:.1f}x)" if p in speeds else "-" for p in args.precisions]
+        cells = [
+            f"{speeds[p]:.1f} ({speeds[p] / speeds[args.precisions[0]]:.1f}x)" if p in speeds else "-"
+            for p in args.precisions
+        ]
         print(f"| {network} | {path} | " + " | ".join(cells) + " |")
     memory = {network: speeds for network, path, speeds in rows if path == "in-memory"}
     print("\nlerobot-train against the in-memory path (slow-down, same network and precision):")
@@ -149,8 +156,10 @@ def main() -> None:
     print("\nthe data path alone (decode + crop, no network) and the datasets on disk:")
     for data, (path, speed) in zip(datasets, data_only.items(), strict=False):
         pushes = LeRobotDatasetMetadata(data.repo_id, root=data.root).total_frames
-        print(f"- {path}: {speed:.1f} samples/s; {disk_mb(data.root):.1f} MB for {pushes} pushes "
-              f"({disk_mb(data.root) * 1000 / pushes:.0f} kB per push)")
+        print(
+            f"- {path}: {speed:.1f} samples/s; {disk_mb(data.root):.1f} MB for {pushes} pushes "
+            f"({disk_mb(data.root) * 1000 / pushes:.0f} kB per push)"
+        )
 
 
 if __name__ == "__main__":

@@ -75,17 +75,17 @@ def lerobot_record_command(root: Path, *options: str, plant: str = "vines", push
     """The stock lerobot-record on a tiny simulated plant, with the random-push teleoperator (argv)."""
     size = "--robot.sim.size=6" if plant == "vines" else "--robot.sim.size=8"  # vines, or Dracaena leaves
     return [
-            str(BIN / "lerobot-record"),
-            "--robot.type=ppg_sim",
-            f"--robot.sim.plant={plant}",
-            size,
-            "--robot.sim.camera_width=64",
-            "--robot.sim.camera_height=64",
-            "--teleop.type=ppg_random_push",
-            f"--teleop.plant={plant}",
-            f"--teleop.pushes_per_trial={pushes}",
-            *record_dataset_flags("local/ppg_sim_test", root, episodes, episode_time_s=pushes + 1),
-            *options,
+        str(BIN / "lerobot-record"),
+        "--robot.type=ppg_sim",
+        f"--robot.sim.plant={plant}",
+        size,
+        "--robot.sim.camera_width=64",
+        "--robot.sim.camera_height=64",
+        "--teleop.type=ppg_random_push",
+        f"--teleop.plant={plant}",
+        f"--teleop.pushes_per_trial={pushes}",
+        *record_dataset_flags("local/ppg_sim_test", root, episodes, episode_time_s=pushes + 1),
+        *options,
     ]
 
 

@@ -31,13 +31,15 @@ def main() -> None:
     def upload_folder(self, repo_id, folder_path, **kwargs):
         folder = Path(folder_path)  # a temporary folder, gone after the call
         readme = folder / "README.md"
-        calls.append({
-            "call": "upload_folder",
-            "repo_id": repo_id,
-            "files": sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file()),
-            "readme": readme.read_text() if readme.is_file() else None,
-            **{k: str(v) for k, v in kwargs.items()},
-        })
+        calls.append(
+            {
+                "call": "upload_folder",
+                "repo_id": repo_id,
+                "files": sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file()),
+                "readme": readme.read_text() if readme.is_file() else None,
+                **{k: str(v) for k, v in kwargs.items()},
+            }
+        )
         save()
         return SimpleNamespace(oid="0" * 40, repo_url=SimpleNamespace(url=f"https://stub.hub/{repo_id}"))
 

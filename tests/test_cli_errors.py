@@ -11,12 +11,18 @@ from ppg_lerobot.cli import USER_ERROR_EXIT, user_errors_exit_cleanly
 from ppg_lerobot.plants import get_plant
 
 USER_ERRORS = {  # command line -> what the message must name
-    "missing dataset": (["ppg-label", "--source_repo_id=me/x", "--source_root=/nonexistent/ppg", "--target_root=/tmp/x"],
-                        "No LeRobot dataset at /nonexistent/ppg"),
-    "unknown plant": (["ppg-benchmark", "--sim.plant=cactus", "--output_dir=/tmp/x"],
-                      "Unknown plant 'cactus'; choose one of"),
-    "missing checkpoint": (["ppg-publish-policy", "--policy_path=/nonexistent/run", "--repo_id=me/srpnet"],
-                           "Cannot load an SRPNet policy from /nonexistent/run"),
+    "missing dataset": (
+        ["ppg-label", "--source_repo_id=me/x", "--source_root=/nonexistent/ppg", "--target_root=/tmp/x"],
+        "No LeRobot dataset at /nonexistent/ppg",
+    ),
+    "unknown plant": (
+        ["ppg-benchmark", "--sim.plant=cactus", "--output_dir=/tmp/x"],
+        "Unknown plant 'cactus'; choose one of",
+    ),
+    "missing checkpoint": (
+        ["ppg-publish-policy", "--policy_path=/nonexistent/run", "--repo_id=me/srpnet"],
+        "Cannot load an SRPNet policy from /nonexistent/run",
+    ),
 }
 
 

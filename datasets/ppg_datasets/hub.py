@@ -12,8 +12,8 @@ import draccus
 import numpy as np
 
 from ppg_lerobot.cli import user_errors_exit_cleanly
-from ppg_lerobot.paper import CITATION, PAPER, PROJECT_URL
 from ppg_lerobot.features import ACTION_KEY, SCENE_SEED, SCENE_VARIANT, STATE
+from ppg_lerobot.paper import CITATION, PAPER, PROJECT_URL
 
 from .reading import LABELS_FILE, open_dataset
 from .schema import check_interaction_log, scenes_of

@@ -176,7 +176,11 @@ def incomplete_trials(log: InteractionLog, found: list[RecordedTrial], states: n
     if not any(t.ended for t in found):
         return []  # not recorded in trials (e.g. lerobot-rollout): nothing to compare with
     return [
-        {"scene_seed": log.value(states[t.first], SCENE_SEED), "source_frames": [t.first, t.last], "pushes": len(t.pushes)}
+        {
+            "scene_seed": log.value(states[t.first], SCENE_SEED),
+            "source_frames": [t.first, t.last],
+            "pushes": len(t.pushes),
+        }
         for t in found
         if not t.ended
     ]
@@ -194,7 +198,6 @@ def warn_incomplete(incomplete: list[dict], root: Path) -> None:
             root,
             trial["pushes"],
         )
-
 
 
 def episode_groups(split: dict[str, list[int]], pushes: list[int]) -> dict[str, list[list[int]]]:

@@ -11,12 +11,12 @@ import numpy as np
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
 
+from ppg_lerobot.actions import Push
 from ppg_lerobot.augmentation import Augmentation
 from ppg_lerobot.baselines import baseline_chooser
 from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED
 from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, MapImages
 from ppg_lerobot.label_storage import batch_labels, has_labels
-from ppg_lerobot.actions import Push
 from ppg_lerobot.model import Crops, RevealPredictor, crop_at_pushes, crop_origin, crops_of_one_map, median_blur
 from ppg_lerobot.planner import PPG, MapState, NetworkModel, PushChooser, RevealedSpace
 
@@ -141,7 +141,9 @@ class SRPNetPolicy(PreTrainedPolicy):
     def reveal_model(self) -> NetworkModel:
         """The network as the planner uses it (see ``ppg_lerobot.planner.NetworkModel``; plans in eval mode)."""
         config = self.config
-        return NetworkModel(config.setup, self.model, config.reveal_threshold, config.torch_dtype, config.planner_batch_size)
+        return NetworkModel(
+            config.setup, self.model, config.reveal_threshold, config.torch_dtype, config.planner_batch_size
+        )
 
     def push_chooser(self, method: str | None = None) -> PushChooser:
         """What picks the pushes in ``select_action``: PPG with this network, or one of the baselines."""

@@ -24,8 +24,8 @@ import torch
 from lerobot_policy_srpnet import PRETRAINED_DIR
 from tqdm import tqdm
 
-from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.baselines import baseline_chooser, baseline_names
+from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.evaluation import mean_ci
 from ppg_lerobot.planner import PushChooser
 from ppg_lerobot.plants import get_plant, plant_setup
@@ -207,7 +207,9 @@ def finished_trials(out: Path, cfg: BenchmarkConfig) -> list[dict]:
         try:
             records.append(json.loads(line))
         except json.JSONDecodeError:
-            logger.warning("%s line %d was cut short (the run was killed while writing it): that trial runs again", log, number)
+            logger.warning(
+                "%s line %d was cut short (the run was killed while writing it): that trial runs again", log, number
+            )
     log.write_text("".join(json.dumps(r) + "\n" for r in records))
     saved.write_text(json.dumps(config, indent=1))
     return records
@@ -225,7 +227,9 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
         done.add(job_key(experiment, record["setting"], record["key"], record["seed"], len(record["revealed_cm2"]) - 1))
     todo = [j for j in jobs if job_key(j.experiment, j.setting.name, j.method, j.seed, j.steps) not in done]
     if done:
-        logger.info("Resuming %s: %d of %d trials finished before, %d to run", out, len(jobs) - len(todo), len(jobs), len(todo))
+        logger.info(
+            "Resuming %s: %d of %d trials finished before, %d to run", out, len(jobs) - len(todo), len(jobs), len(todo)
+        )
     context = multiprocessing.get_context("spawn")  # MuJoCo's EGL renderer does not survive fork
     log = out / TRIALS_FILE  # every finished trial at once, so an interrupted run keeps them
     with context.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg,)) as pool, log.open("a") as sink:
@@ -271,7 +275,10 @@ def write_trial_pictures(cfg: BenchmarkConfig, out: Path) -> Path:
     strip = save_trial_strip(out / "trial_strip.png", wmap, steps, predicted, threshold)
     logger.info("Trial strip (%s, seed %d, %s): %s", setting.name, cfg.seed, chooser.name, strip)
     try:
-        logger.info("Rerun recording of the same trial: %s", save_trial_rerun(out / "trial.rrd", wmap, steps, predicted, threshold))
+        logger.info(
+            "Rerun recording of the same trial: %s",
+            save_trial_rerun(out / "trial.rrd", wmap, steps, predicted, threshold),
+        )
     except ImportError as err:
         logger.info("No rerun recording: %s", err)
     return strip

@@ -16,8 +16,8 @@ import draccus
 import numpy as np
 from lerobot.cameras import CameraConfig
 
-from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.arm import ArmCalibration, Envelope, fit_rigid_transform, rms
+from ppg_lerobot.cli import user_errors_exit_cleanly
 
 from .config_rgbd_camera import RealSenseRGBDCameraConfig
 from .franka_arm import Dynamics, FrankaArm

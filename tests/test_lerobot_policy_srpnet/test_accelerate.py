@@ -41,8 +41,14 @@ def accelerate_two_processes() -> tuple[str, ...]:
     """accelerate 1.16 has no --multi_cpu, and --cpu starts one process; --multi_gpu on a CPU-only host
     starts two processes that choose gloo."""
     return (
-        str(BIN / "accelerate"), "launch", "--multi_gpu", "--num_processes=2", "--num_machines=1",
-        "--mixed_precision=no", "--dynamo_backend=no", f"--main_process_port={free_port()}",
+        str(BIN / "accelerate"),
+        "launch",
+        "--multi_gpu",
+        "--num_processes=2",
+        "--num_machines=1",
+        "--mixed_precision=no",
+        "--dynamo_backend=no",
+        f"--main_process_port={free_port()}",
     )
 
 
@@ -56,7 +62,9 @@ def test_two_processes_train_srpnet_to_a_checkpoint_that_plans(request, tmp_path
     fixture, variant_flags = VARIANTS[variant]
     labelled = request.getfixturevalue(fixture)
     flags = [*TRAIN, *variant_flags]
-    result = lerobot_train(labelled, tmp_path / "ddp", *flags, steps=4, batch_size=2, launcher=accelerate_two_processes())
+    result = lerobot_train(
+        labelled, tmp_path / "ddp", *flags, steps=4, batch_size=2, launcher=accelerate_two_processes()
+    )
     log = result.stdout + result.stderr
     assert result.returncode == 0, log[-3000:]
     assert "Effective batch size: 2 x 2 = 4" in log  # batch per process x world size

@@ -98,7 +98,9 @@ def test_lerobot_train_trains_srpnet_and_fine_tunes_its_checkpoint(labelled_vine
 
 @pytest.mark.slow
 def test_a_checkpoint_trained_in_bfloat16_records_it_and_plans_in_float32(labelled_vines, tmp_path):
-    result = lerobot_train(labelled_vines, tmp_path / "run", "--policy.type=srpnet", "--policy.dtype=bfloat16", *TINY_SRPNET_FLAGS)
+    result = lerobot_train(
+        labelled_vines, tmp_path / "run", "--policy.type=srpnet", "--policy.dtype=bfloat16", *TINY_SRPNET_FLAGS
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     checkpoint = tmp_path / "run" / "checkpoints" / "000003" / "pretrained_model"
     assert json.loads((checkpoint / "config.json").read_text())["dtype"] == "bfloat16"
@@ -106,7 +108,11 @@ def test_a_checkpoint_trained_in_bfloat16_records_it_and_plans_in_float32(labell
     config.dtype = "float32"  # what --policy.dtype=float32 does in a LeRobot CLI
     policy = SRPNetPolicy.from_pretrained(checkpoint, config=config)
     assert policy.reveal_model().dtype == torch.float32 and not policy.model.channels_last
-    frame = {k: v[None] for k, v in LeRobotDataset("local/vines_all", root=labelled_vines)[0].items() if isinstance(v, torch.Tensor)}
+    frame = {
+        k: v[None]
+        for k, v in LeRobotDataset("local/vines_all", root=labelled_vines)[0].items()
+        if isinstance(v, torch.Tensor)
+    }
     push = policy.select_action(frame)
     assert VINES.action_space.is_feasible(Push.from_array(push[0].numpy()))
 
@@ -197,7 +203,12 @@ def test_lerobot_rollout_runs_the_planner_on_the_simulated_robot(labelled_vines,
 @pytest.mark.slow
 def test_lerobot_train_pushes_srpnet_with_its_card_to_the_hub(labelled_vines, tmp_path):
     record = tmp_path / "calls.json"
-    flags = ["--policy.type=srpnet", *TINY_SRPNET_FLAGS, "--policy.push_to_hub=true", "--policy.repo_id=me/srpnet_vines"]
+    flags = [
+        "--policy.type=srpnet",
+        *TINY_SRPNET_FLAGS,
+        "--policy.push_to_hub=true",
+        "--policy.repo_id=me/srpnet_vines",
+    ]
     launcher = (sys.executable, str(Path(__file__).parents[1] / "stubbed_hub.py"), str(record))
     result = lerobot_train(labelled_vines, tmp_path / "run", *flags, launcher=launcher, command="lerobot-train")
     assert result.returncode == 0, result.stderr[-3000:]
@@ -217,7 +228,12 @@ def test_a_preset_sizes_the_network_and_explicit_fields_override_it():
     from lerobot_policy_srpnet import SRPNetConfig
 
     cpu = SRPNetConfig(preset="cpu")
-    assert (cpu.widths, cpu.network_size, cpu.action_channels, cpu.optimizer_lr) == ([16, 16, 32, 64, 128], 100, 128, 1e-3)
+    assert (cpu.widths, cpu.network_size, cpu.action_channels, cpu.optimizer_lr) == (
+        [16, 16, 32, 64, 128],
+        100,
+        128,
+        1e-3,
+    )
     paper = SRPNetConfig()
     assert (paper.widths, paper.network_size, paper.optimizer_lr) == ([64, 64, 128, 256, 512], 200, 1e-5)
     assert SRPNetConfig(preset="cpu", network_size=50).network_size == 50

@@ -217,8 +217,16 @@ def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tm
     episodes_before, frames_before = before.num_episodes, len(before)
     kept = {k: np.asarray(before.hf_dataset.with_format("numpy")[k]) for k in ("action", "observation.state")}
     assert episodes_before >= 2
-    resumed = lerobot_record(root, "--resume=true", "--robot.sim.seed=100", "--teleop.seed=100",
-                             "--teleop.trials=1", "--dataset.episode_time_s=5", pushes=3, episodes=1)
+    resumed = lerobot_record(
+        root,
+        "--resume=true",
+        "--robot.sim.seed=100",
+        "--teleop.seed=100",
+        "--teleop.trials=1",
+        "--dataset.episode_time_s=5",
+        pushes=3,
+        episodes=1,
+    )
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     after = LeRobotDataset("local/x", root=root)
     assert after.num_episodes == episodes_before + 1 and len(after) > frames_before
@@ -227,6 +235,8 @@ def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tm
         assert np.array_equal(np.asarray(columns[key])[:frames_before], values), key
     summary = label_dataset(LabelConfig("local/x", str(root), str(tmp_path / "labelled")))
     assert summary["pushes"] == complete_pushes(root)  # each complete push once, none against another scene
-    print(f"episodes {episodes_before} -> {after.num_episodes}, frames {frames_before} -> {len(after)}, "
-          f"{summary['pushes']} pushes labelled of {complete_pushes(root)} complete, "
-          f"incomplete trials {summary['incomplete_trials']}")
+    print(
+        f"episodes {episodes_before} -> {after.num_episodes}, frames {frames_before} -> {len(after)}, "
+        f"{summary['pushes']} pushes labelled of {complete_pushes(root)} complete, "
+        f"incomplete trials {summary['incomplete_trials']}"
+    )

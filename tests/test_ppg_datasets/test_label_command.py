@@ -287,9 +287,15 @@ def test_a_trial_the_recording_cut_short_is_reported_loudly(tmp_path):
     recorded = lerobot_record(tmp_path / "raw", "--teleop.trials=2", "--dataset.episode_time_s=7", pushes=3)
     assert recorded.returncode == 0, recorded.stderr[-3000:]
     result = subprocess.run(
-        [str(BIN / "ppg-label"), "--source_repo_id=local/x", f"--source_root={tmp_path / 'raw'}",
-         f"--target_root={tmp_path / 'labelled'}"],
-        capture_output=True, text=True, timeout=300,
+        [
+            str(BIN / "ppg-label"),
+            "--source_repo_id=local/x",
+            f"--source_root={tmp_path / 'raw'}",
+            f"--target_root={tmp_path / 'labelled'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads((tmp_path / "labelled" / "meta" / "ppg_labels.json").read_text())
@@ -304,9 +310,18 @@ def test_a_trial_the_recording_cut_short_is_reported_loudly(tmp_path):
 def test_lerobot_dataset_viz_shows_raw_and_labelled_datasets(recorded_vines, labelled_vines, tmp_path):
     for name, root in (("raw", recorded_vines), ("labelled", labelled_vines)):
         result = subprocess.run(
-            [str(BIN / "lerobot-dataset-viz"), "--repo-id=local/x", f"--root={root}", "--episode-index=0",
-             "--save=1", f"--output-dir={tmp_path / name}", "--num-workers=0"],
-            capture_output=True, text=True, timeout=300,
+            [
+                str(BIN / "lerobot-dataset-viz"),
+                "--repo-id=local/x",
+                f"--root={root}",
+                "--episode-index=0",
+                "--save=1",
+                f"--output-dir={tmp_path / name}",
+                "--num-workers=0",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
         )
         assert result.returncode == 0, result.stderr[-3000:]
         assert (tmp_path / name / "local_x_episode_0.rrd").stat().st_size > 10_000, name

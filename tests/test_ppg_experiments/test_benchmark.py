@@ -87,8 +87,11 @@ def test_a_killed_benchmark_resumes_where_it_stopped_and_ends_as_an_uninterrupte
     whole = run_command("ppg-benchmark", f"--output_dir={tmp_path / 'whole'}", *TINY_BENCHMARK)
     assert whole.returncode == 0, whole.stderr[-3000:]
     out = tmp_path / "killed"
-    run = subprocess.Popen([str(BIN / "ppg-benchmark"), f"--output_dir={out}", *TINY_BENCHMARK],
-                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    run = subprocess.Popen(
+        [str(BIN / "ppg-benchmark"), f"--output_dir={out}", *TINY_BENCHMARK],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     log = out / "trials.jsonl"
     deadline = time.monotonic() + 240
     while not (log.is_file() and len(log.read_text().splitlines()) >= 3):

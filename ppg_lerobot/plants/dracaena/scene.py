@@ -60,7 +60,6 @@ class DracaenaParams:
     tool_length: float = 0.3
 
 
-
 def _leaf_xml(p: DracaenaParams, rng: np.random.Generator, j: int, azimuth: float, height: float) -> str:
     length = rng.uniform(*p.leaf_length)
     seg = length / p.n_segments
