@@ -40,6 +40,7 @@ from ppg_lerobot.features import (
     STATE,
 )
 from ppg_lerobot.geometry import MapImages
+from ppg_lerobot.integrity import write_checksums
 from ppg_lerobot.label_storage import label_features, label_frame
 from ppg_lerobot.labels import Label, LabelRule, check_rule
 from ppg_lerobot.plants import PlantSetup
@@ -300,6 +301,7 @@ def label_dataset(cfg: LabelConfig) -> dict:
     origin, stats = _write_labelled(job, repo_id, partial, groups, labelled_trials)
     summary = _summary(cfg, repo_id, job, groups, origin, stats, skipped, incomplete)
     (partial / LABELS_FILE).write_text(json.dumps(summary, indent=2))
+    write_checksums(partial)
     if target_root.exists():
         shutil.rmtree(target_root)
     partial.rename(target_root)

@@ -16,6 +16,7 @@ from ppg_lerobot.augmentation import Augmentation
 from ppg_lerobot.baselines import baseline_chooser
 from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED
 from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, MapImages
+from ppg_lerobot.integrity import verify_checksums
 from ppg_lerobot.label_storage import batch_labels, has_labels
 from ppg_lerobot.model import Crops, RevealPredictor, crop_at_pushes, crop_origin, crops_of_one_map, median_blur
 from ppg_lerobot.planner import PPG, MapState, NetworkModel, PushChooser, RevealedSpace
@@ -36,6 +37,7 @@ class SRPNetPolicy(PreTrainedPolicy):
         dataset_meta = kwargs.get("dataset_meta")
         if dataset_meta is not None:
             check_labelled(dataset_meta.features, config)
+            verify_checksums(dataset_meta.root)  # lerobot-train: damage that decodes would train silently
         self.config = config
         self.model = RevealPredictor(
             config.setup.action_space,

@@ -9,6 +9,8 @@ from lerobot.utils.feature_utils import dataset_to_policy_features
 from lerobot_policy_srpnet.configuration_srpnet import SRPNetConfig
 from ppg_datasets.reading import LABELS_FILE
 
+from ppg_lerobot.integrity import verify_checksums
+
 AP_FILE = "ap.json"  # beside a checkpoint: the AP it reached, and on which data
 
 
@@ -50,6 +52,7 @@ class LabelledDataset:
         if not args.root:
             raise ValueError("Give the labelled dataset with --dataset.root (and --dataset.repo_id)")
         root = Path(args.root)
+        verify_checksums(root)  # before anything is read: damage that decodes would score silently wrong
         episodes = episodes_by_split(root)
         info = json.loads((root / "meta" / "info.json").read_text())
         labels = root / LABELS_FILE

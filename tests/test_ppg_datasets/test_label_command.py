@@ -325,3 +325,30 @@ def test_lerobot_dataset_viz_shows_raw_and_labelled_datasets(recorded_vines, lab
         )
         assert result.returncode == 0, result.stderr[-3000:]
         assert (tmp_path / name / "local_x_episode_0.rrd").stat().st_size > 10_000, name
+
+
+@pytest.mark.slow
+def test_damage_that_still_decodes_is_refused_before_scoring_or_training(labelled_vines, tmp_path):
+    from ppg_experiments.experiment import DatasetArgs, LabelledDataset
+
+    from ppg_lerobot.integrity import CHECKSUMS_FILE, DamagedDatasetError, verify_checksums
+
+    assert verify_checksums(labelled_vines)  # ppg-label wrote them
+    copy = tmp_path / "copy"
+    shutil.copytree(labelled_vines, copy)
+    data = next((copy / "data").rglob("*.parquet"))
+    raw = bytearray(data.read_bytes())
+    raw[len(raw) // 2] ^= 0x10  # one bit inside the row data
+    data.write_bytes(bytes(raw))
+    with pytest.raises(DamagedDatasetError, match=r"data/chunk-000/file-000.parquet differs from what ppg-label wrote"):
+        LabelledDataset.open(DatasetArgs("local/x", str(copy)))
+    from lerobot.datasets import LeRobotDatasetMetadata
+    from lerobot_policy_srpnet import SRPNetPolicy
+
+    config = LabelledDataset.open(DatasetArgs("local/x", str(labelled_vines))).policy_config(
+        widths=[8, 8, 16, 16, 32], network_size=50
+    )
+    with pytest.raises(DamagedDatasetError):  # what lerobot-train builds the policy with
+        SRPNetPolicy(config, dataset_meta=LeRobotDatasetMetadata("local/x", root=copy))
+    (copy / CHECKSUMS_FILE).unlink()  # an earlier version's labelled dataset: nothing to check
+    assert not verify_checksums(copy)
