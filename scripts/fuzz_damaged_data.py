@@ -61,10 +61,23 @@ def ap_outcome(policy: Path, root: Path, clean: dict | None) -> tuple[str, str]:
 
 def train_outcome(root: Path, out: Path) -> tuple[str, str]:
     run = subprocess.run(
-        [str(BIN / "lerobot-train"), "--policy.type=srpnet", *TINY, f"--dataset.root={root}",
-         "--dataset.repo_id=local/fuzz", "--steps=2", "--batch_size=2", "--save_freq=2", f"--output_dir={out}",
-         "--policy.device=cpu", "--num_workers=0", "--wandb.enable=false"],
-        capture_output=True, text=True, timeout=600,
+        [
+            str(BIN / "lerobot-train"),
+            "--policy.type=srpnet",
+            *TINY,
+            f"--dataset.root={root}",
+            "--dataset.repo_id=local/fuzz",
+            "--steps=2",
+            "--batch_size=2",
+            "--save_freq=2",
+            f"--output_dir={out}",
+            "--policy.device=cpu",
+            "--num_workers=0",
+            "--wandb.enable=false",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     if run.returncode == 0:
         return "trained", ""
@@ -81,7 +94,9 @@ def main() -> None:
     parser.add_argument("--train-every", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
-        "--drop-checksums", action="store_true", help="delete meta/ppg_checksums.json first: what the decoders alone catch"
+        "--drop-checksums",
+        action="store_true",
+        help="delete meta/ppg_checksums.json first: what the decoders alone catch",
     )
     args = parser.parse_args()
     rng = random.Random(args.seed)
@@ -106,7 +121,10 @@ def main() -> None:
             print(line, flush=True)
             shutil.rmtree(copy, ignore_errors=True)
     print(f"\nAP on {args.copies} damaged copies: " + ", ".join(f"{v} {k}" for k, v in sorted(ap_tally.items())))
-    print(f"lerobot-train on {sum(train_tally.values())} of them: " + ", ".join(f"{v} {k}" for k, v in sorted(train_tally.items())))
+    print(
+        f"lerobot-train on {sum(train_tally.values())} of them: "
+        + ", ".join(f"{v} {k}" for k, v in sorted(train_tally.items()))
+    )
     if ap_tally["SILENT WRONG"] and not args.drop_checksums:
         raise SystemExit(f"{ap_tally['SILENT WRONG']} silently wrong AP results")
 
