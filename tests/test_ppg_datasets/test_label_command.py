@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import BIN
+from conftest import BIN, run_command
 from lerobot.datasets import LeRobotDataset
 from ppg_datasets.label import DatasetReadError, LabelConfig, label_dataset
 from ppg_datasets.schema import SchemaError
@@ -30,16 +30,8 @@ def tree_digest(root: Path) -> dict[str, str]:
 def test_ppg_label_cli_labels_every_executed_push_and_leaves_the_source_alone(recorded_vines, tmp_path):
     before = tree_digest(recorded_vines)
     target = tmp_path / "labelled"
-    result = subprocess.run(
-        [
-            str(BIN / "ppg-label"),
-            "--source_repo_id=local/ppg_sim_test",
-            f"--source_root={recorded_vines}",
-            f"--target_root={target}",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
+    result = run_command(
+        "ppg-label", "--source_repo_id=local/ppg_sim_test", f"--source_root={recorded_vines}", f"--target_root={target}"
     )
     assert result.returncode == 0, result.stderr[-3000:]
     assert tree_digest(recorded_vines) == before
@@ -286,16 +278,11 @@ def test_a_trial_the_recording_cut_short_is_reported_loudly(tmp_path):
     # 2 trials of 3 pushes need 8 ticks; 7 s of recording ends the second one early
     recorded = lerobot_record(tmp_path / "raw", "--teleop.trials=2", "--dataset.episode_time_s=7", pushes=3)
     assert recorded.returncode == 0, recorded.stderr[-3000:]
-    result = subprocess.run(
-        [
-            str(BIN / "ppg-label"),
-            "--source_repo_id=local/x",
-            f"--source_root={tmp_path / 'raw'}",
-            f"--target_root={tmp_path / 'labelled'}",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
+    result = run_command(
+        "ppg-label",
+        "--source_repo_id=local/x",
+        f"--source_root={tmp_path / 'raw'}",
+        f"--target_root={tmp_path / 'labelled'}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads((tmp_path / "labelled" / "meta" / "ppg_labels.json").read_text())
