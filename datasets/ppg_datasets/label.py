@@ -5,11 +5,12 @@
 
 The labelled dataset holds the recording's trials (one plant each, from a reset to the next; one per
 episode, or two when a trial has a single push) and one frame per executed push: the scene before it (workspace maps, state), the
-push, ``observation.revealed`` and ``observation.revealed_valid`` on the workspace map (and, for the
-Dracaena, the aligned height decrease ``observation.height_drop``). Its episodes are ordered train, val,
-test (8:1:1 by trial, shuffled with ``split_seed``) and LeRobot's ``splits`` in ``meta/info.json`` give
-their ranges; ``meta/ppg_labels.json`` records the rule, the split, where every episode came from and the
-label statistics. The source is only read. The result is written next to the target and moved into place
+push, and its labels on the workspace map (the label image ``observation.revealed``: revealed and valid;
+for the Dracaena also the aligned height decrease ``observation.height_drop``; see
+``ppg_lerobot.label_storage``). Its episodes are ordered train, val, test (8:1:1 by trial, shuffled with
+``split_seed``) and LeRobot's ``splits`` in ``meta/info.json`` give their ranges; ``meta/ppg_labels.json``
+records the rule, the split, where every episode came from, the trials the recording cut short and the
+label statistics, and ``meta/ppg_checksums.json`` the SHA-256 of every file. The source is only read. The result is written next to the target and moved into place
 when complete, so an interrupted run leaves nothing that loads as a dataset.
 """
 
