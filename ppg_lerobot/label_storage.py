@@ -95,7 +95,6 @@ def batch_labels(batch: dict[str, torch.Tensor], metres_per_depth_unit: float) -
 
 def frame_labels(item: dict[str, torch.Tensor], metres_per_depth_unit: float) -> BatchLabels:
     """The labels of one frame of a labelled dataset (``dataset[i]``), each (H, W)."""
-    keys = [k for k in (REVEALED, REVEALED_VALID, HEIGHT_DROP) if k in item]
-    labels = batch_labels({k: item[k][None] for k in keys}, metres_per_depth_unit)
+    labels = batch_labels({k: item[k][None] for k in label_keys(item)}, metres_per_depth_unit)
     drop = None if labels.height_drop is None else labels.height_drop[0]
     return BatchLabels(labels.revealed[0], labels.valid[0], drop)

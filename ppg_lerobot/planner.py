@@ -42,6 +42,16 @@ class MapState:
         rgb = torch.from_numpy(np.ascontiguousarray(maps.rgb)).permute(2, 0, 1).float() / 255
         return cls(rgb, height[0], torch.from_numpy(np.asarray(maps.valid, dtype=bool)))
 
+    def planes(self) -> torch.Tensor:
+        """rgb, height and depth_valid as one (5, H, W) tensor, which ``crops_of_planes`` cuts."""
+        return torch.cat([self.rgb, self.height, self.depth_valid[None].float()])
+
+
+def crops_of_planes(wmap, planes: torch.Tensor, actions: torch.Tensor, size: int) -> Crops:
+    """The crops a crop-based model takes, cut from ``MapState.planes`` at each push's start."""
+    cut = crops_of_one_map(wmap, planes, actions, size)
+    return Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, actions)
+
 
 class RevealModel(Protocol):
     """What the planner asks of a model: prepare one observation, then count, for each push, the pixels of
@@ -81,12 +91,11 @@ class CropModel:
         self.batch_size = batch_size
 
     def prepare(self, state: MapState) -> torch.Tensor:
-        return torch.cat([state.rgb, state.height, state.depth_valid[None].float()])
+        return state.planes()
 
     def count(self, maps: torch.Tensor, actions: torch.Tensor, counted: torch.Tensor) -> torch.Tensor:
         def batch(part: slice) -> torch.Tensor:
-            cut = crops_of_one_map(self.setup.workspace_map, maps, actions[part], self.crop_size)
-            predicted = self.predict(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, actions[part]))
+            predicted = self.predict(crops_of_planes(self.setup.workspace_map, maps, actions[part], self.crop_size))
             return count_pixels(predicted >= self.threshold, counted[part])
 
         return in_batches(batch, len(actions), self.batch_size)

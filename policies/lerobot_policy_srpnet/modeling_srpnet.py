@@ -18,8 +18,8 @@ from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEAL
 from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, MapImages
 from ppg_lerobot.integrity import verify_checksums
 from ppg_lerobot.label_storage import batch_labels, has_labels
-from ppg_lerobot.model import Crops, RevealPredictor, crop_at_pushes, crop_origin, crops_of_one_map, median_blur
-from ppg_lerobot.planner import PPG, MapState, NetworkModel, PushChooser, RevealedSpace
+from ppg_lerobot.model import Crops, RevealPredictor, crop_at_pushes, crop_origin, median_blur
+from ppg_lerobot.planner import PPG, MapState, NetworkModel, PushChooser, RevealedSpace, crops_of_planes
 
 from .configuration_srpnet import DEPTH_UNITS, SRPNET, SRPNetConfig
 from .model_card import model_card
@@ -129,10 +129,9 @@ class SRPNetPolicy(PreTrainedPolicy):
         config, wmap = self.config, self.config.setup.workspace_map
         state = MapState.from_maps(maps, config.model_inputs.height_scaling.median_blur)
         actions = torch.as_tensor(push.to_array(), dtype=torch.float32)[None]
-        planes = torch.cat([state.rgb, state.height, state.depth_valid[None].float()])
-        cut = crops_of_one_map(wmap, planes, actions, config.crop_size)
+        crops = crops_of_planes(wmap, state.planes(), actions, config.crop_size)
         was_training = self.training
-        probability = self.eval().predict_revealed(Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, actions))
+        probability = self.eval().predict_revealed(crops)
         self.train(was_training)
         rows, cols = crop_origin(wmap, actions[:, 0], actions[:, 1], config.crop_size)
         full = np.zeros(wmap.shape, dtype=np.float32)

@@ -221,11 +221,9 @@ def random_policy_and_state(setup, dtype: str, **overrides):
 
 
 def crops_of(setup, state, pushes):
-    from ppg_lerobot.model import Crops, crops_of_one_map
+    from ppg_lerobot.planner import crops_of_planes
 
-    maps = torch.cat([state.rgb, state.height, state.depth_valid[None].float()])
-    cut = crops_of_one_map(setup.workspace_map, maps, pushes, 200)
-    return Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, pushes)
+    return crops_of_planes(setup.workspace_map, state.planes(), pushes, 200)
 
 
 def some_pushes_and_c_t(setup):
