@@ -15,6 +15,10 @@ USER_ERRORS = {  # command line -> what the message must name
         ["ppg-label", "--source_repo_id=me/x", "--source_root=/nonexistent/ppg", "--target_root=/tmp/x"],
         "No LeRobot dataset at /nonexistent/ppg",
     ),
+    "missing recording": (
+        ["ppg-repair-recording", "--root=/nonexistent/ppg"],
+        "No recording at /nonexistent/ppg",
+    ),
     "unknown plant": (
         ["ppg-benchmark", "--sim.plant=cactus", "--output_dir=/tmp/x"],
         "Unknown plant 'cactus'; choose one of",

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import lerobot_record, lerobot_record_command
+from conftest import lerobot_record, lerobot_record_command, run_command
 from lerobot.datasets import LeRobotDataset
 from lerobot.robots.utils import make_robot_from_config
 from lerobot.teleoperators.utils import make_teleoperator_from_config
@@ -195,28 +195,22 @@ def complete_pushes(root: Path) -> int:
     )
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
-def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tmp_path, stop):
-    """Ctrl-C, or SIGTERM (which the ppg robots turn into Ctrl-C), in the middle of a trial: LeRobot keeps
-    the finished episodes, resuming appends, and every complete push is labelled once."""
-    from ppg_datasets.label import LabelConfig, label_dataset
-
-    root = tmp_path / "dataset"
-    # trials of 3 pushes in 3 s episodes: trials straddle episodes, so the kill cuts one
+def stop_recording_in_its_third_episode(root, stop: signal.Signals) -> None:
+    """A recording of trials of 3 pushes in 3 s episodes (trials straddle episodes, so stopping cuts
+    one), stopped with ``stop`` 1.5 s into its third episode."""
     command = lerobot_record_command(root, "--teleop.trials=4", "--dataset.episode_time_s=3", pushes=3, episodes=6)
     recording = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 240
     while saved_episodes(root) < 2:
         assert recording.poll() is None and time.monotonic() < deadline, "the recording never saved 2 episodes"
         time.sleep(0.2)
-    time.sleep(1.5)  # into the third episode
+    time.sleep(1.5)
     recording.send_signal(stop)
     recording.wait(timeout=120)
-    before = LeRobotDataset("local/x", root=root)
-    episodes_before, frames_before = before.num_episodes, len(before)
-    kept = {k: np.asarray(before.hf_dataset.with_format("numpy")[k]) for k in ("action", "observation.state")}
-    assert episodes_before >= 2
+
+
+def resume_with_one_trial(root) -> None:
+    """--resume=true with seeds past the plants recorded before (see the README)."""
     resumed = lerobot_record(
         root,
         "--resume=true",
@@ -228,6 +222,22 @@ def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tm
         episodes=1,
     )
     assert resumed.returncode == 0, resumed.stderr[-3000:]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tmp_path, stop):
+    """Ctrl-C, or SIGTERM (which the ppg robots turn into Ctrl-C), in the middle of a trial: LeRobot keeps
+    the finished episodes, resuming appends, and every complete push is labelled once."""
+    from ppg_datasets.label import LabelConfig, label_dataset
+
+    root = tmp_path / "dataset"
+    stop_recording_in_its_third_episode(root, stop)
+    before = LeRobotDataset("local/x", root=root)
+    episodes_before, frames_before = before.num_episodes, len(before)
+    kept = {k: np.asarray(before.hf_dataset.with_format("numpy")[k]) for k in ("action", "observation.state")}
+    assert episodes_before >= 2
+    resume_with_one_trial(root)
     after = LeRobotDataset("local/x", root=root)
     assert after.num_episodes == episodes_before + 1 and len(after) > frames_before
     columns = after.hf_dataset.with_format("numpy")
@@ -239,4 +249,57 @@ def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tm
         f"episodes {episodes_before} -> {after.num_episodes}, frames {frames_before} -> {len(after)}, "
         f"{summary['pushes']} pushes labelled of {complete_pushes(root)} complete, "
         f"incomplete trials {summary['incomplete_trials']}"
+    )
+
+
+def frames_per_episode(columns) -> list[int]:
+    """Each episode's frame count, checking that its frame_index runs 0, 1, ... and index runs on."""
+    episode, frame, index = (np.asarray(columns[k]) for k in ("episode_index", "frame_index", "index"))
+    assert np.array_equal(index, np.arange(len(index)))
+    counts = np.bincount(episode).tolist()
+    assert np.array_equal(frame, np.concatenate([np.arange(n) for n in counts]))
+    return counts
+
+
+@pytest.mark.slow
+def test_a_sigkilled_recording_is_repaired_then_resumes_and_labels_every_complete_push(tmp_path):
+    """SIGKILL in the middle of a trial cannot be caught: LeRobot leaves the data parquet without its
+    footer and no episode metadata, and nothing loads. ppg-repair-recording rebuilds them: the finished
+    episodes load, resuming appends, and every complete push is labelled once."""
+    from ppg_datasets.label import LabelConfig, label_dataset
+    from ppg_datasets.reading import DatasetReadError, open_dataset
+
+    root = tmp_path / "dataset"
+    stop_recording_in_its_third_episode(root, signal.SIGKILL)
+    info = json.loads((root / "meta" / "info.json").read_text())
+    episodes_before, frames_before = info["total_episodes"], info["total_frames"]
+    assert episodes_before >= 2
+    with pytest.raises(DatasetReadError, match="looks killed mid-write"):
+        open_dataset("local/x", root)
+    repaired = run_command("ppg-repair-recording", f"--root={root}")
+    assert repaired.returncode == 0, repaired.stderr[-3000:]
+    report = json.loads(repaired.stdout)
+    assert (report["episodes"], report["frames"], report["dropped"]) == (episodes_before, frames_before, [])
+    assert any(f"episode-{episodes_before:06d}" in p for p in report["moved_out"])  # the unfinished episode's frames
+    repaired_dataset = LeRobotDataset("local/x", root=root)
+    assert (repaired_dataset.num_episodes, len(repaired_dataset)) == (episodes_before, frames_before)
+    columns = repaired_dataset.hf_dataset.with_format("numpy")
+    assert frames_per_episode(columns) == [3] * episodes_before  # 3 s episodes at 1 fps
+    kept = {k: np.asarray(columns[k]) for k in ("action", "observation.state")}
+    pushes_repaired = complete_pushes(root)
+    assert pushes_repaired >= episodes_before  # pushes with after-images, on the same plant one push later
+    resume_with_one_trial(root)
+    after = LeRobotDataset("local/x", root=root)
+    assert after.num_episodes == episodes_before + 1 and len(after) > frames_before
+    columns = after.hf_dataset.with_format("numpy")
+    frames_per_episode(columns)
+    for key, values in kept.items():  # the repaired episodes, unchanged
+        assert np.array_equal(np.asarray(columns[key])[:frames_before], values), key
+    summary = label_dataset(LabelConfig("local/x", str(root), str(tmp_path / "labelled")))
+    assert summary["pushes"] == complete_pushes(root)
+    print(
+        f"killed with {episodes_before} episodes and {frames_before} frames saved; repaired: "
+        f"{report['episodes']} episodes, {report['frames']} frames, {pushes_repaired} complete pushes; resumed: "
+        f"{after.num_episodes} episodes, {len(after)} frames; {summary['pushes']} pushes labelled of "
+        f"{complete_pushes(root)} complete, incomplete trials {summary['incomplete_trials']}"
     )
