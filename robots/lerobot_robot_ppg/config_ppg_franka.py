@@ -29,6 +29,7 @@ class PPGFrankaRobotConfig(RobotConfig):
     jerk_factor: float = 0.1
     push_speed_factor: float = 0.5
     waypoint_tolerance_m: float = 0.005  # a waypoint missed by more is a fault
+    tracking_check_m: float = 0.001  # after a recovery, home and a check motion must track this well
     realtime: bool = True  # false only for franky-sim or bench tests on a kernel without PREEMPT_RT
     excluded_rect: list[float] | None = None  # as on ppg_sim: where no push may start
     publish_camera: bool = True  # also publish the raw camera RGB-D, not only the workspace maps
@@ -41,5 +42,6 @@ class PPGFrankaRobotConfig(RobotConfig):
         plant_setup(self.plant, self.excluded_rect)
         if not 0.0 < self.push_speed_factor <= 1.0:
             raise ValueError(f"push_speed_factor must be in (0, 1], got {self.push_speed_factor}")
-        if self.waypoint_tolerance_m <= 0:
-            raise ValueError(f"waypoint_tolerance_m must be positive, got {self.waypoint_tolerance_m}")
+        for name in ("waypoint_tolerance_m", "tracking_check_m"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")

@@ -17,11 +17,22 @@ import numpy as np
 
 from ppg_lerobot.arm import ArmCalibration
 
+from .arm_health import STILL_RAD_S, STILL_WINDOW_S, JointLimits, manipulability, swing_problem
+
 logger = logging.getLogger(__name__)
 
 
 class ArmFault(RuntimeError):
     """A motion failed on the arm (a reflex, a lost connection, a waypoint not reached)."""
+
+
+class ArmUntrusted(ArmFault):
+    """The arm failed its tracking check after a recovery; it moves no more until reconnected."""
+
+
+SETTLE_TIMEOUT_S = 5.0  # how long an arm may take to come to rest after a motion or a reconnect
+RESTART_HINT = "Restart the arm (franky-sim: restart its server), then reconnect the robot"
+CHECK_PROBE_M = 0.01  # the small checked motion after a recovery: down and back up from home
 
 
 @dataclass(frozen=True)
@@ -44,6 +55,7 @@ class MotionReport:
     duration_s: float
     waypoint_errors_m: np.ndarray  # the measured tool tip's closest approach to each waypoint
     trace: np.ndarray  # (T, 3) measured tool-tip positions at 1 kHz, workspace frame
+    final_error_m: float = 0.0  # the tool tip's distance from the last point when the motion ended
 
 
 def import_franky():
@@ -64,6 +76,8 @@ class FrankaArm:
         self.realtime = realtime
         self.tolerance_m = tolerance_m
         self._robot = None
+        self._limits: JointLimits | None = None  # read from the arm when first needed
+        self.untrusted: str | None = None  # why the arm may not move, after a failed tracking check
 
     @property
     def is_connected(self) -> bool:
@@ -72,11 +86,19 @@ class FrankaArm:
     def connect(self, check_envelope: bool = True) -> None:
         """Open the connection; ``check_envelope=False`` only to read poses (calibration)."""
         self._robot = self._open()
+        self.untrusted = None
         tip = self.tip()
         if check_envelope:
             self.calibration.envelope.check(
                 tip, "The tool tip (guide the arm into the envelope before connecting): point"
             )
+            try:
+                self.wait_until_still()
+            except ArmFault as err:
+                self._robot = None
+                raise ConnectionError(
+                    f"The Franka at {self.robot_ip} is not fit to move: {err}. {RESTART_HINT}"
+                ) from err
         logger.info("Franka at %s connected; tool tip at %s m (workspace frame)", self.robot_ip, np.round(tip, 4))
 
     def _open(self):
@@ -95,17 +117,85 @@ class FrankaArm:
         robot.relative_dynamics_factor = franky.RelativeDynamicsFactor(d.velocity, d.acceleration, d.jerk)
         return robot
 
+    def joints(self) -> np.ndarray:
+        return np.array(self._robot.state.q)
+
+    def manipulability(self) -> float:
+        franky = import_franky()
+        return manipulability(self._robot.model.zero_jacobian(franky.Frame.EndEffector, self._robot.state))
+
+    def joint_margins(self, q: np.ndarray) -> np.ndarray:
+        if self._limits is None:
+            self._limits = JointLimits.from_urdf(self._robot.model_urdf)
+        return self._limits.margins(q)
+
+    def wait_until_still(self, timeout_s: float = SETTLE_TIMEOUT_S) -> np.ndarray:
+        """Wait for every joint to come to rest; raises ``ArmFault`` if one keeps moving. A motion started
+        while the arm still moves (after a lost connection the arm coasts on) sends franky-sim's arm
+        into a joint configuration far outside its range."""
+        deadline = time.monotonic() + timeout_s
+        before = self.joints()
+        while True:
+            time.sleep(STILL_WINDOW_S)
+            now = self.joints()
+            speed = np.abs(now - before) / STILL_WINDOW_S
+            if speed.max() <= STILL_RAD_S:
+                return now
+            if time.monotonic() > deadline:
+                moving = int(np.argmax(speed))
+                raise ArmFault(
+                    f"joint {moving + 1} still moves at {speed[moving]:.3f} rad/s {timeout_s:.0f} s "
+                    "after the arm should have stopped"
+                )
+            before = now
+
+    def move_without_swing(self, points: np.ndarray, tolerance_m: float, from_outside: bool = False) -> None:
+        """A motion checked twice: each point reached within ``tolerance_m``, and no joint swung far more
+        than the tool's straight path needs."""
+        start = self.wait_until_still()
+        path = np.vstack([self.tip(), np.atleast_2d(points)])
+        self.move_tip_through(points, from_outside=from_outside, tolerance_m=tolerance_m)
+        length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+        problem = swing_problem(start, self.wait_until_still(), length)
+        if problem:
+            raise ArmFault(problem)
+
+    def verify_tracking(self, home: np.ndarray, tolerance_m: float) -> str:
+        """After a recovery: home, then a small motion down and back, each within ``tolerance_m`` and
+        without a joint swing. On failure the arm refuses every later motion until reconnected."""
+        home = np.asarray(home, dtype=np.float64)
+        probe = home - [0.0, 0.0, CHECK_PROBE_M]
+        try:
+            self.move_without_swing(home[None], tolerance_m)
+            self.move_without_swing(np.array([probe, home]), tolerance_m)
+        except (ArmFault, RuntimeError) as err:
+            raise self._distrust(err) from err
+        return (
+            f"the arm tracked home and a {CHECK_PROBE_M * 1000:.0f} mm check motion within {tolerance_m * 1000:.1f} mm"
+        )
+
     def tip(self) -> np.ndarray:
         """The measured tool tip in the workspace frame."""
         pose = self._robot.current_cartesian_state.pose.end_effector_pose
         return self.calibration.tip_of(np.asarray(pose.matrix))
 
     def move_tip_through(
-        self, points: np.ndarray, factors: Sequence[float] | None = None, from_outside: bool = False
+        self,
+        points: np.ndarray,
+        factors: Sequence[float] | None = None,
+        from_outside: bool = False,
+        tolerance_m: float | None = None,
     ) -> MotionReport:
         """One blocking motion of the tool tip through workspace-frame ``points`` (N, 3); ``factors``
-        scale the dynamics of the way to each point. ``from_outside`` lets a recovery start outside."""
+        scale the dynamics of the way to each point. ``from_outside`` lets a recovery start outside;
+        ``tolerance_m`` replaces the arm's fault limit (``math.inf``: only measure)."""
         franky = import_franky()
+        if self.untrusted is not None:
+            raise ArmUntrusted(
+                f"The arm failed its tracking check after a recovery ({self.untrusted}); nothing was sent. "
+                f"{RESTART_HINT}"
+            )
+        tolerance_m = self.tolerance_m if tolerance_m is None else tolerance_m
         points = np.atleast_2d(np.asarray(points, dtype=np.float64))
         envelope = self.calibration.envelope
         envelope.check(points, "Tool tip target")  # the gate: before anything is sent
@@ -128,19 +218,19 @@ class FrankaArm:
         errors = np.array([np.min(np.linalg.norm(trace - p, axis=1)) for p in points])
         final = float(np.linalg.norm(self.tip() - points[-1]))
         worst = int(np.argmax(errors))
-        if errors[worst] > self.tolerance_m or final > self.tolerance_m:
+        if errors[worst] > tolerance_m or final > tolerance_m:
             raise ArmFault(
                 f"The arm did not reach waypoint {worst} {np.round(points[worst], 4).tolist()} m within "
-                f"{self.tolerance_m * 1000:.1f} mm (closest {errors[worst] * 1000:.1f} mm, final error "
+                f"{tolerance_m * 1000:.1f} mm (closest {errors[worst] * 1000:.1f} mm, final error "
                 f"{final * 1000:.1f} mm): out of reach, blocked, or stopped by a reflex"
             )
-        return MotionReport(duration, errors, trace)
+        return MotionReport(duration, errors, trace, final)
 
     def recover(self, clearance_z: float, cause: BaseException) -> str:
         """Clear the arm's errors (reconnecting when the connection died) and retract the tool tip
         straight up to clearance height; returns what was done, raises ``ArmFault`` if impossible."""
         franky = import_franky()
-        if isinstance(cause, franky.NetworkException) or not self._recover_in_place(franky):
+        if isinstance(cause, franky.NetworkException) or not self.recover_in_place():
             self._robot = None  # libfranka's connection does not survive a network fault
             try:
                 self._robot = self._open()
@@ -150,14 +240,22 @@ class FrankaArm:
         envelope = self.calibration.envelope
         target = np.clip([tip[0], tip[1], max(tip[2], clearance_z)], envelope.low, envelope.high)
         try:
-            self.move_tip_through(target[None], [0.5], from_outside=True)
+            # waits for the arm to stop first: a motion started on a coasting arm swings it astray
+            self.move_without_swing(target[None], self.tolerance_m, from_outside=True)
         except (franky.Exception, RuntimeError) as err:
-            raise ArmFault(
-                f"recovered from the error, but the retract to {np.round(target, 3).tolist()} failed: {err}"
-            ) from err
+            failed = f"recovered from the error, but the retract to {np.round(target, 3).tolist()} failed: {err}"
+            raise self._distrust(failed) from err
         return f"recovered from the error and retracted the tool to {np.round(target, 3).tolist()} m"
 
-    def _recover_in_place(self, franky) -> bool:
+    def _distrust(self, err: BaseException | str) -> ArmUntrusted:
+        self.untrusted = str(err)
+        return ArmUntrusted(
+            f"the arm failed its tracking check after recovering ({err}); it accepts no more motions. {RESTART_HINT}"
+        )
+
+    def recover_in_place(self) -> bool:
+        """Clear the arm's errors on the open connection; False where that fails."""
+        franky = import_franky()
         try:
             self._robot.recover_from_errors()
             return True

@@ -21,7 +21,7 @@ from ppg_lerobot.plants import plant_setup
 
 from .config_ppg_franka import PPGFrankaRobotConfig
 from .devices import NothingToCalibrate, log_clipping
-from .franka_arm import ArmFault, Dynamics, FrankaArm, MotionReport, import_franky
+from .franka_arm import ArmFault, ArmUntrusted, Dynamics, FrankaArm, MotionReport, import_franky
 from .rgbd_camera import RGBDCamera, make_rgbd_camera
 from .stopping import stop_like_ctrl_c_on_sigterm
 
@@ -146,16 +146,20 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
         return self.arm.move_tip_through(points, [1.0, slow, slow, 1.0, 1.0])
 
     def _run(self, push: Push | None, motion):
-        """Run a motion; on a fault recover, retract, and raise an error that says what happened."""
+        """Run a motion; on a fault recover, retract, check that the arm tracks again, and raise an error
+        that says what happened. An arm that fails the check refuses every later motion."""
         franky = import_franky()
+        what = f"The push {push}" if push is not None else "A move home"
         try:
             return motion()
         except UnsafeMotion:
             raise
+        except ArmUntrusted as err:
+            raise PushFailed(f"{what} was refused: {err}") from err
         except (ArmFault, franky.Exception, RuntimeError) as err:
-            what = f"The push {push}" if push is not None else "A move home"
             try:
                 outcome = self.arm.recover(self.setup.clearance_z, err)
+                outcome += "; " + self.arm.verify_tracking(self.calibration.home, self.config.tracking_check_m)
             except ArmFault as recovery_error:
                 outcome = str(recovery_error)
             raise PushFailed(

@@ -139,24 +139,52 @@ def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant)
         robot.disconnect()
 
 
+def freeze_mid_push(server) -> None:
+    """Freezing the simulator mid-push drops libfranka's 1 kHz packets: the driver raises, as on a
+    communication fault of a real arm."""
+    threading.Timer(1.2, os.kill, (server.pid, signal.SIGSTOP)).start()
+    threading.Timer(3.0, os.kill, (server.pid, signal.SIGCONT)).start()
+
+
 @pytest.mark.slow
-def test_a_fault_mid_push_recovers_retracts_and_is_not_counted(tmp_path, franky_sim):
+def test_a_fault_mid_push_recovers_checks_tracking_and_pushes_again(tmp_path, franky_sim):
     host, server = franky_sim
     robot, _ = make_robot(tmp_path, "dracaena", host)
     robot.connect()
     push = Push(0.1, 0.0, 0.225, 0.0, 0.15)
-    # Freezing the simulator mid-push drops libfranka's 1 kHz packets: the driver raises, as on a
-    # communication fault of a real arm.
-    threading.Timer(1.2, os.kill, (server.pid, signal.SIGSTOP)).start()
-    threading.Timer(3.0, os.kill, (server.pid, signal.SIGCONT)).start()
+    freeze_mid_push(server)
     with pytest.raises(PushFailed, match=r"failed on the Franka .*recovered from the error and retracted") as failure:
         robot.send_action(push.to_action())
+    print(failure.value)
+    assert "tracked home and a 10 mm check motion within 1.0 mm" in str(failure.value)
     assert "not recorded as executed" in str(failure.value)
     assert robot.push_index == 0
-    assert robot.arm.tip()[2] >= robot.setup.clearance_z - WAYPOINT_TOLERANCE_M  # retracted above the plant
-    # (franky-sim's arm tracks later motions of the new session poorly after such a freeze, so the test
-    # stops at the retract; see the issue-6 note.)
-    robot.arm.disconnect()
+    np.testing.assert_allclose(robot.arm.tip(), robot.calibration.home, atol=WAYPOINT_TOLERANCE_M)
+    for again in (push, Push(-0.1, 0.1, 0.275, math.pi / 2, 0.12)):  # the arm tracks as before the fault
+        assert Push.from_action(robot.send_action(again.to_action())) == again
+        errors = robot.last_report.waypoint_errors_m
+        assert np.all(errors < WAYPOINT_TOLERANCE_M), errors
+        print(f"after recovery: push {again}, waypoint errors (mm) {np.round(errors * 1000, 3).tolist()}")
+    assert robot.push_index == 2
+    robot.disconnect()
+
+
+@pytest.mark.slow
+def test_an_arm_that_fails_its_tracking_check_refuses_every_later_push(tmp_path, franky_sim):
+    host, server = franky_sim
+    # a check tolerance no arm meets stands in for an arm that tracks badly after recovering
+    robot, _ = make_robot(tmp_path, "dracaena", host, tracking_check_m=1e-7)
+    robot.connect()
+    freeze_mid_push(server)
+    with pytest.raises(PushFailed, match=r"failed its tracking check after recovering .*Restart the arm"):
+        robot.send_action(Push(0.1, 0.0, 0.225, 0.0, 0.15).to_action())
+    tip = robot.arm.tip()
+    with pytest.raises(PushFailed, match=r"was refused: The arm failed its tracking check .*nothing was sent"):
+        robot.send_action(Push(-0.1, 0.1, 0.275, 0.0, 0.12).to_action())
+    np.testing.assert_allclose(robot.arm.tip(), tip, atol=1e-4)  # it did not move
+    assert robot.push_index == 0
+    robot.disconnect()  # moving home is refused too, and only logged
+    assert not robot.is_connected
 
 
 @pytest.mark.slow
@@ -218,6 +246,10 @@ class RecordingArm:
     @property
     def current_cartesian_state(self):
         return franky.CartesianState(franky.RobotPose(self.pose))
+
+    @property
+    def state(self):  # at rest: the plugin waits for that on connecting
+        return type("State", (), {"q": np.zeros(7)})()
 
     def move(self, motion):
         for waypoint in motion.waypoints:
