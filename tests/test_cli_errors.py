@@ -19,6 +19,10 @@ USER_ERRORS = {  # command line -> what the message must name
         ["ppg-repair-recording", "--root=/nonexistent/ppg"],
         "No recording at /nonexistent/ppg",
     ),
+    "shrink without output": (
+        ["ppg-franka-check-reach", "--calibration_path=robots/calibration/franky_sim_vines.json", "--shrink=true"],
+        "--shrink=true writes the shrunk calibration: give --output=<file>",
+    ),
     "unknown plant": (
         ["ppg-benchmark", "--sim.plant=cactus", "--output_dir=/tmp/x"],
         "Unknown plant 'cactus'; choose one of",

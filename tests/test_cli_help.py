@@ -24,6 +24,7 @@ COMMANDS = [
     ("ppg-publish-policy",),
     ("ppg-benchmark",),
     ("ppg-franka-calibrate",),
+    ("ppg-franka-check-reach",),
     ("ppg-camera-capture",),
     ("ppg-camera-calibrate",),
 ]

@@ -117,3 +117,32 @@ def test_arm_calibration_checks_home_before_asking_for_marks(tmp_path):
     result = run_command("ppg-franka-calibrate", *flags, "--home=[0, 0, 0.9]", "--robot_ip=127.0.0.1")
     assert result.returncode != 0 and "--home 0 at [0.0, 0.0, 0.9]" in result.stderr
     assert "Guide the tool tip" not in result.stdout and "Could not connect" not in result.stderr
+
+
+def check_reach(calibration, host, *flags):
+    fast = ["--dynamics.velocity=0.5", "--dynamics.acceleration=0.3", "--dynamics.jerk=0.3"]
+    return run_command(
+        "ppg-franka-check-reach",
+        f"--calibration_path={calibration}",
+        f"--robot_ip={host}",
+        "--realtime=false",
+        *fast,
+        *flags,
+    )
+
+
+@pytest.mark.slow
+def test_reach_check_passes_the_vines_example_and_refuses_where_tracking_misses_the_limit(franky_sim):
+    host, _ = franky_sim
+    example = CALIBRATIONS / "franky_sim_vines.json"
+    passed = check_reach(example, host)
+    print(passed.stdout)
+    assert passed.returncode == 0, passed.stdout[-3000:] + passed.stderr[-3000:]
+    assert "The envelope passes: 8 corner pushes" in passed.stdout  # 4 corners, 2 edges, 1 insertion level
+    # franky-sim tracks to about 0.01-0.3 mm: a 1 um limit stands in for an arm that tracks badly
+    refused = check_reach(example, host, "--limits.max_tracking_error_m=0.000001")
+    print(refused.stdout)
+    assert refused.returncode == 2, refused.stderr[-3000:]
+    assert "reaches where the arm does not track: " in refused.stderr
+    assert "--shrink=true --output=<file>" in refused.stderr
+    assert "Traceback" not in refused.stderr

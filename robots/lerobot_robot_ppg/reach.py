@@ -1,0 +1,243 @@
+"""``ppg-franka-check-reach``: does the arm track well everywhere a calibration's envelope lets it go?
+
+The arm runs the pushes that end at the corners of the push region the envelope leaves, along each
+edge, at every insertion level of the plant, as the robot runs a push (from home, down, along, up, home),
+and the check measures, at each: how far the measured path strayed from the straight way down, along
+and up, where the tip settled at the corner (the arm's own tracking), the joints' margins to their limits (from the URDF the arm reports),
+and the manipulability; thin margins are warned about. An envelope where the arm does not track within
+1 mm is refused, or, with
+``--shrink=true``, shrunk side by side until it passes and written to ``--output``. Run it with the
+plant out of the way: the tool goes down to the insertion heights at the envelope's corners.
+"""
+
+import dataclasses
+import logging
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import draccus
+import numpy as np
+
+from ppg_lerobot.arm import ArmCalibration, Envelope
+from ppg_lerobot.cli import user_errors_exit_cleanly
+from ppg_lerobot.plants import plant_setup
+
+from .franka_arm import ArmFault, Dynamics, FrankaArm, import_franky
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class ReachLimits:
+    max_tracking_error_m: float = 0.001  # the worst a corner may be passed or settled at
+    min_joint_margin_rad: float = 0.1  # a joint nearer its limit at a corner is warned about
+    min_manipulability: float = 0.02  # warned below; Yoshikawa's measure, about 0.09 at the FR3's home
+
+
+@dataclass
+class ReachCheckConfig:
+    calibration_path: str = ""
+    robot_ip: str = "172.16.0.2"
+    realtime: bool = True  # false only for franky-sim
+    dynamics: Dynamics = field(default_factory=Dynamics)
+    insert_speed_factor: float = 0.5  # the way down to an insertion level, as a push inserts
+    limits: ReachLimits = field(default_factory=ReachLimits)
+    shrink: bool = False  # shrink an envelope that fails, and write the calibration to --output
+    shrink_step_m: float = 0.02
+    output: str = ""
+
+
+@dataclass(frozen=True)
+class CornerReading:
+    point: np.ndarray  # workspace frame (m)
+    path_m: float  # the measured path's largest distance from the straight way down, along and up
+    settled_m: float  # the tip's distance from it once the arm stopped
+    joint_margin_rad: float
+    tightest_joint: int  # 1-based
+    manipulability: float
+    unsettled: str | None = None  # why the arm did not come to rest there
+
+    def tracking_problem(self, limits: ReachLimits) -> str | None:
+        """What refuses the corner: the arm does not come to rest, or does not track within the limit."""
+        if self.unsettled:
+            return self.unsettled
+        worst = max(self.path_m, self.settled_m)
+        if worst <= limits.max_tracking_error_m:
+            return None
+        return f"tracks at {worst * 1000:.2f} mm (limit {limits.max_tracking_error_m * 1000:.1f} mm)"
+
+    def margin_warnings(self, limits: ReachLimits) -> list[str]:
+        """Margins the model finds thin. They warn and do not refuse: franky-sim's inverse kinematics
+        ignores joint limits (it rests joint 5 on its stop across the vines envelope and still tracks to
+        0.1 mm), where a real arm would stop with a joint-limit reflex."""
+        found = []
+        if self.joint_margin_rad < limits.min_joint_margin_rad:
+            found.append(f"joint {self.tightest_joint} {self.joint_margin_rad:.3f} rad from its limit")
+        if self.manipulability < limits.min_manipulability:
+            found.append(f"manipulability {self.manipulability:.4f} < {limits.min_manipulability}")
+        return found
+
+    def row(self, limits: ReachLimits) -> str:
+        x, y, z = self.point
+        verdict = self.tracking_problem(limits) or "ok"
+        warnings = self.margin_warnings(limits)
+        if warnings:
+            verdict += " (warning: " + "; ".join(warnings) + ")"
+        return (
+            f"  ({x:+.3f}, {y:+.3f}, {z:.3f})  path {self.path_m * 1000:6.3f} mm  settled "
+            f"{self.settled_m * 1000:6.3f} mm  joint {self.tightest_joint} margin {self.joint_margin_rad:+.3f} rad  "
+            f"manipulability {self.manipulability:.4f}  {verdict}"
+        )
+
+
+def corner_pushes(calibration: ArmCalibration) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(start, end) of the pushes that end at a corner of the push region, one along each edge, at every
+    insertion level: the farthest the arm goes at each level."""
+    setup = calibration.restrict(plant_setup(calibration.plant))
+    region, length = setup.action_space.region, setup.action_space.max_length
+    pushes = []
+    for z in setup.action_space.z_levels:
+        for x, y in [
+            (region.x_min, region.y_min),
+            (region.x_max, region.y_min),
+            (region.x_max, region.y_max),
+            (region.x_min, region.y_max),
+        ]:
+            corner = np.array([x, y, z])
+            from_x = min(x + length, region.x_max) if x == region.x_min else max(x - length, region.x_min)
+            from_y = min(y + length, region.y_max) if y == region.y_min else max(y - length, region.y_min)
+            pushes.append((np.array([from_x, y, z]), corner))
+            pushes.append((np.array([x, from_y, z]), corner))
+    return pushes
+
+
+def check_corners(
+    arm: FrankaArm, calibration: ArmCalibration, cfg: ReachCheckConfig
+) -> tuple[list[CornerReading], str | None]:
+    """Every corner push as the robot runs one: from home above its start at clearance height, down,
+    along to the corner, up and home. Measured: the way down, the push and the way up. A push the arm
+    fails is a failing reading; the check goes on from home, or stops (and says why) where the arm cannot
+    get home."""
+    clearance = plant_setup(calibration.plant).clearance_z
+    readings = []
+    for start, corner in corner_pushes(calibration):
+        try:
+            readings.append(corner_push(arm, start, corner, clearance, cfg.insert_speed_factor))
+        except (RuntimeError, import_franky().Exception) as err:
+            readings.append(failed_reading(arm, corner, err))
+            arm.recover_in_place()
+        try:
+            arm.move_tip_through(calibration.home[None], tolerance_m=math.inf, from_outside=True)
+        except (RuntimeError, import_franky().Exception) as err:
+            return readings, f"the arm could not go home after it ({err}); guide it home"
+    logger.info("%d corner pushes done", len(readings))
+    return readings, None
+
+
+def corner_push(arm: FrankaArm, start: np.ndarray, corner: np.ndarray, clearance: float, speed: float) -> CornerReading:
+    above_start, above_corner = start.copy(), corner.copy()
+    above_start[2] = above_corner[2] = clearance
+    # the way there is not measured: franky's time-synchronised diagonal moves bow off the straight line
+    arm.move_tip_through(above_start[None], tolerance_m=math.inf, from_outside=True)
+    arm.wait_until_still()  # each measured move starts at rest
+    down, push, up = measure(arm, start, speed), measure(arm, corner, speed), measure(arm, above_corner, 1.0)
+    return dataclasses.replace(push, path_m=max(down.path_m, push.path_m, up.path_m))
+
+
+def failed_reading(arm: FrankaArm, corner: np.ndarray, err: BaseException) -> CornerReading:
+    return reading_at(arm, corner, math.inf, arm.joints(), f"the arm failed: {err}")
+
+
+def reading_at(arm: FrankaArm, point: np.ndarray, path_m: float, q: np.ndarray, unsettled: str | None) -> CornerReading:
+    margins = arm.joint_margins(q)
+    tightest = int(np.argmin(margins))
+    settled = float(np.linalg.norm(arm.tip() - point))
+    return CornerReading(
+        point, path_m, settled, float(margins[tightest]), tightest + 1, arm.manipulability(), unsettled
+    )
+
+
+def path_deviation(trace: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
+    """The measured path's largest distance from the straight segment it was commanded along."""
+    direction = end - start
+    t = np.clip((trace - start) @ direction / max(float(direction @ direction), 1e-12), 0.0, 1.0)
+    return float(np.max(np.linalg.norm(trace - (start + t[:, None] * direction), axis=1)))
+
+
+def measure(arm: FrankaArm, point: np.ndarray, factor: float) -> CornerReading:
+    start = arm.tip()
+    # from_outside: the tip settled at the last corner may lie a few microns outside the envelope
+    report = arm.move_tip_through(point[None], [factor], tolerance_m=math.inf, from_outside=True)
+    try:
+        q, unsettled = arm.wait_until_still(), None
+    except ArmFault as err:  # a reading, not the end of the check
+        q, unsettled = arm.joints(), str(err)
+    return reading_at(arm, point, path_deviation(report.trace, start, point), q, unsettled)
+
+
+def shrunk(envelope: Envelope, failing: list[CornerReading], step: float) -> Envelope:
+    """The envelope with the sides nearest each failing corner moved ``step`` inwards."""
+    low, high = envelope.low.copy(), envelope.high.copy()
+    centre = (envelope.low + envelope.high) / 2
+    for reading in failing:
+        for axis in (0, 1):
+            if reading.point[axis] < centre[axis]:
+                low[axis] = envelope.low[axis] + step
+            else:
+                high[axis] = envelope.high[axis] - step
+    return Envelope(low, high)
+
+
+def check_reach(cfg: ReachCheckConfig) -> ArmCalibration:
+    """The calibration whose envelope passes (shrunk if asked); raises ``ValueError`` naming the corners
+    that fail otherwise."""
+    calibration = ArmCalibration.load(cfg.calibration_path)
+    while True:
+        arm = FrankaArm(cfg.robot_ip, calibration, cfg.dynamics, cfg.realtime, tolerance_m=math.inf)
+        arm.connect()
+        try:
+            arm.move_tip_through(calibration.home[None], tolerance_m=math.inf, from_outside=True)
+            readings, stopped = check_corners(arm, calibration, cfg)
+        finally:
+            arm.disconnect()
+        env = calibration.envelope
+        print(f"Reach check of {cfg.calibration_path}, envelope {env.to_dict()}:")
+        for reading in readings:
+            print(reading.row(cfg.limits))
+        failing = [r for r in readings if r.tracking_problem(cfg.limits)]
+        if stopped:
+            raise ValueError(f"The reach check stopped at {len(readings)} corner pushes: {stopped}")
+        if not failing:
+            print(f"The envelope passes: {len(readings)} corner pushes within the limits")
+            return calibration
+        corners = dict.fromkeys(f"({r.point[0]:+.3f}, {r.point[1]:+.3f}, {r.point[2]:.3f})" for r in failing)
+        names = ", ".join(corners)
+        if not cfg.shrink:
+            raise ValueError(
+                f"The envelope of {cfg.calibration_path} reaches where the arm does not track: {names}. "
+                "Shrink it (--shrink=true --output=<file>), or move the set-up where the arm reaches it comfortably"
+            )
+        smaller = shrunk(env, failing, cfg.shrink_step_m)
+        print(f"Shrinking the envelope: {env.to_dict()} -> {smaller.to_dict()}")
+        try:
+            calibration = dataclasses.replace(calibration, envelope=smaller)
+        except ValueError as err:
+            raise ValueError(f"Shrinking the envelope left no valid envelope ({err}); move the set-up") from err
+
+
+@user_errors_exit_cleanly
+@draccus.wrap()
+def main(cfg: ReachCheckConfig) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
+    if not cfg.calibration_path:
+        raise ValueError("--calibration_path=<calibration JSON> is required")
+    if cfg.shrink and not cfg.output:
+        raise ValueError("--shrink=true writes the shrunk calibration: give --output=<file>")
+    calibration = check_reach(cfg)
+    if cfg.shrink:
+        Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
+        calibration.save(cfg.output)
+        print(
+            f"Wrote {cfg.output}; its push region: {calibration.restrict(plant_setup(calibration.plant)).action_space.region}"
+        )
