@@ -189,6 +189,14 @@ def shrunk(envelope: Envelope, failing: list[CornerReading], step: float) -> Env
     return Envelope(low, high)
 
 
+def refusal(calibration_path: str, failing: list[CornerReading]) -> str:
+    corners = dict.fromkeys(f"({r.point[0]:+.3f}, {r.point[1]:+.3f}, {r.point[2]:.3f})" for r in failing)
+    return (
+        f"The envelope of {calibration_path} reaches where the arm does not track: {', '.join(corners)}. "
+        "Shrink it (--shrink=true --output=<file>), or move the set-up where the arm reaches it comfortably"
+    )
+
+
 def check_reach(cfg: ReachCheckConfig) -> ArmCalibration:
     """The calibration whose envelope passes (shrunk if asked); raises ``ValueError`` naming the corners
     that fail otherwise."""
@@ -211,13 +219,8 @@ def check_reach(cfg: ReachCheckConfig) -> ArmCalibration:
         if not failing:
             print(f"The envelope passes: {len(readings)} corner pushes within the limits")
             return calibration
-        corners = dict.fromkeys(f"({r.point[0]:+.3f}, {r.point[1]:+.3f}, {r.point[2]:.3f})" for r in failing)
-        names = ", ".join(corners)
         if not cfg.shrink:
-            raise ValueError(
-                f"The envelope of {cfg.calibration_path} reaches where the arm does not track: {names}. "
-                "Shrink it (--shrink=true --output=<file>), or move the set-up where the arm reaches it comfortably"
-            )
+            raise ValueError(refusal(cfg.calibration_path, failing))
         smaller = shrunk(env, failing, cfg.shrink_step_m)
         print(f"Shrinking the envelope: {env.to_dict()} -> {smaller.to_dict()}")
         try:

@@ -132,17 +132,11 @@ def check_reach(calibration, host, *flags):
 
 
 @pytest.mark.slow
-def test_reach_check_passes_the_vines_example_and_refuses_where_tracking_misses_the_limit(franky_sim):
+def test_reach_check_passes_the_vines_example(franky_sim):
     host, _ = franky_sim
-    example = CALIBRATIONS / "franky_sim_vines.json"
-    passed = check_reach(example, host)
+    passed = check_reach(CALIBRATIONS / "franky_sim_vines.json", host)
     print(passed.stdout)
     assert passed.returncode == 0, passed.stdout[-3000:] + passed.stderr[-3000:]
     assert "The envelope passes: 8 corner pushes" in passed.stdout  # 4 corners, 2 edges, 1 insertion level
-    # franky-sim tracks to about 0.01-0.3 mm: a 1 um limit stands in for an arm that tracks badly
-    refused = check_reach(example, host, "--limits.max_tracking_error_m=0.000001")
-    print(refused.stdout)
-    assert refused.returncode == 2, refused.stderr[-3000:]
-    assert "reaches where the arm does not track: " in refused.stderr
-    assert "--shrink=true --output=<file>" in refused.stderr
-    assert "Traceback" not in refused.stderr
+    rows = [line for line in passed.stdout.splitlines() if line.startswith("  (")]
+    assert len(rows) == 8 and all(" path " in row and " settled " in row and "manipulability" in row for row in rows)

@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 from conftest import CALIBRATIONS, replay_setup
 from lerobot_robot_ppg import PPGFrankaRobot, PPGFrankaRobotConfig, ReplayRGBDCameraConfig
+from lerobot_robot_ppg.arm_health import JointLimits, swing_problem
 from lerobot_robot_ppg.ppg_franka import PushFailed
+from lerobot_robot_ppg.reach import CornerReading, ReachLimits, corner_pushes, refusal, shrunk
 
 from ppg_lerobot.actions import ACTION_NAMES, Push
 from ppg_lerobot.arm import ArmCalibration, Envelope, UnsafeMotion, fit_rigid_transform, rms
@@ -82,6 +84,49 @@ def test_fit_rigid_transform_recovers_the_board_frame():
     assert np.linalg.norm((fitted - truth)[:3, :3] @ probe + (fitted - truth)[:3, 3]) < 0.002
     with pytest.raises(ValueError, match="collinear"):
         fit_rigid_transform(np.array([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0]]), touched[:3])
+
+
+def test_joint_limits_come_from_the_urdf_and_a_swing_is_named():
+    urdf = """<robot name="arm">
+      <joint name="j1" type="revolute"><limit lower="-2.9" upper="2.9"/></joint>
+      <joint name="tool" type="fixed"/>
+      <joint name="j2" type="revolute"><limit lower="-3.077" upper="-0.117"/></joint></robot>"""
+    limits = JointLimits.from_urdf(urdf)
+    np.testing.assert_allclose(limits.margins([2.8, -1.0]), [0.1, 0.883])
+    assert limits.margins([0.0, 1.2])[1] < 0  # outside its range
+    with pytest.raises(ValueError, match="no joint limits"):
+        JointLimits.from_urdf('<robot name="arm"><joint name="j" type="revolute"/></robot>')
+    assert swing_problem(np.zeros(7), np.full(7, 0.5), 0.2) is None  # 0.5 rad for 20 cm: allowed (0.9)
+    swung = np.zeros(7)
+    swung[0] = 2.75
+    assert (
+        swing_problem(np.zeros(7), swung, 0.2)
+        == "joint 1 turned 2.75 rad for a 200 mm move (at most 0.90 rad expected)"
+    )
+
+
+def test_reach_check_visits_every_corner_at_every_level_and_shrinks_the_failing_sides():
+    calibration = ArmCalibration.load(CALIBRATIONS / "franky_sim_dracaena.json")
+    pushes = corner_pushes(calibration)
+    assert len(pushes) == 24  # 4 corners x 2 edges x 3 insertion levels
+    for start, corner in pushes:
+        assert np.count_nonzero(start != corner) == 1 and np.linalg.norm(start - corner) == pytest.approx(0.15)
+        assert calibration.envelope.contains(start).all() and calibration.envelope.contains(corner).all()
+    failing = CornerReading(np.array([0.29, -0.27, 0.225]), 0.03, 0.02, 0.5, 4, 0.05)
+    assert failing.tracking_problem(ReachLimits()) == "tracks at 30.00 mm (limit 1.0 mm)"
+    unsettled = CornerReading(np.array([0.29, 0.27, 0.225]), 0.0, 0.0, 0.5, 4, 0.05, "joint 5 still moves")
+    assert unsettled.tracking_problem(ReachLimits()) == "joint 5 still moves"
+    tracked = CornerReading(np.array([-0.29, 0.27, 0.225]), 0.0004, 0.0001, 0.03, 4, 0.004)
+    assert tracked.tracking_problem(ReachLimits()) is None  # thin margins warn only
+    assert tracked.margin_warnings(ReachLimits()) == [
+        "joint 4 0.030 rad from its limit",
+        "manipulability 0.0040 < 0.02",
+    ]
+    message = refusal("lab.json", [failing, failing, unsettled])
+    assert "does not track: (+0.290, -0.270, 0.225), (+0.290, +0.270, 0.225). Shrink it" in message
+    smaller = shrunk(calibration.envelope, [failing], 0.02)
+    np.testing.assert_allclose(smaller.low, [-0.3, -0.26, 0.2])
+    np.testing.assert_allclose(smaller.high, [0.28, 0.28, 0.75])
 
 
 def test_envelope_restricts_the_action_space_to_whole_cells():
