@@ -3,6 +3,7 @@ import dataclasses
 import os
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
@@ -49,9 +50,17 @@ def dracaena_sim():
     sim.close()
 
 
-def run_command(name: str, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
+def run_command(name: str, *args: str, timeout: int = 600, **env: str) -> subprocess.CompletedProcess:
     """An installed console command (a LeRobot CLI or one of ours) as a subprocess, output captured."""
-    return subprocess.run([str(BIN / name), *args], capture_output=True, text=True, timeout=timeout)
+    environment = {**os.environ, **env} if env else None
+    return subprocess.run([str(BIN / name), *args], capture_output=True, text=True, timeout=timeout, env=environment)
+
+
+def run_commands_concurrently(commands: dict, timeout: int = 300) -> dict:
+    """``run_command`` of each value (name, *args), one per CPU at a time: key -> CompletedProcess."""
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
+        futures = {key: pool.submit(run_command, *argv, timeout=timeout) for key, argv in commands.items()}
+        return {key: future.result() for key, future in futures.items()}
 
 
 def record_dataset_flags(repo_id: str, root: Path, episodes: int, episode_time_s: float) -> list[str]:

@@ -1,11 +1,8 @@
 """A user error in a ppg-* command is one or two lines and exit status 2; a bug keeps its traceback."""
 
-import os
-import subprocess
-
 import numpy as np
 import pytest
-from conftest import BIN
+from conftest import run_command, run_commands_concurrently
 
 from ppg_lerobot.cli import USER_ERROR_EXIT, user_errors_exit_cleanly
 from ppg_lerobot.plants import get_plant
@@ -34,16 +31,15 @@ USER_ERRORS = {  # command line -> what the message must name
 }
 
 
-def run(argv: list[str], **env) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [str(BIN / argv[0]), *argv[1:]], capture_output=True, text=True, timeout=120, env={**os.environ, **env}
-    )
+@pytest.fixture(scope="module")
+def user_error_runs() -> dict:
+    return run_commands_concurrently({case: argv for case, (argv, _) in USER_ERRORS.items()})
 
 
 @pytest.mark.parametrize("case", sorted(USER_ERRORS))
-def test_a_user_error_is_two_lines_and_exit_2(case):
+def test_a_user_error_is_two_lines_and_exit_2(case, user_error_runs):
     argv, names = USER_ERRORS[case]
-    result = run(argv)
+    result = user_error_runs[case]
     assert result.returncode == USER_ERROR_EXIT, result.stderr[-2000:]
     lines = result.stderr.strip().splitlines()
     assert lines[-2].startswith(f"{argv[0]}: error: ") and names in lines[-2], result.stderr[-2000:]
@@ -53,7 +49,7 @@ def test_a_user_error_is_two_lines_and_exit_2(case):
 
 def test_ppg_debug_shows_the_traceback():
     argv, names = USER_ERRORS["missing dataset"]
-    result = run(argv, PPG_DEBUG="1")
+    result = run_command(*argv, PPG_DEBUG="1")
     assert result.returncode != 0 and "Traceback" in result.stderr and names in result.stderr
 
 

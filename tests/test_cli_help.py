@@ -2,7 +2,7 @@
 and every ppg-* command (a '%' in a config comment once crashed lerobot-train --help)."""
 
 import pytest
-from conftest import run_command
+from conftest import run_commands_concurrently
 
 COMMANDS = [
     ("lerobot-train", "--policy.type=srpnet"),
@@ -30,9 +30,15 @@ COMMANDS = [
 ]
 
 
+@pytest.fixture(scope="module")
+def helps() -> dict:
+    """Every command's --help, run side by side (each spends seconds importing LeRobot)."""
+    return run_commands_concurrently({command: (*command, "--help") for command in COMMANDS})
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("command", COMMANDS, ids=" ".join)
-def test_help_prints_and_exits_cleanly(command):
-    result = run_command(*command, "--help", timeout=120)
+def test_help_prints_and_exits_cleanly(command, helps):
+    result = helps[command]
     assert result.returncode == 0, result.stderr[-2000:]
     assert "usage:" in result.stdout and "Traceback" not in result.stderr
