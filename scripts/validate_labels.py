@@ -1,10 +1,11 @@
 #!/usr/bin/env python
-"""Check the label rules against the simulator's exact truth.
+"""Check the label rules against the simulator's exact truth, on frames seen through the sensor model
+(ppg_lerobot.sim.sensor: depth noise, holes at edges and thin structures, colour jitter).
 
 - vines_all: intersection over union with the exact board visibility (segmentation) of the same pushes;
 - dracaena: the FPFH + RANSAC + ICP alignment against the plant's known wobble (at the plant centre).
 
-    python scripts/validate_labels.py --vines-pushes 60 --dracaena-pushes 60
+    python scripts/validate_labels.py --vines-pushes 60 --dracaena-pushes 60   # --exact: no sensor errors
 """
 
 import argparse
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ppg_lerobot.sim import SimConfig
+from ppg_lerobot.sim.sensor import SensorConfig
 from ppg_lerobot.sim.studies import label_truth_study
 
 PUSHES_PER_SCENE = 6
@@ -26,16 +28,21 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--dracaena-pushes", type=int, default=60)
     parser.add_argument("--seed", type=int, default=2000)
     parser.add_argument("--output", type=Path, default=Path("outputs/label_validation"))
+    parser.add_argument("--exact", action="store_true", help="the simulator's exact frames, no sensor model")
     args = parser.parse_args(argv)
+    sensor = SensorConfig(enabled=not args.exact)
 
     scenes = lambda n: max(1, -(-n // PUSHES_PER_SCENE))  # noqa: E731
-    vines = label_truth_study(SimConfig(plant="vines", seed=args.seed), scenes(args.vines_pushes), PUSHES_PER_SCENE)
+    vines = label_truth_study(
+        SimConfig(plant="vines", seed=args.seed, sensor=sensor), scenes(args.vines_pushes), PUSHES_PER_SCENE
+    )
     dracaena = label_truth_study(
-        SimConfig(plant="dracaena", seed=args.seed), scenes(args.dracaena_pushes), PUSHES_PER_SCENE
+        SimConfig(plant="dracaena", seed=args.seed, sensor=sensor), scenes(args.dracaena_pushes), PUSHES_PER_SCENE
     )
     ious = [c.iou for c in vines if c.iou is not None]
     ok = [c.translation_error_mm <= 5.0 and c.rotation_error_deg <= 1.0 for c in dracaena]
     summary = {
+        "sensor": asdict(sensor),
         "vines_all_iou_mean": float(np.mean(ious)),
         "vines_all_iou_min": float(np.min(ious)),
         "vines_pushes_compared": len(ious),

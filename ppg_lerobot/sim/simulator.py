@@ -44,6 +44,7 @@ from .scene import (
     quat_from_matrix,
     rotation_zyx,
 )
+from .sensor import SensorConfig, apply_sensor
 
 SLEEP_FLAG = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
 NEVER_SLEEP = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
@@ -101,6 +102,8 @@ class SimConfig:
     # Rectangle (x_min, x_max, y_min, y_max, m) where no push may start; None keeps the plant's default,
     # [] removes it.
     excluded_rect: list[float] | None = None
+    # The camera's errors (depth noise and holes, colour jitter); off gives the exact frames.
+    sensor: SensorConfig = field(default_factory=SensorConfig)
 
     def __post_init__(self):
         check_sim_config(self)
@@ -175,6 +178,7 @@ class PlantSim:
             self._build(seed)
         mujoco.mj_copyData(self.data, self.model, self._settled)
         self._wobble_rng = np.random.default_rng([seed, 1])
+        self._observations = 0
         self._wobble = np.zeros(5)  # yaw, tilt about x, tilt about y, shift x, shift y
         self.tool_position = self._workspace_of(self.data.mocap_pos[self._tool_mocap])
         mujoco.mj_forward(self.model, self.data)
@@ -444,9 +448,18 @@ class PlantSim:
         return rgb, depth
 
     def observe(self) -> SceneObservation:
-        rgb, depth = self._frames()
+        rgb, depth = self._sensed(*self._frames())
         maps, _ = self._maps(rgb, depth)
         return SceneObservation(rgb, depth, self.camera, maps, self.tool_position.copy())
+
+    def _sensed(self, rgb: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The frames as the modelled camera delivers them; each observation of a scene draws its own
+        errors, reproducibly from the scene's seed."""
+        if not self.config.sensor.enabled:
+            return rgb, depth
+        rng = np.random.default_rng([self.seed, 2, self._observations])
+        self._observations += 1
+        return apply_sensor(self.config.sensor, rgb, depth, self.camera.fx, rng)
 
     def _maps(self, rgb: np.ndarray, depth: np.ndarray) -> tuple[MapImages, MapLookup]:
         return make_workspace_maps(
