@@ -134,6 +134,7 @@ def lerobot_train(
     batch_size: int = 2,
     launcher: tuple[str, ...] = (),
     command: str | None = None,
+    timeout: int = 300,
 ) -> subprocess.CompletedProcess:
     """The stock lerobot-train on a tiny dataset, CPU, a checkpoint at the last step (``launcher``: e.g.
     ``accelerate launch ...`` in front of it, which then gets ``command``, default the script's path)."""
@@ -155,7 +156,7 @@ def lerobot_train(
         ],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=timeout,
     )
 
 

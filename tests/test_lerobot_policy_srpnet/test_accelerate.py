@@ -2,7 +2,9 @@
 
 import random
 import re
+import shutil
 import socket
+import subprocess
 
 import pytest
 import torch
@@ -56,15 +58,27 @@ def losses(log: str) -> list[float]:
     return [float(v) for v in re.findall(r"step:\d+ .*? loss:([0-9.]+)", log)]
 
 
+def train_in_two_processes(labelled, output, flags):
+    """4 steps under accelerate with two gloo processes (13-40 s here). About 2 launches in 5 hang with
+    one process silent after the other logged its rank; the cause is not found yet, so a hung launch
+    (killed at 150 s) gets one more try on a fresh port and directory."""
+    for attempt in range(2):
+        shutil.rmtree(output, ignore_errors=True)
+        try:
+            launcher = accelerate_two_processes()
+            return lerobot_train(labelled, output, *flags, steps=4, batch_size=2, launcher=launcher, timeout=150)
+        except subprocess.TimeoutExpired as hung:
+            print(f"accelerate launch {attempt + 1} hung: {(hung.stderr or b'')[-500:]!r}")
+    raise AssertionError("accelerate with two gloo processes hung twice")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
 def test_two_processes_train_srpnet_to_a_checkpoint_that_plans(request, tmp_path, variant):
     fixture, variant_flags = VARIANTS[variant]
     labelled = request.getfixturevalue(fixture)
     flags = [*TRAIN, *variant_flags]
-    result = lerobot_train(
-        labelled, tmp_path / "ddp", *flags, steps=4, batch_size=2, launcher=accelerate_two_processes()
-    )
+    result = train_in_two_processes(labelled, tmp_path / "ddp", flags)
     log = result.stdout + result.stderr
     assert result.returncode == 0, log[-3000:]
     assert "Effective batch size: 2 x 2 = 4" in log  # batch per process x world size
