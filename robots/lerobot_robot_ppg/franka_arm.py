@@ -55,7 +55,6 @@ class MotionReport:
     duration_s: float
     waypoint_errors_m: np.ndarray  # the measured tool tip's closest approach to each waypoint
     trace: np.ndarray  # (T, 3) measured tool-tip positions at 1 kHz, workspace frame
-    final_error_m: float = 0.0  # the tool tip's distance from the last point when the motion ended
 
 
 def import_franky():
@@ -149,12 +148,18 @@ class FrankaArm:
                 )
             before = now
 
-    def move_without_swing(self, points: np.ndarray, tolerance_m: float, from_outside: bool = False) -> None:
+    def move_without_swing(
+        self,
+        points: np.ndarray,
+        tolerance_m: float,
+        factors: Sequence[float] | None = None,
+        from_outside: bool = False,
+    ) -> None:
         """A motion checked twice: each point reached within ``tolerance_m``, and no joint swung far more
         than the tool's straight path needs."""
         start = self.wait_until_still()
         path = np.vstack([self.tip(), np.atleast_2d(points)])
-        self.move_tip_through(points, from_outside=from_outside, tolerance_m=tolerance_m)
+        self.move_tip_through(points, factors, from_outside=from_outside, tolerance_m=tolerance_m)
         length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
         problem = swing_problem(start, self.wait_until_still(), length)
         if problem:
@@ -224,7 +229,7 @@ class FrankaArm:
                 f"{tolerance_m * 1000:.1f} mm (closest {errors[worst] * 1000:.1f} mm, final error "
                 f"{final * 1000:.1f} mm): out of reach, blocked, or stopped by a reflex"
             )
-        return MotionReport(duration, errors, trace, final)
+        return MotionReport(duration, errors, trace)
 
     def recover(self, clearance_z: float, cause: BaseException) -> str:
         """Clear the arm's errors (reconnecting when the connection died) and retract the tool tip
@@ -241,7 +246,7 @@ class FrankaArm:
         target = np.clip([tip[0], tip[1], max(tip[2], clearance_z)], envelope.low, envelope.high)
         try:
             # waits for the arm to stop first: a motion started on a coasting arm swings it astray
-            self.move_without_swing(target[None], self.tolerance_m, from_outside=True)
+            self.move_without_swing(target[None], self.tolerance_m, [0.5], from_outside=True)
         except (franky.Exception, RuntimeError) as err:
             failed = f"recovered from the error, but the retract to {np.round(target, 3).tolist()} failed: {err}"
             raise self._distrust(failed) from err
