@@ -1,9 +1,11 @@
 """The paper's online experiments in simulation (Sec. 5.2, Table 2, Figs. 5 and 6): trials of pushes on
 fresh simulated plants, each method choosing its pushes, the revealed area measured after every push.
 
-A trial measures what the paper measures: the space revealed so far, by the plant's label rule on the
-observations (``RevealedSpace``: C_t minus C_0), inside the region of interest (and the target, when
-targeted). Every method sees the same scene seeds, so the comparison is paired.
+A trial measures what the paper measures: the space revealed so far, by the plant's label rule
+(``RevealedSpace``: C_t minus C_0), inside the region of interest (and the target, when targeted). With
+the sensor model on, methods see the sensed maps and keep their own C_t from them; the measurement uses
+the exact maps, so sensor noise neither earns nor costs area. Every method sees the same scene seeds, so
+the comparison is paired.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ class Setting:
 
 
 class RevealedArea:
-    """What a trial measures: the area (cm^2) revealed since its start, by ``rule`` on the observations,
+    """What a trial measures: the area (cm^2) revealed since its start, by ``rule`` on the maps it is given,
     inside the region of interest and, when given, the target rectangle [x_min, x_max, y_min, y_max] m."""
 
     def __init__(self, setup: PlantSetup, rule: str, target_rect: list[float] | None = None):
@@ -120,18 +122,23 @@ class TrialRunner:
             sim = self.sims[setting.name] = PlantSim(setting.sim_config(seed))
         else:
             sim.reset(seed)
-        area = RevealedArea(sim.setup, rule, setting.target_rect)
-        maps = sim.observe().maps
-        area.start(maps)
+        # the method keeps C_t from what it sees (the sensed maps); the trial measures on the exact ones
+        seen, area = (RevealedArea(sim.setup, rule, setting.target_rect) for _ in range(2))
+        observation = sim.observe(with_exact_maps=True)
+        maps = observation.maps
+        seen.start(maps)
+        area.start(observation.exact_maps)
         method.reset(np.random.default_rng(seed))
         trial = TrialResult(setting.name, method.name, seed, [0.0])
         for _ in range(steps):
             t0 = time.perf_counter()
-            push = method.choose(maps, area.revealed)
+            push = method.choose(maps, seen.revealed)
             trial.planning_s.append(time.perf_counter() - t0)
             executed = sim.push(push).executed
-            before, maps = maps, sim.observe().maps
-            cm2 = area.observe(maps)
+            observation = sim.observe(with_exact_maps=True)
+            before, maps = maps, observation.maps
+            seen.observe(maps)
+            cm2 = area.observe(observation.exact_maps)
             if on_step is not None:
                 on_step(TrialStep(before, executed, maps, area.newly_revealed, area.revealed.copy(), cm2))
             trial.revealed_cm2.append(area.total_cm2)

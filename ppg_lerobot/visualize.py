@@ -174,7 +174,8 @@ def save_trial_strip(
     threshold: float = 0.5,
     tile_px: int = 240,
 ) -> Path:
-    """One trial, a row per push: the scene before with the push arrow; the model's predicted reveal for
+    """One trial, a row per push: the scene before with the push arrow (black where it has no depth: the
+    sensor model's holes); the model's predicted reveal for
     that push (yellow, when given; white: ``threshold``); the scene after with what the push revealed
     (red); and C_t, the space revealed so far (orange). ``steps``: ``ppg_lerobot.trials.TrialStep`` s;
     ``wmap``: their workspace map."""
@@ -187,7 +188,8 @@ def save_trial_strip(
     for k, step in enumerate(steps):
         total += step.revealed_cm2
         start, end = wmap.pixel_of(*step.push.start), wmap.pixel_of(*step.push.end)
-        row = [tile(draw_push(step.before.rgb, start, end), f"push {k + 1}")]
+        seen = np.where(step.before.valid[..., None], step.before.rgb, 0).astype(np.uint8)
+        row = [tile(draw_push(seen, start, end), f"push {k + 1}")]
         if predicted is not None:
             image = (
                 step.before.rgb if predicted[k] is None else predicted_overlay(step.before.rgb, predicted[k], threshold)

@@ -12,6 +12,7 @@ import pytest
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.sim import PlantSim, SimConfig
+from ppg_lerobot.sim.sensor import SensorConfig
 
 # Tests that use these fixtures record or label a dataset first (tens of seconds, once per session).
 RECORDING_FIXTURES = {"recorded_vines", "recorded_dracaena", "labelled_vines", "labelled_dracaena", "labelled_toy"}
@@ -25,6 +26,7 @@ def pytest_collection_modifyitems(items):
 
 
 BIN = Path(sys.executable).parent
+PROJECT = Path(__file__).resolve().parents[1]
 # Closed GOPs: LeRobot 0.6.1 concatenates episode videos, and x265's default open GOPs then cannot be
 # decoded at the first frames of later episodes.
 DEPTH_ENCODER_OPTION = (
@@ -32,8 +34,10 @@ DEPTH_ENCODER_OPTION = (
 )
 
 # Small scenes keep the suite fast; the physics and rendering paths are the full ones.
-SMALL_VINES = SimConfig(plant="vines", size=10, camera_width=128, camera_height=128, seed=3)
-SMALL_DRACAENA = SimConfig(plant="dracaena", size=10, camera_width=128, camera_height=128, seed=3)
+# Exact frames: the geometry tests compare observations with the simulator's exact truth
+EXACT = SensorConfig(enabled=False)
+SMALL_VINES = SimConfig(plant="vines", size=10, camera_width=128, camera_height=128, seed=3, sensor=EXACT)
+SMALL_DRACAENA = SimConfig(plant="dracaena", size=10, camera_width=128, camera_height=128, seed=3, sensor=EXACT)
 
 
 @pytest.fixture
@@ -194,7 +198,7 @@ def labelled_dracaena(recorded_dracaena, tmp_path_factory) -> Path:
 
 
 # ---- the Franka: franky-sim on loopback, and a replayed camera ----------------------------------------
-CALIBRATIONS = Path(__file__).resolve().parents[1] / "robots" / "calibration"
+CALIBRATIONS = PROJECT / "robots" / "calibration"
 _next_host = iter(range(2, 250))
 
 

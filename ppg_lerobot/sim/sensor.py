@@ -40,9 +40,11 @@ DEPTH_NOISE_MODELS = {"kinect_v2": kinect_v2_sigma_m, "d435": d435_sigma_m}
 
 @dataclass
 class SensorConfig:
-    """The camera's errors (``--robot.sim.sensor.*``); ``enabled=false`` gives the exact frames."""
+    """The camera's errors (``--robot.sim.sensor.*``); ``enabled=false`` gives the exact frames. On by
+    default in SensorConfig itself, not only in SimConfig's default: draccus builds a nested config that
+    is partly set on the command line (``--robot.sim.plant=...``) from its class defaults."""
 
-    enabled: bool = False
+    enabled: bool = True
     depth_model: str = "kinect_v2"  # kinect_v2 | d435: axial noise against range and incidence angle
     edge_jump_m: float = 0.03  # a 3x3 depth range above this is a discontinuity
     edge_dropout: float = 0.5  # the share of discontinuity pixels without depth

@@ -102,7 +102,8 @@ class SimConfig:
     # Rectangle (x_min, x_max, y_min, y_max, m) where no push may start; None keeps the plant's default,
     # [] removes it.
     excluded_rect: list[float] | None = None
-    # The camera's errors (depth noise and holes, colour jitter); off gives the exact frames.
+    # The camera's errors (depth noise and holes, colour jitter), on by default wherever a scene is
+    # built (recording, lerobot-eval, ppg-benchmark); --*.sim.sensor.enabled=false gives the exact frames.
     sensor: SensorConfig = field(default_factory=SensorConfig)
 
     def __post_init__(self):
@@ -131,6 +132,9 @@ class SceneObservation:
     camera: CameraModel
     maps: MapImages
     tool_position: np.ndarray  # (3,) tool tip, workspace frame
+    # The maps of the exact frames, before the sensor model (``observe(with_exact_maps=True)``); ``maps``
+    # itself when the sensor is off. Measurement only: what a method sees is ``maps``.
+    exact_maps: MapImages | None = None
 
 
 @dataclass
@@ -156,6 +160,7 @@ class SimSnapshot:
     tool_position: np.ndarray
     wobble: np.ndarray
     wobble_rng_state: dict
+    observations: int  # the sensor model's draws so far: a replay sees the same errors
 
 
 class PlantSim:
@@ -191,6 +196,7 @@ class PlantSim:
             self.tool_position.copy(),
             self._wobble.copy(),
             copy.deepcopy(self._wobble_rng.bit_generator.state),
+            self._observations,
         )
 
     def restore(self, snapshot: SimSnapshot) -> None:
@@ -200,6 +206,7 @@ class PlantSim:
         self.tool_position = snapshot.tool_position.copy()
         self._wobble = snapshot.wobble.copy()
         self._wobble_rng.bit_generator.state = copy.deepcopy(snapshot.wobble_rng_state)
+        self._observations = snapshot.observations
         mujoco.mj_forward(self.model, self.data)
 
     def _build(self, seed: int) -> None:
@@ -447,10 +454,14 @@ class PlantSim:
         depth[depth >= self.model.vis.map.zfar * self.model.stat.extent * 0.999] = 0.0  # nothing there
         return rgb, depth
 
-    def observe(self) -> SceneObservation:
-        rgb, depth = self._sensed(*self._frames())
+    def observe(self, with_exact_maps: bool = False) -> SceneObservation:
+        exact = self._frames()
+        rgb, depth = self._sensed(*exact)
         maps, _ = self._maps(rgb, depth)
-        return SceneObservation(rgb, depth, self.camera, maps, self.tool_position.copy())
+        exact_maps = None
+        if with_exact_maps:
+            exact_maps = self._maps(*exact)[0] if self.config.sensor.enabled else maps
+        return SceneObservation(rgb, depth, self.camera, maps, self.tool_position.copy(), exact_maps)
 
     def _sensed(self, rgb: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The frames as the modelled camera delivers them; each observation of a scene draws its own

@@ -15,12 +15,12 @@ class PPGSimRobotConfig(RobotConfig):
 
     A push with a negative length ends the trial: the tool parks and, if anything was pushed since the
     last reset, the next observation shows a fresh plant (the next seed, or the same one again with
-    ``new_plant_each_trial=false``). The scene is ``sim``, the simulator's own config.
+    ``new_plant_each_trial=false``). The scene is ``sim``, the simulator's own config. Recordings see it
+    through the sensor model (a depth camera's noise and holes) unless ``--robot.sim.sensor.enabled=false``.
     """
 
-    sim: SimConfig = field(
-        default_factory=SimConfig
-    )  # --robot.sim.plant, .variant, .seed (the first plant), .size, ...
+    # --robot.sim.plant, .variant, .seed (the first plant), .size, .sensor.*, ...
+    sim: SimConfig = field(default_factory=SimConfig)
     new_plant_each_trial: bool = True
     publish_camera: bool = True  # also publish the raw camera RGB-D, not only the workspace maps
     # LeRobot expects robots to carry cameras; the simulator renders its own.

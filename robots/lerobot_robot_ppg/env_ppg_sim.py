@@ -80,16 +80,16 @@ class PPGRevealEnv(gym.Env):
         else:
             self.sim.reset(scene_seed)
         self.pushes = 0
-        observation, maps = self._observe()
-        self.area.start(maps)
+        observation, exact_maps = self._observe()
+        self.area.start(exact_maps)
         return observation, self._info()
 
     def step(self, action):
         push = Push.from_array(np.asarray(action, dtype=np.float64).reshape(-1)[:5])  # refuses NaN, names it
         executed = self.sim.push(push).executed
         self.pushes += 1
-        observation, maps = self._observe()
-        reward = self.area.observe(maps)
+        observation, exact_maps = self._observe()
+        reward = self.area.observe(exact_maps)
         return observation, reward, False, False, {**self._info(), "executed": executed.to_array()}
 
     def _info(self) -> dict:
@@ -101,7 +101,8 @@ class PPGRevealEnv(gym.Env):
         }
 
     def _observe(self) -> tuple[dict, MapImages]:
-        seen = self.sim.observe()
+        """The observation, as the policy sees it, and the exact maps the reward is measured on."""
+        seen = self.sim.observe(with_exact_maps=True)
         self.last_rgb = seen.maps.rgb
         state = SceneState(seen.tool_position, *self.scene_codes, self.sim.seed, self.pushes)
         depth = self.setup.workspace_map.height_to_depth(seen.maps.height, seen.maps.valid) * DEPTH_UNIT_MM
@@ -109,7 +110,7 @@ class PPGRevealEnv(gym.Env):
             "pixels": {MAP_RGB: seen.maps.rgb},
             MAP_DEPTH: depth[..., None].astype(np.float32),
             "agent_pos": np.array(list(state.to_dict().values()), dtype=np.float32),
-        }, seen.maps
+        }, seen.exact_maps
 
     def render(self) -> np.ndarray:
         return self.last_rgb
@@ -143,9 +144,9 @@ class PPGSimEnvConfig(EnvConfig):
 
     task: str | None = "Reveal-v0"
     fps: int = 1
-    sim: SimConfig = field(
-        default_factory=SimConfig
-    )  # --env.sim.plant, .variant, .size, ...; the seed is lerobot-eval's
+    # --env.sim.plant, .variant, .size, .sensor.*, ...; the seed is lerobot-eval's. The policy sees the
+    # sensed frames, the reward is measured on the exact ones.
+    sim: SimConfig = field(default_factory=SimConfig)
     episode_length: int = 10  # pushes per trial
     rule: str | None = None  # how revealed space is measured; None: the plant's label rule
     target_rect: list[float] | None = None

@@ -17,8 +17,10 @@ from ppg_lerobot.actions import ACTION_NAMES, Push
 from ppg_lerobot.features import PUSH_INDEX, SCENE_SEED, STATE_KEYS, maps_from_observation
 from ppg_lerobot.plants.vines import VINES
 from ppg_lerobot.sim import SimConfig
+from ppg_lerobot.sim.sensor import SensorConfig
 
-TINY = dict(size=6, camera_width=64, camera_height=64)
+# exact frames: at 64 px the sensor model's 2 px thin-structure holes swallow a quarter of the map
+TINY = dict(size=6, camera_width=64, camera_height=64, sensor=SensorConfig(enabled=False))
 
 
 def tiny_robot_config(**sim) -> PPGSimRobotConfig:

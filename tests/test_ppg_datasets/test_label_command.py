@@ -39,7 +39,9 @@ def test_ppg_label_cli_labels_every_executed_push_and_leaves_the_source_alone(re
     assert labelled.num_episodes == 3 and len(labelled) == 6  # 3 trials x 2 pushes; end-of-trial frames dropped
     labels = frame_labels(labelled[0], MM)
     assert labels.revealed.shape == (400, 400) and labels.revealed.dtype == torch.bool
-    assert labels.valid.float().mean() > 0.9
+    # recorded through the sensor model: at the fixture's 64 px camera its 2 px thin-structure holes take
+    # about a third of the map (12.8 % at 480 px)
+    assert 0.5 < labels.valid.float().mean() < 0.95
     assert not (labels.revealed & ~labels.valid).any()
     assert labelled.meta.features[MAP_RGB_KEY]["dtype"] == "image"  # the layout lerobot-train reads fastest
     summary = json.loads((target / "meta" / "ppg_labels.json").read_text())

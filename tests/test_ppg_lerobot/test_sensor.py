@@ -59,3 +59,16 @@ def test_bad_sensor_settings_are_named():
         SensorConfig(depth_model="tof")
     with pytest.raises(ValueError, match=r"edge_dropout must be in \[0, 1\]"):
         SensorConfig(edge_dropout=2.0)
+
+
+def test_recording_eval_and_benchmark_see_the_sensor_unless_told_otherwise():
+    import draccus
+    from lerobot_robot_ppg import PPGSimRobotConfig
+    from lerobot_robot_ppg.env_ppg_sim import PPGSimEnvConfig
+    from ppg_experiments.benchmark import BenchmarkConfig
+
+    # draccus builds a partly overridden nested config from its class defaults: the sensor stays on
+    for config in (PPGSimRobotConfig, PPGSimEnvConfig, BenchmarkConfig):
+        assert draccus.parse(config, args=[]).sim.sensor.enabled
+        assert draccus.parse(config, args=["--sim.plant=dracaena", "--sim.sensor.rgb_sigma=3"]).sim.sensor.enabled
+        assert not draccus.parse(config, args=["--sim.plant=dracaena", "--sim.sensor.enabled=false"]).sim.sensor.enabled

@@ -12,6 +12,7 @@ from ppg_lerobot.actions import Push
 from ppg_lerobot.plants.vines import revealed_board
 from ppg_lerobot.sim import PlantSim
 from ppg_lerobot.sim.scene import CLASS_PLANT, CLASS_ROBOT, CLASS_SURFACE
+from ppg_lerobot.sim.sensor import SensorConfig
 from ppg_lerobot.sim.studies import drift_study, time_pushes
 
 FINGERPRINT = """
@@ -99,7 +100,15 @@ def test_reset_restores_the_settled_plant_exactly(vines_sim):
     assert np.array_equal(vines_sim.observe().camera_rgb, first)
 
 
-def test_snapshot_restore_replays_a_push_exactly(dracaena_sim):
+@pytest.fixture(params=[False, True], ids=["exact", "sensed"])
+def dracaena_sim_either_way(request):
+    sim = PlantSim(replace(SMALL_DRACAENA, sensor=SensorConfig(enabled=request.param)))
+    yield sim
+    sim.close()
+
+
+def test_snapshot_restore_replays_a_push_exactly(dracaena_sim_either_way):
+    dracaena_sim = dracaena_sim_either_way  # with the sensor on, the replay sees the same sensor errors
     dracaena_sim.push(Push(0.2, 0.1, 0.275, 0.0, 0.1))
     start = dracaena_sim.snapshot()
     push = Push(-0.2, -0.1, 0.225, math.pi / 4, 0.15)
