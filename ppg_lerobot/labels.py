@@ -63,10 +63,36 @@ def pair_valid(before: MapImages, after: MapImages) -> np.ndarray:
     return before.valid & after.valid
 
 
+# The height smoothing of the 5 cm rule: a mean over the valid neighbours within SMOOTHING_RADIUS_PX whose
+# height lies within SMOOTHING_TOLERANCE_M of the pixel's. Depth noise (2-3 mm at the vines' range) flips
+# pixels whose drop lies near 5 cm, and the vines hang about 5 cm in front of the board, so many do. A
+# median filter (the paper's, for the Dracaena) erases vines a few pixels wide: against the rule on exact
+# frames it gave IoU 0.16, this 0.84, none 0.74 (scripts/validate_labels.py, 30 pushes).
+SMOOTHING_RADIUS_PX, SMOOTHING_TOLERANCE_M = 2, 0.015
+
+
+def edge_preserving_height(maps: MapImages) -> np.ndarray:
+    """The height map averaged over each pixel's valid neighbours of similar height (0 where invalid)."""
+    r, valid = SMOOTHING_RADIUS_PX, maps.valid
+    height = np.where(valid, maps.height, 0.0).astype(np.float32)
+    padded, padded_valid = np.pad(height, r), np.pad(valid, r)
+    total, count = np.zeros_like(height), np.zeros_like(height)
+    rows, cols = height.shape
+    for dy in range(2 * r + 1):
+        for dx in range(2 * r + 1):
+            neighbour = padded[dy : dy + rows, dx : dx + cols]
+            near = padded_valid[dy : dy + rows, dx : dx + cols] & (np.abs(neighbour - height) < SMOOTHING_TOLERANCE_M)
+            total += np.where(near, neighbour, 0.0)
+            count += near
+    return np.where(valid, total / np.maximum(count, 1), 0.0).astype(np.float32)
+
+
 def revealed_height_drop(before: MapImages, after: MapImages, threshold: float = REVEAL_HEIGHT_M) -> Label:
-    """``vines_5cm``: the surface seen at a pixel moved back by more than ``threshold`` metres."""
+    """``vines_5cm``: the surface seen at a pixel moved back by more than ``threshold`` metres (heights
+    smoothed by ``edge_preserving_height`` first)."""
     valid = pair_valid(before, after)
-    return Label(((before.height - after.height) > threshold) & valid, valid)
+    drop = edge_preserving_height(before) - edge_preserving_height(after)
+    return Label((drop > threshold) & valid, valid)
 
 
 def splat_heights(points: np.ndarray, wmap: WorkspaceMap) -> np.ndarray:

@@ -3,6 +3,7 @@
 (ppg_lerobot.sim.sensor: depth noise, holes at edges and thin structures, colour jitter).
 
 - vines_all: intersection over union with the exact board visibility (segmentation) of the same pushes;
+- vines_5cm: intersection over union with the same rule on the exact frames;
 - dracaena: the FPFH + RANSAC + ICP alignment against the plant's known wobble (at the plant centre).
 
     python scripts/validate_labels.py --vines-pushes 60 --dracaena-pushes 60   # --exact: no sensor errors
@@ -40,6 +41,7 @@ def main(argv: list[str] | None = None) -> dict:
         SimConfig(plant="dracaena", seed=args.seed, sensor=sensor), scenes(args.dracaena_pushes), PUSHES_PER_SCENE
     )
     ious = [c.iou for c in vines if c.iou is not None]
+    ious_5cm = [c.iou_5cm for c in vines if c.iou_5cm is not None]
     ok = [c.translation_error_mm <= 5.0 and c.rotation_error_deg <= 1.0 for c in dracaena]
     summary = {
         "sensor": asdict(sensor),
@@ -47,6 +49,9 @@ def main(argv: list[str] | None = None) -> dict:
         "vines_all_iou_min": float(np.min(ious)),
         "vines_pushes_compared": len(ious),
         "vines_pushes_revealing_nothing_in_either": len(vines) - len(ious),
+        "vines_5cm_iou_mean": float(np.mean(ious_5cm)),
+        "vines_5cm_iou_min": float(np.min(ious_5cm)),
+        "vines_5cm_pushes_compared": len(ious_5cm),
         "dracaena_within_5mm_1deg": float(np.mean(ok)),
         "dracaena_translation_error_mm_median": float(np.median([c.translation_error_mm for c in dracaena])),
         "dracaena_translation_error_mm_max": float(np.max([c.translation_error_mm for c in dracaena])),
@@ -63,6 +68,8 @@ def main(argv: list[str] | None = None) -> dict:
     print(
         f"vines_all vs exact board visibility: mean IoU {summary['vines_all_iou_mean']:.3f} "
         f"(min {summary['vines_all_iou_min']:.3f}) over {len(ious)} pushes\n"
+        f"vines_5cm vs the same rule on exact frames: mean IoU {summary['vines_5cm_iou_mean']:.3f} "
+        f"(min {summary['vines_5cm_iou_min']:.3f}) over {len(ious_5cm)} pushes\n"
         f"dracaena alignment vs known wobble: {summary['dracaena_within_5mm_1deg']:.0%} of {len(dracaena)} pushes "
         f"within 5 mm and 1 deg (median {summary['dracaena_translation_error_mm_median']:.2f} mm, "
         f"{summary['dracaena_rotation_error_deg_median']:.2f} deg; max {summary['dracaena_translation_error_mm_max']:.2f} mm, "

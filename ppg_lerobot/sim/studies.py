@@ -136,11 +136,18 @@ def mean_by_angle(records: list[PushRecord], angles: tuple[float, ...]) -> dict[
     return groups
 
 
+def mask_iou(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Intersection over union of two masks; None when both are empty."""
+    union = np.count_nonzero(a | b)
+    return np.count_nonzero(a & b) / union if union else None
+
+
 @dataclass
 class LabelCheck:
     scene_seed: int
     push: Push
     iou: float | None  # vines: rule vs exact board visibility; None when neither reveals anything
+    iou_5cm: float | None  # vines: vines_5cm on the sensed maps vs on the exact maps; None as above
     translation_error_mm: float | None  # Dracaena: estimated vs true plant wobble, at the plant centre
     rotation_error_deg: float | None
     label_s: float  # time the label rule took
@@ -149,7 +156,9 @@ class LabelCheck:
 def label_truth_study(
     config: SimConfig, n_scenes: int, pushes_per_scene: int, seed: int = 0, progress: bool = True
 ) -> list[LabelCheck]:
-    """Random pushes labelled by the plant's rule and checked against the simulator's exact truth."""
+    """Random pushes labelled by the plant's rule and checked against the simulator's exact truth: the
+    vines' colour rule against the exact segmentation, their 5 cm rule against itself on the exact maps,
+    the Dracaena's registration against the plant's known wobble."""
     from ..registration import rigid_error
     from .scene import CLASS_SURFACE
 
@@ -162,24 +171,25 @@ def label_truth_study(
         with tqdm(total=n_scenes * pushes_per_scene, desc="labels vs truth", unit="push", disable=not progress) as bar:
             for k in range(n_scenes):
                 sim.reset(config.seed + k)
-                before, truth_before = sim.observe(), sim.ground_truth()
+                before, truth_before = sim.observe(with_exact_maps=True), sim.ground_truth()
                 for push in sample_grid_pushes(sim.setup.action_space, rng, pushes_per_scene):
                     executed = sim.push(push).executed
-                    after, truth_after = sim.observe(), sim.ground_truth()
+                    after, truth_after = sim.observe(with_exact_maps=True), sim.ground_truth()
                     t0 = time.perf_counter()
                     label = reveal(sim.setup.label_rule, before.maps, after.maps, wmap)
                     label_s = time.perf_counter() - t0
-                    iou = t_err = r_err = None
+                    iou = iou_5cm = t_err = r_err = None
                     if truth_after.plant_pose is None:
                         truth = (truth_after.map_classes == CLASS_SURFACE) & (truth_before.map_classes != CLASS_SURFACE)
-                        truth &= label.valid
-                        union = np.count_nonzero(truth | label.revealed)
-                        iou = np.count_nonzero(truth & label.revealed) / union if union else None
+                        iou = mask_iou(label.revealed, truth & label.valid)
+                        sensed = reveal("vines_5cm", before.maps, after.maps, wmap)
+                        exact = reveal("vines_5cm", before.exact_maps, after.exact_maps, wmap)
+                        iou_5cm = mask_iou(sensed.revealed, exact.revealed & sensed.valid)
                     else:
                         wobble = truth_after.plant_pose @ np.linalg.inv(truth_before.plant_pose)
                         t_err, r_err = rigid_error(label.registration.transform, wobble, centre)
                         t_err *= 1000.0
-                    checks.append(LabelCheck(sim.seed, executed, iou, t_err, r_err, label_s))
+                    checks.append(LabelCheck(sim.seed, executed, iou, iou_5cm, t_err, r_err, label_s))
                     before, truth_before = after, truth_after
                     bar.update()
     finally:
