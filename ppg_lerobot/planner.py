@@ -1,8 +1,9 @@
 """Choosing the push that reveals the most new space (the paper's Algorithm 1, Sec. 4.3).
 
-A candidate's score is the number of map pixels inside the region of interest that a model predicts
-revealed (probability >= threshold, where the map has depth) and that are not yet in the space revealed
-so far, C_t. ``exhaustive`` scores every grid push; ``cem`` runs the cross-entropy method over the grid.
+A candidate's score is, over the map pixels inside the region of interest that have depth and are not
+yet in the space revealed so far, C_t, either the number a model predicts revealed (probability >=
+threshold: the paper's ``count``) or the sum of its probabilities (``expected``: the expected new area).
+``exhaustive`` scores every grid push; ``cem`` runs the cross-entropy method over the grid.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from .actions import ActionSpace, Push
 from .geometry import MapImages
 from .labels import reveal, visible_space
 from .model import Crops, RevealPredictor, crop_origin, crops_of_one_map, median_blur
-from .planning_net import PlanningDecoder
+from .planning_net import PlanningDecoder, score_margins
 from .plants import PlantSetup
 
 
@@ -53,10 +54,26 @@ def crops_of_planes(wmap, planes: torch.Tensor, actions: torch.Tensor, size: int
     return Crops(cut[:, :3], cut[:, 3:4], cut[:, 4] > 0.5, actions)
 
 
+SCORINGS = ("count", "expected")  # a push's score: predicted revealed pixels, or their summed probabilities
+
+
+def check_scoring(scoring: str) -> None:
+    if scoring not in SCORINGS:
+        raise ValueError(f"Unknown scoring {scoring!r}; choose one of {list(SCORINGS)}")
+
+
+def scoring_margin(threshold: float, scoring: str) -> float | None:
+    """The logit margin a pixel must reach to count, or None to sum probabilities (``expected``)."""
+    check_scoring(scoring)
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"The reveal threshold must lie in (0, 1), got {threshold}")
+    return math.log(threshold / (1.0 - threshold)) if scoring == "count" else None
+
+
 class RevealModel(Protocol):
-    """What the planner asks of a model: prepare one observation, then count, for each push, the pixels of
+    """What the planner asks of a model: prepare one observation, then score, for each push, the pixels of
     its ``counted`` (B, S, S) crop (S = ``crop_size``, centred at the push start, as ``crop_at_pushes`` cuts
-    them) where it is predicted to reveal space."""
+    them) where it is predicted to reveal space: (B,) float32 counts or expected counts."""
 
     crop_size: int
 
@@ -70,11 +87,6 @@ def in_batches(count: Callable[[slice], torch.Tensor], n: int, batch_size: int) 
     return torch.cat([count(slice(i, i + batch_size)) for i in range(0, n, batch_size)])
 
 
-def count_pixels(revealed: torch.Tensor, counted: torch.Tensor) -> torch.Tensor:
-    """(B,) pixels both predicted revealed and counted, of two (B, S, S) bool masks."""
-    return (revealed & counted).view(torch.uint8).sum((1, 2), dtype=torch.int32)
-
-
 class CropModel:
     """A model that predicts from cut crops (``predict(Crops) -> (B, S, S)`` probabilities), thresholded:
     the hand-crafted models, and SRPNet run the naive way (one full forward pass per push)."""
@@ -86,9 +98,10 @@ class CropModel:
         crop_size: int,
         threshold: float = 0.5,
         batch_size: int = 32,
+        scoring: str = "count",
     ):
         self.setup, self.predict, self.crop_size, self.threshold = setup, predict, crop_size, threshold
-        self.batch_size = batch_size
+        self.batch_size, self.margin = batch_size, scoring_margin(threshold, scoring)
 
     def prepare(self, state: MapState) -> torch.Tensor:
         return state.planes()
@@ -96,7 +109,9 @@ class CropModel:
     def count(self, maps: torch.Tensor, actions: torch.Tensor, counted: torch.Tensor) -> torch.Tensor:
         def batch(part: slice) -> torch.Tensor:
             predicted = self.predict(crops_of_planes(self.setup.workspace_map, maps, actions[part], self.crop_size))
-            return count_pixels(predicted >= self.threshold, counted[part])
+            if self.margin is None:
+                return (predicted.float() * counted[part]).sum((1, 2))
+            return ((predicted >= self.threshold) & counted[part]).sum((1, 2), dtype=torch.int32).float()
 
         return in_batches(batch, len(actions), self.batch_size)
 
@@ -114,11 +129,10 @@ class NetworkModel:
         threshold: float = 0.5,
         dtype: torch.dtype = torch.float32,
         batch_size: int = 32,
+        scoring: str = "count",
     ):
-        if not 0.0 < threshold < 1.0:
-            raise ValueError(f"The reveal threshold must lie in (0, 1), got {threshold}")
         self.setup, self.predictor, self.dtype, self.batch_size = setup, predictor, dtype, batch_size
-        self.margin = math.log(threshold / (1.0 - threshold))
+        self.margin = scoring_margin(threshold, scoring)
         self._decoder: PlanningDecoder | None = None
         self._weights: tuple | None = None  # the weights' versions the decoder was built from
 
@@ -157,7 +171,7 @@ class NetworkModel:
             n_codes = 1 if codes is None else len(codes)
             margins = decoder.logit_margins(crop_maps, torch.zeros(n_codes, dtype=torch.long), codes)
             margins = self.predictor._at_crop_size(margins)[:, 0]
-            return count_pixels(margins[push_of] >= self.margin, counted.to(margins.device)).cpu()
+            return score_margins(margins[push_of], counted.to(margins.device), self.margin).cpu()
         # the distinct crops of the call not encoded earlier in this step are encoded in one batch; the
         # pushes then go in batches of batch_size
         starts, start_of = torch.unique(actions[:, :2], dim=0, return_inverse=True)
@@ -228,15 +242,16 @@ class PushScorer:
         self._prepared: tuple[MapState, object] | None = None
         self.roi = torch.from_numpy(setup.roi_mask)
 
+    @torch.no_grad()
     def __call__(self, state: MapState, pushes: np.ndarray, revealed_so_far: np.ndarray) -> np.ndarray:
-        """(N,) predicted new revealed pixels of each push."""
+        """(N,) predicted new revealed pixels of each push (expected ones, when the model sums probabilities)."""
         pushes = np.asarray(pushes, dtype=np.float64).reshape(-1, 5)
         unique, inverse = np.unique(pushes, axis=0, return_inverse=True)  # sorted: shared starts are adjacent
         countable = torch.from_numpy(~np.asarray(revealed_so_far, dtype=bool)) & self.roi & state.depth_valid
         if self._prepared is None or self._prepared[0] is not state:  # CEM scores one state several times
             self._prepared = (state, self.model.prepare(state))
         prepared = self._prepared[1]
-        scores = np.zeros(len(unique), dtype=np.int64)
+        scores = np.zeros(len(unique), dtype=np.float64)
         active = np.flatnonzero(self._countable_pixels(countable, unique) > 0)
         for start in range(0, len(active), self.chunk):
             rows = active[start : start + self.chunk]
@@ -281,7 +296,7 @@ class CEMSettings:
 @dataclass
 class PlanResult:
     push: np.ndarray  # (5,)
-    score: int
+    score: float  # predicted new revealed pixels (expected ones with ``expected`` scoring)
     evaluated: int  # distinct pushes scored
 
 
@@ -289,7 +304,7 @@ def exhaustive(score: Callable[[np.ndarray], np.ndarray], space: ActionSpace) ->
     grid = space.grid()
     scores = score(grid)
     best = int(np.argmax(scores))
-    return PlanResult(grid[best], int(scores[best]), len(grid))
+    return PlanResult(grid[best], float(scores[best]), len(grid))
 
 
 class GridIndex:
@@ -346,10 +361,10 @@ def cem(
         if fresh:
             scored.update(zip(fresh, score(np.stack([grid.pushes[k] for k in fresh])).tolist(), strict=True))
         pushes = np.stack([grid.pushes[k] for k in samples])
-        scores = np.array([scored[k] for k in samples], dtype=np.int64)
+        scores = np.array([scored[k] for k in samples], dtype=np.float64)
         order = np.argsort(-scores, kind="stable")
         if best is None or scores[order[0]] > best.score:
-            best = PlanResult(pushes[order[0]], int(scores[order[0]]), 0)
+            best = PlanResult(pushes[order[0]], float(scores[order[0]]), 0)
         elites = np.array([samples[i] for i in order[:n_elite]], dtype=np.float64)
         mean = elites.mean(0)
         std = np.maximum(elites.std(0), std_floor)

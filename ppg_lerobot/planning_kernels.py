@@ -86,6 +86,7 @@ def _count(
     col_weights,
     counted,
     margin,
+    expected,
     out,
 ):
     c, side, phase_cols = np.uint64(channels), np.uint64(size), np.uint64(phase_side)
@@ -108,12 +109,19 @@ def _count(
             for k in range(cols.shape[0]):
                 wc = col_weights[k]
                 wide[i, k] = (np.float32(1.0) - wc) * logit[i, cols[k, 0]] + wc * logit[i, cols[k, 1]]
-        total = 0
+        total = np.float32(0.0)
         for r in range(rows.shape[0]):
             upper, lower, wr = wide[rows[r, 0]], wide[rows[r, 1]], row_weights[r]
             mask = counted[b, r]
-            for k in range(cols.shape[0]):
-                total += ((np.float32(1.0) - wr) * upper[k] + wr * lower[k] >= margin) & mask[k]
+            if expected:  # the sum of the probabilities
+                for k in range(cols.shape[0]):
+                    v = (np.float32(1.0) - wr) * upper[k] + wr * lower[k]
+                    total += mask[k] / (np.float32(1.0) + np.exp(-v))
+            else:
+                hits = 0
+                for k in range(cols.shape[0]):
+                    hits += ((np.float32(1.0) - wr) * upper[k] + wr * lower[k] >= margin) & mask[k]
+                total += np.float32(hits)
         out[b] = total
 
 
@@ -164,15 +172,16 @@ def count_revealed(
     head: torch.Tensor,
     head_bias: float,
     counted: torch.Tensor,
-    margin: float,
+    margin: float | None,
 ) -> torch.Tensor:
-    """(B,) int32: pixels of ``counted`` (B, S, S) where the head's logit margin over relu(shuffled(y) +
-    crop_maps[crop_of] + bias_map), resized to S x S, is >= ``margin``; as for ``add_relu``."""
+    """(B,) float32: pixels of ``counted`` (B, S, S) where the head's logit margin over relu(shuffled(y) +
+    crop_maps[crop_of] + bias_map), resized to S x S, is >= ``margin``; with ``margin=None`` the sum of
+    their probabilities (the expected revealed pixels); as for ``add_relu``."""
     _threads()
     size = crop_maps.shape[-1]
     rows, row_weights = resize_taps(size, counted.shape[-2])
     cols, col_weights = resize_taps(size, counted.shape[-1])
-    out = np.empty(len(y), np.int32)
+    out = np.empty(len(y), np.float32)
     _count(
         _bits(y),
         y.shape[-1],
@@ -188,7 +197,8 @@ def count_revealed(
         cols,
         col_weights,
         counted.numpy(),
-        np.float32(margin),
+        np.float32(0.0 if margin is None else margin),
+        margin is None,
         out,
     )
     return torch.from_numpy(out)

@@ -119,14 +119,23 @@ def _count(
     head: torch.Tensor,
     head_bias: float,
     counted: torch.Tensor,
-    margin: float,
+    margin: float | None,
 ) -> torch.Tensor:
-    """The last level: ReLU, the head's logit margin, bilinear resize to the crop, threshold, count (what
-    ``planning_kernels.count_revealed`` fuses)."""
+    """The last level: ReLU, the head's logit margin, bilinear resize to the crop, then ``score_margins``
+    (what ``planning_kernels.count_revealed`` fuses)."""
     logit_margin = _head_margin(y, crop_map, crop_of, bias_map, head, head_bias)
     if logit_margin.shape[-1] != counted.shape[-1]:
         logit_margin = F.interpolate(logit_margin, size=counted.shape[-2:], mode="bilinear", align_corners=False)
-    return ((logit_margin[:, 0] >= margin) & counted).sum((1, 2), dtype=torch.int32)
+    return score_margins(logit_margin[:, 0], counted, margin)
+
+
+def score_margins(logit_margin: torch.Tensor, counted: torch.Tensor, margin: float | None) -> torch.Tensor:
+    """(B,) float32 score of (B, S, S) logit margins over the ``counted`` pixels: how many reach
+    ``margin`` (the paper's thresholded count), or with ``margin=None`` the sum of their probabilities
+    (the expected revealed pixels)."""
+    if margin is None:
+        return (torch.sigmoid(logit_margin.float()) * counted).sum((1, 2))
+    return ((logit_margin >= margin) & counted).sum((1, 2), dtype=torch.int32).float()
 
 
 class PlanningDecoder:
@@ -255,10 +264,11 @@ class PlanningDecoder:
         crop_of: torch.Tensor,
         actions: torch.Tensor | None,
         counted: torch.Tensor,
-        margin: float,
+        margin: float | None,
     ) -> torch.Tensor:
-        """(B,) pixels of ``counted`` (B, crop, crop) where push i on crop ``crop_of[i]`` is predicted
-        revealed (logit margin >= ``margin``). ``actions`` are the encoded pushes (None without them)."""
+        """(B,) score of push i on crop ``crop_of[i]`` over the pixels of ``counted`` (B, crop, crop):
+        those predicted revealed (logit margin >= ``margin``), or with ``margin=None`` the sum of their
+        probabilities. ``actions`` are the encoded pushes (None without them)."""
         y = self._last_level(crop_maps, crop_of, actions)
         bias_map = self._bias_map(len(self.levels) - 1, crop_maps[-1].shape[-1])
         crop_of, counted = crop_of.to(self.device), counted.to(self.device)

@@ -14,7 +14,7 @@ from ppg_lerobot.baselines import baseline_names
 from ppg_lerobot.features import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY
 from ppg_lerobot.labels import check_rule, get_rule
 from ppg_lerobot.model import ModelInputs, check_crop_fits
-from ppg_lerobot.planner import PLANNERS, CEMSettings
+from ppg_lerobot.planner import PLANNERS, CEMSettings, check_scoring
 from ppg_lerobot.planning_net import bf16_is_fast
 from ppg_lerobot.plants import PlantSetup, get_plant, known_plants
 
@@ -80,6 +80,9 @@ class SRPNetConfig(PreTrainedConfig):
     # with the hand-crafted model), tiling, random (horizontal / tangential); baselines ignore the weights.
     method: str = "srpnet"
     planner: str = "cem"  # cem (3 x 300 samples, top 20 percent) | exhaustive (every grid push)
+    # A push's score over the new space in its crop: count (the paper: pixels whose probability reaches
+    # reveal_threshold) | expected (the sum of the probabilities: the expected new area, no threshold)
+    scoring: str = "count"
     cem_iterations: int = 3
     cem_samples: int = 300
     cem_elite_fraction: float = 0.2
@@ -136,6 +139,7 @@ class SRPNetConfig(PreTrainedConfig):
             raise ValueError("Give target_rect or target_mask, not both")
         if not 0.0 < self.reveal_threshold < 1.0:
             raise ValueError(f"reveal_threshold must lie in (0, 1), got {self.reveal_threshold}")
+        check_scoring(self.scoring)
         if not 0.0 <= self.color_jitter <= 1.0:
             raise ValueError(f"color_jitter must lie in [0, 1], got {self.color_jitter}")
 

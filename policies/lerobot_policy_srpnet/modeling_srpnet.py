@@ -143,7 +143,12 @@ class SRPNetPolicy(PreTrainedPolicy):
         """The network as the planner uses it (see ``ppg_lerobot.planner.NetworkModel``; plans in eval mode)."""
         config = self.config
         return NetworkModel(
-            config.setup, self.model, config.reveal_threshold, config.torch_dtype, config.planner_batch_size
+            config.setup,
+            self.model,
+            config.reveal_threshold,
+            config.torch_dtype,
+            config.planner_batch_size,
+            config.scoring,
         )
 
     def push_chooser(self, method: str | None = None) -> PushChooser:
@@ -174,7 +179,7 @@ class SRPNetPolicy(PreTrainedPolicy):
         planned = (
             ""
             if plan is None
-            else f": {plan.score} new revealed px predicted ({self.config.planner}, {plan.evaluated} pushes scored)"
+            else f": {plan.score:.0f} new revealed px predicted ({self.config.planner}, {plan.evaluated} pushes scored)"
         )
         logger.info(
             "%s plans push %s%s, %d px revealed so far",

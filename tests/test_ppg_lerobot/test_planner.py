@@ -248,6 +248,28 @@ def test_the_fast_planning_path_scores_as_one_forward_pass_per_push(setup, use_a
     assert np.abs(scores - naive).max() <= 2 and (scores == naive).mean() > 0.9
 
 
+@pytest.mark.parametrize("setup", [VINES, DRACAENA], ids=lambda s: s.name)
+def test_expected_area_scoring_sums_the_probabilities_of_one_forward_pass(setup):
+    policy, state = random_policy_and_state(setup, "float32")
+    pushes, revealed = some_pushes_and_c_t(setup)
+    naive = PushScorer(setup, CropModel(setup, policy.predict_revealed, 200, scoring="expected"))(
+        state, pushes, revealed
+    )
+    counted = PushScorer(setup, CropModel(setup, policy.predict_revealed, 200))(state, pushes, revealed)
+    for dtype, tolerance in ((torch.float32, 1e-3), (torch.bfloat16, BF16_MEAN_TOLERANCE)):
+        model = NetworkModel(setup, policy.model, 0.5, dtype, scoring="expected")
+        scores = PushScorer(setup, model)(state, pushes, revealed)
+        assert np.abs(scores - naive).max() <= tolerance * 200 * 200, (dtype, np.abs(scores - naive).max())
+    assert naive.sum() > 0 and not np.array_equal(naive, counted)  # a sum of probabilities, not a count
+    assert np.all(naive >= 0.5 * counted - 1e-3)  # every counted pixel brings at least 0.5
+    assert np.all(naive[counted == 0] < naive.max())
+
+
+def test_an_unknown_scoring_is_named():
+    with pytest.raises(ValueError, match="Unknown scoring 'mean'; choose one of"):
+        CropModel(VINES, lambda crops: None, 200, scoring="mean")
+
+
 # bfloat16 keeps 8 bits of mantissa: pixels near the threshold flip. Stated tolerance: the scores differ by
 # at most 0.5 % of the crop on average and 2 % at worst (measured: 0.01-0.13 % and 0.1-0.4 %), and the
 # push bf16 picks scores within 2 % of the fp32 best, by fp32.
