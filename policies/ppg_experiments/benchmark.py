@@ -38,9 +38,18 @@ from .average_precision import load_policy
 logger = logging.getLogger(__name__)
 
 SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM = "srpnet", "srpnet_no_image", "spaghetti", "tiling", "random"
-BENCHMARK_METHODS = (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
-EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET)  # Fig. 5
-TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET)  # Fig. 6: no tiling
+SRPNET_EXPECTED = "srpnet_expected"  # the same network, a push scored by its expected new area
+# srpnet and srpnet_no_image score a push by the paper's thresholded count; srpnet_expected by the sum
+# of the predicted probabilities (SRPNetConfig.scoring)
+SCORING_OF = {SRPNET: "count", SRPNET_NO_IMAGE: "count", SRPNET_EXPECTED: "expected"}
+BENCHMARK_METHODS = (SRPNET, SRPNET_EXPECTED, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
+EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, SRPNET_EXPECTED)  # Fig. 5
+TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, SRPNET_EXPECTED)  # Fig. 6: no tiling
+# The paired differences reported (same seeds): SRPNet minus each of these
+COMPARED_WITH = {
+    SRPNET: (SRPNET_NO_IMAGE, SPAGHETTI, TILING),
+    SRPNET_EXPECTED: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
+}
 
 
 @dataclass
@@ -64,8 +73,9 @@ class BenchmarkConfig:
     planner: str = "cem"  # cem | exhaustive
     seed: int = 90000  # first scene seed; trial i uses seed + i on every method (training used < 10000)
     workers: int = 2  # processes; each runs torch on one thread
-    # What every scene shares (--sim.size for smaller scenes, camera, timeline); the plant, variant and
-    # seed come from the settings and the trial
+    # What every scene shares (--sim.size for smaller scenes, camera, timeline, the sensor model); the
+    # plant, variant and seed come from the settings and the trial. Methods see the sensed frames; the
+    # revealed area is measured on the exact ones (--sim.sensor.enabled=false: both exact).
     sim: SimConfig = field(default_factory=SimConfig)
     # Pictures of the first SRPNet trial of the first setting: trial_strip.png (and, with the [viz]
     # extra, trial.rrd for rerun)
@@ -139,6 +149,7 @@ class MethodBook:
         return self.methods[key]
 
     def checkpoint(self, plant: str, method: str) -> Path:
+        method = SRPNET if method == SRPNET_EXPECTED else method
         if (plant, method) in self.checkpoints:
             return self.checkpoints[(plant, method)]
         default = get_plant(plant).default_checkpoints.get(method)
@@ -153,8 +164,11 @@ class MethodBook:
         policy = load_policy(path)
         if policy.config.plant != plant:
             raise ValueError(f"{path} is an SRPNet for {policy.config.plant}, not {plant}")
-        policy.config.planner = self.cfg.planner
-        return policy.push_chooser(SRPNET)
+        policy.config.planner, policy.config.scoring = self.cfg.planner, SCORING_OF[method]
+        chooser = policy.push_chooser(SRPNET)
+        if method == SRPNET_EXPECTED:
+            chooser.name += ", expected area"
+        return chooser
 
 
 _worker: tuple[MethodBook, TrialRunner] | None = None
@@ -240,7 +254,7 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
     order = {name: i for i, name in enumerate(dict.fromkeys(job.setting.name for job in jobs))}
     for records in trials.values():  # settings in the order asked for, then method and seed
         records.sort(key=lambda t: (order[t["setting"]], t["key"], t["seed"]))
-    summary = {"config": asdict(cfg), "trials": trials}
+    summary = {"config": asdict(cfg), "paired_differences": paired_differences(trials), "trials": trials}
     (out / "results.json").write_text(json.dumps(summary, indent=1))
     (out / "results.md").write_text(results_table(trials))
     for experiment, title in (("exploration", "Exploration"), ("targeted", "Targeted revealing")):
@@ -292,6 +306,53 @@ def curves(records: list[dict]) -> dict[str, dict[str, np.ndarray]]:
     return {s: {m: np.array(v) for m, v in methods.items()} for s, methods in grouped.items()}
 
 
+def paired_differences(trials: dict[str, list[dict]]) -> list[dict]:
+    """Per experiment and setting, each SRPNet's final area minus another method's on the same seeds
+    (``COMPARED_WITH``), mean with a 95% bootstrap CI."""
+    rows = []
+    for experiment, records in trials.items():
+        final = {(t["setting"], t["key"], t["seed"]): t["revealed_cm2"][-1] for t in records}
+        labels = {t["key"]: t["method"] for t in records}
+        for setting in dict.fromkeys(t["setting"] for t in records):
+            for method, others in COMPARED_WITH.items():
+                for other in others:
+                    seeds = sorted(
+                        seed for (s, key, seed) in final if s == setting and key == method and (s, other, seed) in final
+                    )
+                    if not seeds:
+                        continue
+                    ci = mean_ci([final[(setting, method, seed)] - final[(setting, other, seed)] for seed in seeds])
+                    rows.append(
+                        {
+                            "experiment": experiment,
+                            "setting": setting,
+                            "method": labels[method],
+                            "minus": labels[other],
+                            "trials": ci.n,
+                            "mean_cm2": ci.mean,
+                            "ci95_cm2": [ci.low, ci.high],
+                        }
+                    )
+    return rows
+
+
+def differences_table(rows: list[dict]) -> list[str]:
+    lines = [
+        "### Paired differences: final area of one method minus another's on the same seeds (cm^2), mean [95% CI]",
+        "",
+        "| experiment | setting | method | minus | trials | difference |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        low, high = r["ci95_cm2"]
+        mark = " (above 0)" if low > 0 else " (below 0)" if high < 0 else ""
+        lines.append(
+            f"| {r['experiment']} | {r['setting']} | {r['method']} | {r['minus']} | {r['trials']} "
+            f"| {r['mean_cm2']:.1f} [{low:.1f}, {high:.1f}]{mark} |"
+        )
+    return [*lines, ""]
+
+
 def results_table(trials: dict[str, list[dict]]) -> str:
     lines = []
     for experiment, title in (
@@ -315,6 +376,9 @@ def results_table(trials: dict[str, list[dict]]) -> str:
                     f"| {setting} | {method} | {ci.n} | {ci.mean:.1f} [{ci.low:.1f}, {ci.high:.1f}] | {np.mean(planning):.2f} |"
                 )
         lines.append("")
+    differences = paired_differences(trials)
+    if differences:
+        lines += differences_table(differences)
     return "\n".join(lines)
 
 

@@ -5,7 +5,7 @@ import json
 import cv2
 import numpy as np
 import pytest
-from conftest import project_checkpoint, run_command
+from conftest import PROJECT, project_checkpoint, run_command
 
 
 def test_the_committed_checkpoints_load_for_both_plants():
@@ -23,7 +23,7 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path):
     result = run_command(
         "ppg-benchmark",
         f"--output_dir={out}",
-        "--methods=[tiling,random,spaghetti,srpnet_no_image,srpnet]",
+        "--methods=[tiling,random,spaghetti,srpnet_no_image,srpnet,srpnet_expected]",
         "--settings=[vines/base]",
         "--single_step_plants=[vines]",
         "--single_step_trials=2",
@@ -37,13 +37,44 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads((out / "results.json").read_text())
     exploration = summary["trials"]["exploration"]
-    assert {t["key"] for t in exploration} == {"tiling", "spaghetti", "srpnet_no_image", "srpnet"}  # Fig. 5's
+    assert {t["key"] for t in exploration} == {"tiling", "spaghetti", "srpnet_no_image", "srpnet", "srpnet_expected"}
     assert all(len(t["revealed_cm2"]) == 3 and np.all(np.diff(t["revealed_cm2"]) >= 0) for t in exploration)
     assert sorted({t["seed"] for t in exploration}) == [90000, 90001]
-    assert len(summary["trials"]["single_step"]) == 2 * 5 and len(summary["trials"]["targeted"]) == 3
-    assert len((out / "trials.jsonl").read_text().splitlines()) == 8 + 10 + 3  # kept as they finished
+    assert len(summary["trials"]["single_step"]) == 2 * 6 and len(summary["trials"]["targeted"]) == 4
+    assert len((out / "trials.jsonl").read_text().splitlines()) == 10 + 12 + 4  # kept as they finished
     table = (out / "results.md").read_text()
     assert "| vines/base | Tiling | 2 |" in table and "Targeted revealing" in table
+    assert "PPG w/ SRPNet, expected area" in table
+    # paired differences on the same seeds, for each SRPNet against the others
+    final = {(t["key"], t["seed"]): t["revealed_cm2"][-1] for t in exploration}
+    row = next(
+        r
+        for r in summary["paired_differences"]
+        if r["experiment"] == "exploration" and r["method"] == "PPG w/ SRPNet" and r["minus"] == "Tiling"
+    )
+    expected = np.mean([final[("srpnet", seed)] - final[("tiling", seed)] for seed in (90000, 90001)])
+    assert row["trials"] == 2 and row["mean_cm2"] == pytest.approx(expected)
+    assert row["ci95_cm2"][0] <= row["mean_cm2"] <= row["ci95_cm2"][1]
+    assert {(r["method"], r["minus"]) for r in summary["paired_differences"] if r["experiment"] == "targeted"} == {
+        ("PPG w/ SRPNet", "PPG w/ SRPNet (no image)"),
+        ("PPG w/ SRPNet", "PPG w/ hanging spaghetti"),
+        ("PPG w/ SRPNet, expected area", "PPG w/ SRPNet"),
+        ("PPG w/ SRPNet, expected area", "PPG w/ SRPNet (no image)"),
+        ("PPG w/ SRPNet, expected area", "PPG w/ hanging spaghetti"),
+    }
+    assert "Paired differences" in table
+    # the README's tables come from such a results.json
+    readme = tmp_path / "README.md"
+    readme.write_text("# x\n\n<!-- benchmark-tables: begin -->\nold\n<!-- benchmark-tables: end -->\n\nrest\n")
+    script = str(PROJECT / "scripts" / "benchmark_tables.py")
+    tables = ["python", script, f"--results={out / 'results.json'}", f"--readme={readme}"]
+    assert run_command(*tables, "--check").returncode == 1  # out of date
+    assert run_command(*tables).returncode == 0 and run_command(*tables, "--check").returncode == 0
+    written = readme.read_text()
+    assert "old" not in written and written.endswith("<!-- benchmark-tables: end -->\n\nrest\n")
+    srpnet = np.mean([final[("srpnet", seed)] for seed in (90000, 90001)])
+    assert f"| vines/base | {srpnet:.1f} [" in written or f"| vines/base | **{srpnet:.1f} [" in written
+    assert "2 trials of 2 pushes" in written and "sensor model on" in written
     assert (out / "exploration.png").stat().st_size > 10_000 and (out / "targeted.png").is_file()
     # the first SRPNet trial again, push by push: one row of four 240 px tiles per push
     strip = cv2.imread(str(out / "trial_strip.png"))

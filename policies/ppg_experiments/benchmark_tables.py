@@ -1,0 +1,99 @@
+"""The README's benchmark tables, generated from a ``ppg-benchmark`` results.json (the committed one is
+``policies/lerobot_policy_srpnet/pretrained/benchmark_results.json``), so that the tables and the run
+behind them cannot drift apart.
+
+    python scripts/benchmark_tables.py --results=<results.json> --readme=README.md [--check]
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ppg_lerobot.evaluation import mean_ci
+
+from .benchmark import (
+    RANDOM,
+    SPAGHETTI,
+    SRPNET,
+    SRPNET_EXPECTED,
+    SRPNET_NO_IMAGE,
+    TILING,
+    differences_table,
+    paired_differences,
+)
+
+BEGIN, END = "<!-- benchmark-tables: begin -->", "<!-- benchmark-tables: end -->"
+COLUMNS = {
+    SRPNET: "PPG w/ SRPNet",
+    SRPNET_EXPECTED: "PPG w/ SRPNet, expected area",
+    SRPNET_NO_IMAGE: "PPG w/ SRPNet, no image",
+    SPAGHETTI: "PPG w/ spaghetti",
+    TILING: "Tiling",
+    RANDOM: "Random",
+}
+ROWS = (("exploration", "{setting}"), ("single_step", "single push, {setting}"), ("targeted", "targeted, {setting}"))
+
+
+def final_areas(records: list[dict]) -> dict[tuple[str, str], list[float]]:
+    """(setting, method key) -> the final revealed area of each trial."""
+    areas: dict[tuple[str, str], list[float]] = {}
+    for t in records:
+        areas.setdefault((t["setting"], t["key"]), []).append(t["revealed_cm2"][-1])
+    return areas
+
+
+def areas_table(summary: dict) -> list[str]:
+    """One row per experiment and setting, one column per method: mean [95% CI], the best in bold."""
+    trials = summary["trials"]
+    keys = [k for k in COLUMNS if any(t["key"] == k for records in trials.values() for t in records)]
+    lines = ["| setting | " + " | ".join(COLUMNS[k] for k in keys) + " |", "|---|" + "---|" * len(keys)]
+    for experiment, row_name in ROWS:
+        areas = final_areas(trials[experiment])
+        for setting in dict.fromkeys(t["setting"] for t in trials[experiment]):
+            cis = {k: mean_ci(areas[(setting, k)]) for k in keys if (setting, k) in areas}
+            best = max(cis, key=lambda k: cis[k].mean)
+            cells = []
+            for k in keys:
+                if k not in cis:
+                    cells.append("-")
+                    continue
+                text = f"{cis[k].mean:.1f} [{cis[k].low:.1f}, {cis[k].high:.1f}]"
+                cells.append(f"**{text}**" if k == best else text)
+            lines.append(f"| {row_name.format(setting=setting)} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def run_description(summary: dict) -> str:
+    config, trials = summary["config"], summary["trials"]
+    counts = {e: len({t["seed"] for t in records}) for e, records in trials.items()}
+    sensor = "on" if config["sim"].get("sensor", {}).get("enabled") else "off"
+    steps = {len(t["revealed_cm2"]) - 1 for t in trials["exploration"]}
+    return (
+        f"cm^2 after the last push, mean [95% bootstrap CI]; {counts['exploration']} trials of "
+        f"{'/'.join(map(str, sorted(steps))) or '-'} pushes per setting, {counts['single_step']} single pushes "
+        f"per plant, {counts['targeted']} targeted trials; scene seeds from {config['seed']}, planner "
+        f"{config['planner']}, sensor model {sensor} (methods see it, the area is measured on exact frames)."
+    )
+
+
+def readme_block(summary: dict) -> str:
+    differences = summary.get("paired_differences") or paired_differences(summary["trials"])
+    lines = [BEGIN, "", run_description(summary), "", *areas_table(summary), "", *differences_table(differences), END]
+    return "\n".join(lines)
+
+
+def with_block(readme: str, block: str) -> str:
+    """``readme`` with the text between the markers (inclusive) replaced by ``block``."""
+    start, end = readme.find(BEGIN), readme.find(END)
+    if start < 0 or end < start:
+        raise ValueError(f"The README has no benchmark tables block: add the lines {BEGIN!r} and {END!r} where they go")
+    return readme[:start] + block + readme[end + len(END) :]
+
+
+def update_readme(readme_path: Path, summary: dict, check: bool = False) -> bool:
+    """Write the tables into the README (or, with ``check``, only compare); True when it was up to date."""
+    readme = readme_path.read_text()
+    updated = with_block(readme, readme_block(summary))
+    if not check and updated != readme:
+        readme_path.write_text(updated)
+    return updated == readme
