@@ -134,23 +134,49 @@ def _figure_pushes(crops, count: int) -> list[int]:
     return sorted(ranked[:: max(1, len(ranked) // count)][:count].tolist())
 
 
-def ablation_table(summaries: dict[str, dict]) -> str:
-    """The paper's Table 1 as markdown: test AP (%) per variant (rows) and label rule (columns)."""
-    rules = list(summaries)
+def test_aps(runs: list[dict], name: str) -> list[float]:
+    """The test AP (%) of one variant in each run (training seed) that trained it."""
+    return [100 * run["results"][name]["test_ap"] for run in runs if name in run["results"]]
+
+
+def ap_cell(values: list[float]) -> str:
+    if not values:
+        return "—"
+    if len(values) == 1:
+        return f"{values[0]:.1f}"
+    return f"{np.mean(values):.1f} ± {np.std(values, ddof=1):.1f}"
+
+
+def ablation_table(summaries: dict[str, dict | list[dict]]) -> str:
+    """The paper's Table 1 as markdown: test AP (%) per variant (rows) and label rule (columns). A rule
+    may carry several runs (training seeds): its cells are then mean ± standard deviation over them, and
+    a line per rule says whether the full model beats no-action and no-image beyond the seed spread (its
+    worst seed above their best)."""
+    runs = {rule: value if isinstance(value, list) else [value] for rule, value in summaries.items()}
+    rules = list(runs)
     lines = ["| Method | " + " | ".join(rules) + " |", "|---|" + "---|" * len(rules)]
     for name, (label, _) in ABLATIONS.items():
-        cells = []
-        for rule in rules:
-            result = summaries[rule]["results"].get(name)
-            cells.append("—" if result is None else f"{100 * result['test_ap']:.1f}")
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append(f"| {label} | " + " | ".join(ap_cell(test_aps(runs[rule], name)) for rule in rules) + " |")
     lines.append("")
     lines.append(
         "Test AP in %, at the checkpoint of best validation AP; pushes (train/val/test): "
         + "; ".join(
-            f"{rule} {s['pushes']['train']}/{s['pushes']['val']}/{s['pushes']['test']}" for rule, s in summaries.items()
+            f"{rule} {r[0]['pushes']['train']}/{r[0]['pushes']['val']}/{r[0]['pushes']['test']}"
+            for rule, r in runs.items()
         )
     )
+    for rule, rule_runs in runs.items():
+        full = test_aps(rule_runs, "full")
+        if len(rule_runs) < 2 or not full:
+            continue
+        seeds = sorted(r["settings"]["train"]["seed"] for r in rule_runs)
+        verdicts = []
+        for other in ("no_action", "no_image"):
+            values = test_aps(rule_runs, other)
+            if values:
+                beyond = min(full) > max(values)
+                verdicts.append(f"full {'beats' if beyond else 'does not beat'} {other} beyond the seed spread")
+        lines.append(f"{rule}: {len(rule_runs)} training seeds {seeds}; " + "; ".join(verdicts))
     return "\n".join(lines) + "\n"
 
 

@@ -103,3 +103,26 @@ def test_publishing_a_checkpoint_uploads_it_with_a_card_carrying_its_ap(labelled
     for name, data in files.items():
         (tmp_path / "downloaded" / name).write_bytes(data)
     assert load_policy(tmp_path / "downloaded").config.widths == TINY_SRPNET["widths"]
+
+
+def test_table_1_over_training_seeds_gives_mean_and_spread_and_says_what_separates():
+    from ppg_experiments.ablation import ablation_table
+
+    def run(seed, full, no_action, no_image):
+        aps = {"full": full, "no_action": no_action, "no_image": no_image}
+        return {
+            "pushes": {"train": 80, "val": 10, "test": 10},
+            "settings": {"train": {"seed": seed}},
+            "results": {name: {"test_ap": ap} for name, ap in aps.items()},
+        }
+
+    table = ablation_table(
+        {"vines_all": [run(0, 0.30, 0.20, 0.10), run(1, 0.34, 0.27, 0.12), run(2, 0.32, 0.33, 0.11)]}
+    )
+    assert "| SRPNet (full) | 32.0 ± 2.0 |" in table and "| No action | 26.7 ± 6.5 |" in table
+    assert "| No height map | — |" in table
+    assert "3 training seeds [0, 1, 2]" in table
+    assert "full does not beat no_action beyond the seed spread" in table  # seed 2's no-action tops full's worst
+    assert "full beats no_image beyond the seed spread" in table
+    single = ablation_table({"dracaena": run(0, 0.4, 0.3, 0.2)})
+    assert "| SRPNet (full) | 40.0 |" in single and "training seeds" not in single
