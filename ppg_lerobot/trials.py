@@ -78,7 +78,8 @@ class RevealedArea:
 
 @dataclass
 class TrialResult:
-    """One trial's measurements: the revealed area after every push, the pushes, the planning times."""
+    """One trial's measurements: the revealed area after every push, the pushes, the planning times and,
+    for a method that plans, the new area it predicted for each push it chose (its plan's score)."""
 
     setting: str
     method: str
@@ -86,6 +87,7 @@ class TrialResult:
     revealed_cm2: list[float]  # after 0, 1, ..., steps pushes
     pushes: list[list[float]] = field(default_factory=list)
     planning_s: list[float] = field(default_factory=list)
+    predicted_cm2: list[float | None] = field(default_factory=list)  # None: the method does not plan
 
 
 @dataclass
@@ -132,8 +134,11 @@ class TrialRunner:
         trial = TrialResult(setting.name, method.name, seed, [0.0])
         for _ in range(steps):
             t0 = time.perf_counter()
+            method.last_plan = None
             push = method.choose(maps, seen.revealed)
             trial.planning_s.append(time.perf_counter() - t0)
+            plan = method.last_plan
+            trial.predicted_cm2.append(None if plan is None else plan.score * sim.setup.workspace_map.pixel_area_cm2)
             executed = sim.push(push).executed
             observation = sim.observe(with_exact_maps=True)
             before, maps = maps, observation.maps

@@ -136,6 +136,35 @@ def plot_revealed_curves(path: str | Path, curves: dict[str, dict[str, np.ndarra
     return path
 
 
+def plot_calibration(path: str | Path, points: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]) -> Path:
+    """Predicted against revealed new area per push, one panel per setting, one colour per method that
+    plans, with the diagonal. ``points``: {setting: {method: (predicted, revealed) cm^2 arrays}}."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(points), figsize=(4.2 * len(points), 3.8), squeeze=False)
+    for ax, (setting, methods) in zip(axes[0], points.items(), strict=True):
+        top = 1.0
+        for method, (predicted, revealed) in sorted(methods.items()):
+            ax.scatter(predicted, revealed, s=8, alpha=0.6, label=f"{method} (n={len(predicted)})")
+            top = max(top, float(np.max(predicted, initial=0)), float(np.max(revealed, initial=0)))
+        ax.plot([0, top], [0, top], color="grey", linewidth=1, linestyle="--")
+        ax.set_title(setting)
+        ax.set_xlabel("predicted new area (cm$^2$)")
+        ax.set_ylabel("revealed new area (cm$^2$)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle("Calibration: the planned push's predicted against its revealed area")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def tinted(rgb: np.ndarray, mask: np.ndarray, colour: tuple[int, int, int], alpha: float = 0.6) -> np.ndarray:
     out = rgb.astype(np.float32).copy()
     out[mask] = (1 - alpha) * out[mask] + alpha * np.array(colour, dtype=np.float32)

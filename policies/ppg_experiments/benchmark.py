@@ -31,7 +31,7 @@ from ppg_lerobot.planner import PushChooser
 from ppg_lerobot.plants import get_plant, plant_setup
 from ppg_lerobot.sim import SimConfig
 from ppg_lerobot.trials import Setting, TrialRunner
-from ppg_lerobot.visualize import plot_revealed_curves, save_trial_rerun, save_trial_strip
+from ppg_lerobot.visualize import plot_calibration, plot_revealed_curves, save_trial_rerun, save_trial_strip
 
 from .average_precision import load_policy
 
@@ -254,12 +254,20 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
     order = {name: i for i, name in enumerate(dict.fromkeys(job.setting.name for job in jobs))}
     for records in trials.values():  # settings in the order asked for, then method and seed
         records.sort(key=lambda t: (order[t["setting"]], t["key"], t["seed"]))
-    summary = {"config": asdict(cfg), "paired_differences": paired_differences(trials), "trials": trials}
+    summary = {
+        "config": asdict(cfg),
+        "paired_differences": paired_differences(trials),
+        "calibration": calibration(trials),
+        "trials": trials,
+    }
     (out / "results.json").write_text(json.dumps(summary, indent=1))
     (out / "results.md").write_text(results_table(trials))
     for experiment, title in (("exploration", "Exploration"), ("targeted", "Targeted revealing")):
         if trials[experiment]:
             plot_revealed_curves(out / f"{experiment}.png", curves(trials[experiment]), title)
+    points = calibration_points(trials["exploration"])
+    if points:
+        plot_calibration(out / "calibration.png", points)
     if cfg.trial_strip and SRPNET in cfg.methods and cfg.settings:
         write_trial_pictures(cfg, out)
     return summary
@@ -304,6 +312,61 @@ def curves(records: list[dict]) -> dict[str, dict[str, np.ndarray]]:
     for t in records:
         grouped.setdefault(t["setting"], {}).setdefault(t["method"], []).append(t["revealed_cm2"])
     return {s: {m: np.array(v) for m, v in methods.items()} for s, methods in grouped.items()}
+
+
+def calibration_points(records: list[dict]) -> dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """{setting: {method: (predicted, revealed)}}: each planned push's predicted new area and the area it
+    revealed (cm^2), for the methods that plan."""
+    points: dict[str, dict[str, tuple[list, list]]] = {}
+    for t in records:
+        for predicted, revealed in zip(t.get("predicted_cm2", []), np.diff(t["revealed_cm2"]), strict=False):
+            if predicted is not None:
+                pair = points.setdefault(t["setting"], {}).setdefault(t["method"], ([], []))
+                pair[0].append(predicted)
+                pair[1].append(float(revealed))
+    return {s: {m: (np.array(p), np.array(r)) for m, (p, r) in ms.items()} for s, ms in points.items()}
+
+
+def calibration(trials: dict[str, list[dict]]) -> list[dict]:
+    """Per experiment, setting and planning method: the mean predicted and revealed new area per push,
+    their ratio and correlation (evidence for why a planner wins or loses)."""
+    rows = []
+    for experiment, records in trials.items():
+        for setting, methods in calibration_points(records).items():
+            for method, (predicted, revealed) in methods.items():
+                spread = len(predicted) > 1 and predicted.std() > 0 and revealed.std() > 0
+                rows.append(
+                    {
+                        "experiment": experiment,
+                        "setting": setting,
+                        "method": method,
+                        "pushes": len(predicted),
+                        "predicted_cm2_per_push": float(predicted.mean()),
+                        "revealed_cm2_per_push": float(revealed.mean()),
+                        "revealed_over_predicted": float(revealed.mean() / predicted.mean())
+                        if predicted.mean()
+                        else None,
+                        "correlation": float(np.corrcoef(predicted, revealed)[0, 1]) if spread else None,
+                    }
+                )
+    return rows
+
+
+def calibration_table(rows: list[dict]) -> list[str]:
+    lines = [
+        "### Calibration: the planned push's predicted new area against the area it revealed (cm^2 per push)",
+        "",
+        "| experiment | setting | method | pushes | predicted | revealed | revealed / predicted | correlation |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ratio = "-" if r["revealed_over_predicted"] is None else f"{r['revealed_over_predicted']:.2f}"
+        corr = "-" if r["correlation"] is None else f"{r['correlation']:.2f}"
+        lines.append(
+            f"| {r['experiment']} | {r['setting']} | {r['method']} | {r['pushes']} | {r['predicted_cm2_per_push']:.1f} "
+            f"| {r['revealed_cm2_per_push']:.1f} | {ratio} | {corr} |"
+        )
+    return [*lines, ""]
 
 
 def paired_differences(trials: dict[str, list[dict]]) -> list[dict]:
@@ -379,6 +442,9 @@ def results_table(trials: dict[str, list[dict]]) -> str:
     differences = paired_differences(trials)
     if differences:
         lines += differences_table(differences)
+    rows = calibration(trials)
+    if rows:
+        lines += calibration_table(rows)
     return "\n".join(lines)
 
 

@@ -63,6 +63,15 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path):
         ("PPG w/ SRPNet, expected area", "PPG w/ hanging spaghetti"),
     }
     assert "Paired differences" in table
+    # every planned push's predicted area against what it revealed; the baselines plan nothing
+    assert all(p is None for t in exploration if t["key"] == "tiling" for p in t["predicted_cm2"])
+    assert all(p >= 0 for t in exploration if t["key"] == "srpnet" for p in t["predicted_cm2"])
+    row = next(r for r in summary["calibration"] if r["experiment"] == "exploration" and r["method"] == "PPG w/ SRPNet")
+    srpnet_trials = [t for t in exploration if t["key"] == "srpnet"]
+    assert row["pushes"] == 4 and row["revealed_cm2_per_push"] == pytest.approx(
+        np.mean([np.diff(t["revealed_cm2"]) for t in srpnet_trials])
+    )
+    assert "Calibration" in table and (out / "calibration.png").stat().st_size > 10_000
     # the README's tables come from such a results.json
     readme = tmp_path / "README.md"
     readme.write_text("# x\n\n<!-- benchmark-tables: begin -->\nold\n<!-- benchmark-tables: end -->\n\nrest\n")
