@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The paper-size random-push datasets (issue 14): the stock lerobot-record with the sensor model on (the
 # ppg_sim robot's default), in chunks of trials, then one merge per plant.
-#   vines:    5 chunks of up to 92 trials of 10 pushes, plant seeds 1000, 2000, ..., 5000 (+ trial index)
+#   vines:    4 chunks of up to 92 trials of 10 pushes, plant seeds 1000, 2000, 3000, 4000 (+ trial
+#             index), and two of 30 trials, seeds 5000 and 5100
 #   dracaena: 4 chunks of up to 75 trials, plant seeds 6000, 7000, 8000, 9000
 # A chunk records for a fixed time (lerobot-record ends episodes by time): on a loaded CPU it ends before
 # its last trials, which keep their pushes; the chunks together exceed the paper's 3529 and 2175 pushes.
@@ -15,7 +16,7 @@ shift
 root=${DATA_ROOT:-data}
 # episodes: 60 s each, about enough for every trial with one recording per CPU (the rest are no-op frames)
 case $plant in
-  vines) all=(1000 2000 3000 4000 5000); trials=92; episodes=36; fps=2 ;;
+  vines) all=(1000 2000 3000 4000 5000 5100); trials=92; episodes=36; fps=2 ;;
   dracaena) all=(6000 7000 8000 9000); trials=75; episodes=9; fps=4 ;;
   *) echo "unknown plant '$plant': give vines or dracaena" >&2; exit 2 ;;
 esac
@@ -23,13 +24,15 @@ seeds=("${@:-${all[@]}}")
 BIN=${BIN:-$(dirname "$0")/../.venv/bin}
 for seed in "${seeds[@]}"; do
   chunk=$root/${plant}_$seed
+  chunk_trials=$trials chunk_episodes=$episodes
+  if [[ $plant/$seed == vines/5[01]00 ]]; then chunk_trials=30 chunk_episodes=14; fi
   if [[ -f $chunk/meta/.recorded ]]; then echo "$chunk: recorded already"; continue; fi
   rm -rf "$chunk"
   "$BIN"/lerobot-record --robot.type=ppg_sim --robot.sim.plant="$plant" --robot.sim.seed="$seed" \
     --robot.sim.sensor.enabled=true --robot.publish_camera=false \
     --teleop.type=ppg_random_push --teleop.plant="$plant" --teleop.seed="$seed" --teleop.pushes_per_trial=10 \
-    --teleop.trials=$trials --dataset.repo_id="local/${plant}_$seed" --dataset.root="$chunk" \
-    --dataset.num_episodes=$episodes --dataset.fps=$fps --dataset.episode_time_s=60 --dataset.reset_time_s=0 \
+    --teleop.trials=$chunk_trials --dataset.repo_id="local/${plant}_$seed" --dataset.root="$chunk" \
+    --dataset.num_episodes=$chunk_episodes --dataset.fps=$fps --dataset.episode_time_s=60 --dataset.reset_time_s=0 \
     --dataset.single_task="reveal the space behind the leaves" --dataset.push_to_hub=false \
     --dataset.no_stamp=true --play_sounds=false \
     --dataset.depth_encoder.extra_options='{"x265-params": "lossless=1:open-gop=0:bframes=0:log-level=error"}'
@@ -42,5 +45,5 @@ for seed in "${all[@]}"; do
 done
 join() { local IFS=,; echo "[$*]"; }
 rm -rf "${root:?}/${plant}_paper"
-"$BIN"/lerobot-edit-dataset --repo_id="local/${plant}_paper" --root="$root/${plant}_paper" --operation.type=merge \
+"$BIN"/lerobot-edit-dataset --new_repo_id="local/${plant}_paper" --new_root="$root/${plant}_paper" --operation.type=merge \
   --operation.repo_ids="$(join "${repo_ids[@]}")" --operation.roots="$(join "${roots[@]}")"
