@@ -2,7 +2,7 @@
 # The paper-size random-push datasets (issue 14): the stock lerobot-record with the sensor model on (the
 # ppg_sim robot's default), in chunks of trials, then one merge per plant.
 #   vines:    4 chunks of up to 92 trials of 10 pushes, plant seeds 1000, 2000, 3000, 4000 (+ trial
-#             index), and two of 30 trials, seeds 5000 and 5100
+#             index), and three short ones of up to 30 trials, seeds 5000, 5100, 5200
 #   dracaena: 4 chunks of up to 75 trials, plant seeds 6000, 7000, 8000, 9000
 # A chunk records for a fixed time (lerobot-record ends episodes by time): on a loaded CPU it ends before
 # its last trials, which keep their pushes; the chunks together exceed the paper's 3529 and 2175 pushes.
@@ -16,7 +16,7 @@ shift
 root=${DATA_ROOT:-data}
 # episodes: 60 s each, about enough for every trial with one recording per CPU (the rest are no-op frames)
 case $plant in
-  vines) all=(1000 2000 3000 4000 5000 5100); trials=92; episodes=36; fps=2 ;;
+  vines) all=(1000 2000 3000 4000 5000 5100 5200); trials=92; episodes=36; fps=2 ;;
   dracaena) all=(6000 7000 8000 9000); trials=75; episodes=9; fps=4 ;;
   *) echo "unknown plant '$plant': give vines or dracaena" >&2; exit 2 ;;
 esac
@@ -25,7 +25,11 @@ BIN=${BIN:-$(dirname "$0")/../.venv/bin}
 for seed in "${seeds[@]}"; do
   chunk=$root/${plant}_$seed
   chunk_trials=$trials chunk_episodes=$episodes
-  if [[ $plant/$seed == vines/5[01]00 ]]; then chunk_trials=30 chunk_episodes=14; fi
+  case $plant/$seed in  # the short chunks that made up the pushes a loaded CPU cut from the others
+    vines/5000) chunk_trials=30 chunk_episodes=12 ;;
+    vines/5100) chunk_trials=30 chunk_episodes=14 ;;
+    vines/5200) chunk_trials=30 chunk_episodes=4 ;;
+  esac
   if [[ -f $chunk/meta/.recorded ]]; then echo "$chunk: recorded already"; continue; fi
   rm -rf "$chunk"
   "$BIN"/lerobot-record --robot.type=ppg_sim --robot.sim.plant="$plant" --robot.sim.seed="$seed" \
