@@ -128,12 +128,7 @@ def plot_revealed_curves(path: str | Path, curves: dict[str, dict[str, np.ndarra
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper left")
     fig.suptitle(f"{title}: mean and 95% CI")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_calibration(path: str | Path, points: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]) -> Path:
@@ -157,6 +152,13 @@ def plot_calibration(path: str | Path, points: dict[str, dict[str, tuple[np.ndar
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper left")
     fig.suptitle("Calibration: the planned push's predicted against its revealed area")
+    return save_figure(fig, path)
+
+
+def save_figure(fig, path: str | Path) -> Path:
+    """Lay out, write (creating the folder) and close a matplotlib figure."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
