@@ -124,12 +124,15 @@ class TrialRunner:
             sim = self.sims[setting.name] = PlantSim(setting.sim_config(seed))
         else:
             sim.reset(seed)
-        # the method keeps C_t from what it sees (the sensed maps); the trial measures on the exact ones
-        seen, area = (RevealedArea(sim.setup, rule, setting.target_rect) for _ in range(2))
+        # the method keeps C_t from what it sees (the sensed maps); the trial measures on the exact ones,
+        # which are the same maps when the sensor is off (then one rule run per push serves both)
         observation = sim.observe(with_exact_maps=True)
         maps = observation.maps
+        seen = RevealedArea(sim.setup, rule, setting.target_rect)
+        area = seen if observation.exact_maps is maps else RevealedArea(sim.setup, rule, setting.target_rect)
         seen.start(maps)
-        area.start(observation.exact_maps)
+        if area is not seen:
+            area.start(observation.exact_maps)
         method.reset(np.random.default_rng(seed))
         trial = TrialResult(setting.name, method.name, seed, [0.0])
         for _ in range(steps):
@@ -142,8 +145,9 @@ class TrialRunner:
             executed = sim.push(push).executed
             observation = sim.observe(with_exact_maps=True)
             before, maps = maps, observation.maps
-            seen.observe(maps)
-            cm2 = area.observe(observation.exact_maps)
+            cm2 = seen.observe(maps)
+            if area is not seen:
+                cm2 = area.observe(observation.exact_maps)
             if on_step is not None:
                 on_step(TrialStep(before, executed, maps, area.newly_revealed, area.revealed.copy(), cm2))
             trial.revealed_cm2.append(area.total_cm2)
