@@ -64,3 +64,24 @@ def best_f1_threshold(scores, labels) -> tuple[float, float]:
     f1 = 2 * precision * recall / np.maximum(precision + recall, 1e-12)
     best = int(np.argmax(f1))
     return float(thresholds[best]), float(f1[best])
+
+
+def scores_at_threshold(scores, labels, threshold: float) -> dict[str, float]:
+    """Precision, recall and F1 of predicting ``score >= threshold``, the share of items so predicted, and
+    the highest score (whether a model reaches a fixed threshold such as the paper's 0.5 at all)."""
+    scores = np.asarray(scores, dtype=np.float64).ravel()
+    labels = np.asarray(labels).ravel().astype(bool)
+    if scores.shape != labels.shape or scores.size == 0:
+        raise ValueError(f"{scores.size} scores for {labels.size} labels")
+    predicted = scores >= threshold
+    true_positives = float((predicted & labels).sum())
+    precision = true_positives / max(float(predicted.sum()), 1.0)
+    recall = true_positives / max(float(labels.sum()), 1.0)
+    return {
+        "threshold": float(threshold),
+        "precision": precision,
+        "recall": recall,
+        "f1": 2 * precision * recall / max(precision + recall, 1e-12),
+        "predicted_share": float(predicted.mean()),
+        "max_score": float(scores.max()),
+    }

@@ -14,7 +14,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from .evaluation import average_precision, best_f1_threshold
+from .evaluation import average_precision, best_f1_threshold, scores_at_threshold
 from .model import Crops
 
 logger = logging.getLogger(__name__)
@@ -52,6 +52,12 @@ def split_threshold(probabilities: np.ndarray, crops: Crops) -> tuple[float, flo
     """The F1-best reveal threshold over a split's valid pixels, and its F1: a briefly trained model's
     probabilities stay below the paper's 0.5, so the planner's threshold is chosen on validation data."""
     return best_f1_threshold(*_valid_pixels(probabilities, crops))
+
+
+def split_scores_at(probabilities: np.ndarray, crops: Crops, threshold: float = 0.5) -> dict[str, float]:
+    """Precision, recall, F1 and predicted share at a fixed threshold (the paper's 0.5) over a split's valid
+    pixels, with the highest probability: whether a model reaches that threshold uncalibrated."""
+    return scores_at_threshold(*_valid_pixels(probabilities, crops), threshold)
 
 
 def split_average_precision(probabilities: np.ndarray, crops: Crops) -> float:

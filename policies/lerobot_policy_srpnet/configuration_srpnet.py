@@ -19,6 +19,7 @@ from ppg_lerobot.planning_net import bf16_is_fast
 from ppg_lerobot.plants import PlantSetup, get_plant, known_plants
 
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
+PAPER_REVEAL_THRESHOLD = 0.5
 
 
 @dataclass(frozen=True)
@@ -72,8 +73,8 @@ class SRPNetConfig(PreTrainedConfig):
     huber_delta: float = 0.1
     height_loss_weight: float = 1.0
     depth_unit: str = "mm"  # how map depth reaches the policy: LeRobot decodes to mm unless told "m"
-    reveal_threshold: float = 0.5  # a pixel counts as revealed at this probability (the paper's 0.5;
-    # ppg-srpnet-ablation and ppg-srpnet-ap --calibrated_output set it to the F1-best one on val)
+    reveal_threshold: float = PAPER_REVEAL_THRESHOLD  # a pixel counts as revealed at this probability
+    # (ppg-srpnet-ablation and ppg-srpnet-ap --calibrated_output set it to the F1-best one on val)
 
     # Planning (select_action): the push that reveals the most new space (Algorithm 1).
     # What chooses the pushes: srpnet (PPG with this network) or a baseline of the paper: spaghetti (PPG

@@ -13,10 +13,18 @@ from pathlib import Path
 import draccus
 import numpy as np
 import torch
+from lerobot_policy_srpnet.configuration_srpnet import PAPER_REVEAL_THRESHOLD
 from lerobot_policy_srpnet.modeling_srpnet import SRPNetPolicy
 
 from ppg_lerobot.cli import user_errors_exit_cleanly
-from ppg_lerobot.training import TrainSettings, predict_split, split_average_precision, split_threshold, train
+from ppg_lerobot.training import (
+    TrainSettings,
+    predict_split,
+    split_average_precision,
+    split_scores_at,
+    split_threshold,
+    train,
+)
 from ppg_lerobot.visualize import save_prediction_figure
 
 from .experiment import AP_FILE, DatasetArgs, LabelledDataset, ModelArgs, save_checkpoint
@@ -72,7 +80,9 @@ def run_ablation(cfg: AblationConfig) -> dict:
         probabilities = predict_split(policy.predict_revealed, crops["test"], expand)
         test_ap = split_average_precision(probabilities, crops["test"])
         test_probabilities[name] = probabilities
-        threshold, val_f1 = split_threshold(predict_split(policy.predict_revealed, crops["val"], expand), crops["val"])
+        val_probabilities = predict_split(policy.predict_revealed, crops["val"], expand)
+        threshold, val_f1 = split_threshold(val_probabilities, crops["val"])
+        at_paper_threshold = split_scores_at(val_probabilities, crops["val"], PAPER_REVEAL_THRESHOLD)
         policy.config.reveal_threshold = threshold  # the planner's, chosen on val
         policy.config.optimizer_lr = cfg.train.lr
         save_checkpoint(policy, out / name)
@@ -83,6 +93,7 @@ def run_ablation(cfg: AblationConfig) -> dict:
             "test_ap": test_ap,
             "val_f1_threshold": threshold,
             "val_f1": val_f1,
+            "val_at_paper_threshold": at_paper_threshold,
             "dtype": policy.config.dtype,  # trained and evaluated in it
         }
         (out / name / AP_FILE).write_text(json.dumps(ap, indent=2))
@@ -92,6 +103,7 @@ def run_ablation(cfg: AblationConfig) -> dict:
             "test_ap": test_ap,
             "best_step": fit.best_step,
             "val_f1_threshold": threshold,
+            "val_at_paper_threshold": at_paper_threshold,
             "dtype": policy.config.dtype,
             "train_seconds": fit.train_seconds,
             "samples_per_second": fit.samples_per_second,

@@ -94,6 +94,7 @@ def test_lerobot_train_trains_srpnet_and_fine_tunes_its_checkpoint(labelled_vine
     # the AP command scores every checkpoint of the run on val and reports test AP of the best
     ap = evaluate(APConfig(str(tmp_path / "run"), DatasetArgs("local/vines_all", str(labelled_vines))))
     assert ap["rule"] == "vines_all" and ap["checkpoints_scored"] == 1 and 0 < ap["test_ap"] <= 1
+    assert ap["val_at_paper_threshold"]["threshold"] == 0.5
 
 
 @pytest.mark.slow
