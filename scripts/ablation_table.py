@@ -1,9 +1,10 @@
 #!/usr/bin/env python
 """Join the results of several ``ppg-srpnet-ablation`` runs into the paper's Table 1: one column per label
-rule; runs of the same rule (other --train.seed) give mean ± standard deviation over the seeds.
+rule (and --model.preset, where given); runs of the same rule (other --train.seed) give mean ± standard
+deviation over the seeds.
 
 python scripts/ablation_table.py outputs/ablation/vines_all outputs/ablation/vines_5cm outputs/ablation/dracaena
-python scripts/ablation_table.py outputs/ablation/vines_all_seed{0,1,2} ...
+python scripts/ablation_table.py outputs/paper/*/   # scripts/train_paper_models.sh's runs
 """
 
 import argparse
@@ -13,6 +14,30 @@ from pathlib import Path
 from ppg_experiments.ablation import ABLATIONS, ablation_table
 
 
+def print_threshold_table(summaries: dict[str, list[dict]]) -> None:
+    """Whether the models reach the paper's 0.5: per variant and run, the F1-best threshold on val, and at
+    0.5 the F1 and the share of val pixels predicted revealed, with the highest val probability."""
+    print(
+        "| Method | "
+        + " | ".join(f"{rule} F1-best threshold / F1 at 0.5 / share >= 0.5 / max p" for rule in summaries)
+        + " |"
+    )
+    print("|---|" + "---|" * len(summaries))
+    for name, (label, _) in ABLATIONS.items():
+        cells = []
+        for runs in summaries.values():
+            found = [s["results"][name] for s in runs if "val_at_paper_threshold" in s["results"].get(name, {})]
+            cells.append(
+                " ; ".join(
+                    f"{r['val_f1_threshold']:.2f} / {a['f1']:.2f} / {100 * a['predicted_share']:.2f} % / {a['max_score']:.2f}"
+                    for r in found
+                    for a in [r["val_at_paper_threshold"]]
+                )
+                or "—"
+            )
+        print(f"| {label} | " + " | ".join(cells) + " |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="+", type=Path, help="output directories of ppg-srpnet-ablation")
@@ -20,7 +45,9 @@ def main() -> None:
     summaries: dict[str, list[dict]] = {}
     for run in args.runs:
         summary = json.loads((run / "results.json").read_text())
-        summaries.setdefault(summary["rule"], []).append(summary)
+        preset = summary["settings"]["model"].get("preset")
+        column = f"{summary['rule']} ({preset})" if preset else summary["rule"]  # one column per rule and size
+        summaries.setdefault(column, []).append(summary)
     print(ablation_table(summaries))
     print("| Method | " + " | ".join(f"{rule} val AP / best step / train s" for rule in summaries) + " |")
     print("|---|" + "---|" * len(summaries))
@@ -33,6 +60,8 @@ def main() -> None:
                 or "—"
             )
         print(f"| {label} | " + " | ".join(cells) + " |")
+    print()
+    print_threshold_table(summaries)
     print()
     for rule, runs in summaries.items():
         for summary in runs:

@@ -37,6 +37,8 @@ NETWORK_PRESETS = {
     "paper": NetworkPreset((64, 64, 128, 256, 512), network_size=200, action_channels=128, optimizer_lr=1e-5),
     # the project's checkpoints: a quarter of the widths at half the resolution, trained briefly at 1e-3
     "cpu": NetworkPreset((16, 16, 32, 64, 128), network_size=100, action_channels=128, optimizer_lr=1e-3),
+    # the cpu widths at the paper's resolution (4x the FLOPs): the size compared with cpu (issue 14)
+    "cpu_200px": NetworkPreset((16, 16, 32, 64, 128), network_size=200, action_channels=128, optimizer_lr=1e-3),
 }
 DTYPES = {"bfloat16": torch.bfloat16, "float32": torch.float32}
 SRPNET = "srpnet"  # the method that plans with this network; the others are ppg_lerobot.baselines'
@@ -48,8 +50,9 @@ class SRPNetConfig(PreTrainedConfig):
     # Plant (a registered one: vines | dracaena); None infers it from the workspace map's shape.
     plant: str | None = None
     crop_size: int = 200  # map pixels around the push start (vines 2 mm/px, Dracaena 3 mm/px)
-    # Network size: paper (widths 64..512 at 200 px, lr 1e-5) | cpu (16..128 at 100 px, lr 1e-3); the four
-    # network_size, widths, action_channels and optimizer_lr, when given, override it
+    # Network size: paper (widths 64..512 at 200 px, lr 1e-5) | cpu (16..128 at 100 px, lr 1e-3) | cpu_200px
+    # (16..128 at 200 px, lr 1e-3); network_size, widths, action_channels and optimizer_lr, when given,
+    # override it
     preset: str = "paper"
     network_size: int | None = None  # the crop is average-pooled to this size before the UNet
     widths: list[int] | None = None  # encoder levels

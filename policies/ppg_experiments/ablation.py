@@ -179,16 +179,16 @@ def ablation_table(summaries: dict[str, dict | list[dict]]) -> str:
     )
     for rule, rule_runs in runs.items():
         full = test_aps(rule_runs, "full")
-        if len(rule_runs) < 2 or not full:
+        seeds = sorted({r["settings"]["train"]["seed"] for r in rule_runs})  # runs may split the variants
+        if len(seeds) < 2 or not full:
             continue
-        seeds = sorted(r["settings"]["train"]["seed"] for r in rule_runs)
         verdicts = []
         for other in ("no_action", "no_image"):
             values = test_aps(rule_runs, other)
             if values:
                 beyond = min(full) > max(values)
                 verdicts.append(f"full {'beats' if beyond else 'does not beat'} {other} beyond the seed spread")
-        lines.append(f"{rule}: {len(rule_runs)} training seeds {seeds}; " + "; ".join(verdicts))
+        lines.append(f"{rule}: {len(seeds)} training seeds {seeds}; " + "; ".join(verdicts))
     return "\n".join(lines) + "\n"
 
 

@@ -238,5 +238,7 @@ def test_a_preset_sizes_the_network_and_explicit_fields_override_it():
     paper = SRPNetConfig()
     assert (paper.widths, paper.network_size, paper.optimizer_lr) == ([64, 64, 128, 256, 512], 200, 1e-5)
     assert SRPNetConfig(preset="cpu", network_size=50).network_size == 50
+    full_resolution = SRPNetConfig(preset="cpu_200px")
+    assert (full_resolution.widths, full_resolution.network_size) == (cpu.widths, full_resolution.crop_size)
     with pytest.raises(ValueError, match="preset must be one of"):
         SRPNetConfig(preset="huge")

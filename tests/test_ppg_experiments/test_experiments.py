@@ -33,6 +33,9 @@ def test_the_ablation_command_writes_table_1_checkpoints_and_the_figure(labelled
         result = summary["results"][name]
         assert 0 < result["test_ap"] <= 1 and result["best_step"] in (2, 4)
         assert json.loads((out / name / "ap.json").read_text())["test_ap"] == result["test_ap"]
+        at_half = result["val_at_paper_threshold"]  # whether the model reaches the paper's 0.5 uncalibrated
+        assert at_half["threshold"] == 0.5 and 0 <= at_half["predicted_share"] <= 1
+        assert (at_half["predicted_share"] > 0) == (at_half["max_score"] >= 0.5)
         assert load_policy(out / name).config.use_action == (name != "no_action")
     assert (out / "predictions.png").stat().st_size > 10_000
     # the variants differ in what they see: no_image ignores the maps
@@ -124,5 +127,9 @@ def test_table_1_over_training_seeds_gives_mean_and_spread_and_says_what_separat
     assert "3 training seeds [0, 1, 2]" in table
     assert "full does not beat no_action beyond the seed spread" in table  # seed 2's no-action tops full's worst
     assert "full beats no_image beyond the seed spread" in table
+    rest = {**run(0, 0, 0, 0), "results": {"no_flip": {"test_ap": 0.25}}}  # seed 0's other variants, run apart
+    split = ablation_table({"vines_all": [run(0, 0.30, 0.20, 0.10), rest, run(1, 0.34, 0.27, 0.12)]})
+    assert "2 training seeds [0, 1]" in split and "| No left/right flips | 25.0 |" in split
+    assert "| SRPNet (full) | 32.0 ± 2.8 |" in split
     single = ablation_table({"dracaena": run(0, 0.4, 0.3, 0.2)})
     assert "| SRPNet (full) | 40.0 |" in single and "training seeds" not in single
