@@ -5,13 +5,24 @@ deviation over the seeds.
 
 python scripts/ablation_table.py outputs/ablation/vines_all outputs/ablation/vines_5cm outputs/ablation/dracaena
 python scripts/ablation_table.py outputs/paper/*/   # scripts/train_paper_models.sh's runs
+python scripts/ablation_table.py                   # the committed ones: pretrained/table1/*.json
 """
 
 import argparse
 import json
 from pathlib import Path
 
+from lerobot_policy_srpnet import PRETRAINED_DIR
 from ppg_experiments.ablation import ABLATIONS, ablation_table
+
+RULE_ORDER = ("vines_all", "vines_5cm", "dracaena")
+COMMITTED_RUNS = PRETRAINED_DIR / "table1"  # the runs behind pretrained/README.md's Table 1
+
+
+def column_order(summary: dict) -> tuple:
+    """The paper's column order (vines_all, vines_5cm, Dracaena), each rule's network sizes by name."""
+    rule, preset = summary["rule"], summary["settings"]["model"].get("preset") or ""
+    return (RULE_ORDER.index(rule) if rule in RULE_ORDER else len(RULE_ORDER), rule, preset)
 
 
 def print_threshold_table(summaries: dict[str, list[dict]]) -> None:
@@ -40,14 +51,24 @@ def print_threshold_table(summaries: dict[str, list[dict]]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("runs", nargs="+", type=Path, help="output directories of ppg-srpnet-ablation")
+    parser.add_argument(
+        "runs",
+        nargs="*",
+        type=Path,
+        help="ppg-srpnet-ablation output directories or their results.json files (default: the committed ones)",
+    )
     args = parser.parse_args()
+    runs = args.runs or sorted(COMMITTED_RUNS.glob("*.json"))
     summaries: dict[str, list[dict]] = {}
-    for run in args.runs:
-        summary = json.loads((run / "results.json").read_text())
+    for run in runs:
+        path = run / "results.json" if run.is_dir() else run
+        if not path.is_file():
+            parser.exit(2, f"error: {path} does not exist (give ppg-srpnet-ablation output directories)\n")
+        summary = json.loads(path.read_text())
         preset = summary["settings"]["model"].get("preset")
         column = f"{summary['rule']} ({preset})" if preset else summary["rule"]  # one column per rule and size
         summaries.setdefault(column, []).append(summary)
+    summaries = dict(sorted(summaries.items(), key=lambda item: column_order(item[1][0])))
     print(ablation_table(summaries))
     print("| Method | " + " | ".join(f"{rule} val AP / best step / train s" for rule in summaries) + " |")
     print("|---|" + "---|" * len(summaries))

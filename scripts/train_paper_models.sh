@@ -4,7 +4,9 @@
 # the Dracaena's 2280), validated every 200, each variant kept at its best val AP.
 #   groups: main = full, no_image, no_action (the rows with 3 seeds); rest = no_height, no_rgb, no_flip,
 #           no_jitter (one seed); full = full alone (the network sizes compared)
-# A run whose results.json exists is skipped (a stopped one starts again; training is seeded).
+# A run whose results.json exists is skipped (a stopped one starts again; training is seeded). Each run's
+# results.json is copied to policies/lerobot_policy_srpnet/pretrained/table1/, which scripts/ablation_table.py
+# reads by default (the committed Table 1).
 # Usage: scripts/train_paper_models.sh vines_all|vines_5cm|dracaena cpu|cpu_200px seed [main|rest|full]
 #   DATA_ROOT (default data) holds the labelled datasets of pretrained/README.md, OUT_ROOT (default
 #   outputs/paper) the runs; THREADS (default 1): two runs side by side on a 2-core CPU.
@@ -32,3 +34,4 @@ mkdir -p "$out"
 "$BIN"/ppg-srpnet-ablation --dataset.root="$root/$dataset" --dataset.repo_id="local/$dataset" --output_dir="$out" \
   --variants="$variants" --model.preset="$preset" --train.steps=2000 --train.batch_size=32 \
   --train.eval_every=200 --train.seed="$seed" --threads="${THREADS:-1}" 2>&1 | tee "$out.log"
+cp "$out/results.json" "$(dirname "$0")/../policies/lerobot_policy_srpnet/pretrained/table1/$(basename "$out").json"
