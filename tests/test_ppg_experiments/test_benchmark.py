@@ -17,6 +17,15 @@ def test_the_committed_checkpoints_load_for_both_plants():
         assert sum(p.numel() for p in policy.parameters()) * 4 < 20e6
 
 
+def test_the_readme_benchmark_tables_are_the_committed_run():
+    from lerobot_policy_srpnet import PRETRAINED_DIR
+
+    committed = json.loads((PRETRAINED_DIR / "benchmark_results.json").read_text())
+    assert committed["config"]["seed"] >= 100000  # fresh scene seeds: no checkpoint or setting was chosen on them
+    result = run_command("python", str(PROJECT / "scripts" / "benchmark_tables.py"), "--check")
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
 @pytest.mark.slow
 def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path):
     out = tmp_path / "bench"
