@@ -25,28 +25,31 @@ def column_order(summary: dict) -> tuple:
     return (RULE_ORDER.index(rule) if rule in RULE_ORDER else len(RULE_ORDER), rule, preset)
 
 
-def print_threshold_table(summaries: dict[str, list[dict]]) -> None:
-    """Whether the models reach the paper's 0.5: per variant and run, the F1-best threshold on val, and at
-    0.5 the F1 and the share of val pixels predicted revealed, with the highest val probability."""
-    print(
-        "| Method | "
-        + " | ".join(f"{rule} F1-best threshold / F1 at 0.5 / share >= 0.5 / max p" for rule in summaries)
-        + " |"
-    )
+def print_per_run_table(summaries: dict[str, list[dict]], heading: str, has: str, cell) -> None:
+    """A row per variant, a column per rule: ``cell`` of each run's result that holds the key ``has``,
+    the runs of a column joined by " ; "."""
+    print("| Method | " + " | ".join(f"{rule} {heading}" for rule in summaries) + " |")
     print("|---|" + "---|" * len(summaries))
     for name, (label, _) in ABLATIONS.items():
         cells = []
         for runs in summaries.values():
-            found = [s["results"][name] for s in runs if "val_at_paper_threshold" in s["results"].get(name, {})]
-            cells.append(
-                " ; ".join(
-                    f"{r['val_f1_threshold']:.2f} / {a['f1']:.2f} / {100 * a['predicted_share']:.2f} % / {a['max_score']:.2f}"
-                    for r in found
-                    for a in [r["val_at_paper_threshold"]]
-                )
-                or "—"
-            )
+            found = [s["results"][name] for s in runs if has in s["results"].get(name, {})]
+            cells.append(" ; ".join(cell(r) for r in found) or "—")
         print(f"| {label} | " + " | ".join(cells) + " |")
+
+
+def val_ap_cell(result: dict) -> str:
+    return f"{100 * result['val_ap']:.1f} / {result['best_step']} / {result['train_seconds']:.0f}"
+
+
+def paper_threshold_cell(result: dict) -> str:
+    """Whether the model reaches the paper's 0.5: the F1-best threshold on val, and at 0.5 the F1 and the
+    share of val pixels predicted revealed, with the highest val probability."""
+    at_half = result["val_at_paper_threshold"]
+    return (
+        f"{result['val_f1_threshold']:.2f} / {at_half['f1']:.2f} / {100 * at_half['predicted_share']:.2f} % / "
+        f"{at_half['max_score']:.2f}"
+    )
 
 
 def main() -> None:
@@ -70,19 +73,14 @@ def main() -> None:
         summaries.setdefault(column, []).append(summary)
     summaries = dict(sorted(summaries.items(), key=lambda item: column_order(item[1][0])))
     print(ablation_table(summaries))
-    print("| Method | " + " | ".join(f"{rule} val AP / best step / train s" for rule in summaries) + " |")
-    print("|---|" + "---|" * len(summaries))
-    for name, (label, _) in ABLATIONS.items():
-        cells = []
-        for runs in summaries.values():
-            found = [s["results"][name] for s in runs if name in s["results"]]
-            cells.append(
-                " ; ".join(f"{100 * r['val_ap']:.1f} / {r['best_step']} / {r['train_seconds']:.0f}" for r in found)
-                or "—"
-            )
-        print(f"| {label} | " + " | ".join(cells) + " |")
+    print_per_run_table(summaries, "val AP / best step / train s", "val_ap", val_ap_cell)
     print()
-    print_threshold_table(summaries)
+    print_per_run_table(
+        summaries,
+        "F1-best threshold / F1 at 0.5 / share >= 0.5 / max p",
+        "val_at_paper_threshold",
+        paper_threshold_cell,
+    )
     print()
     for rule, runs in summaries.items():
         for summary in runs:
