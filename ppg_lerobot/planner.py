@@ -3,7 +3,8 @@
 A candidate's score is, over the map pixels inside the region of interest that have depth and are not
 yet in the space revealed so far, C_t, either the number a model predicts revealed (probability >=
 threshold: the paper's ``count``) or the sum of its probabilities (``expected``: the expected new area).
-``exhaustive`` scores every grid push; ``cem`` runs the cross-entropy method over the grid.
+``exhaustive`` scores every grid push; ``cem`` runs the cross-entropy method over the grid. A
+``RevisitDiscount`` below 1 lowers the scores of pushes that start where the trial pushed before.
 """
 
 from __future__ import annotations
@@ -188,6 +189,29 @@ class NetworkModel:
     def _encode(self, planning_map: torch.Tensor, decoder: PlanningDecoder, starts: torch.Tensor) -> list[torch.Tensor]:
         images = self.predictor.images_at(self.setup.workspace_map, planning_map, starts)
         return decoder.crop_maps(decoder.encode(images))
+
+
+class BlendedModel:
+    """The weighted sum of several models' scores over the same crops, e.g. SRPNet shrunk toward its
+    image-blind model: the argmax over hundreds of pushes finds one model's over-predictions (the
+    optimizer's curse), which a second model with other errors tempers."""
+
+    def __init__(self, models: list[RevealModel], weights: list[float]):
+        sizes = {model.crop_size for model in models}
+        if len(sizes) != 1 or len(weights) != len(models):
+            raise ValueError(
+                f"Blend models of one crop size with one weight each; got sizes {sorted(sizes)}, {weights}"
+            )
+        if min(weights) < 0 or sum(weights) <= 0:
+            raise ValueError(f"Blend weights must be non-negative, not all 0; got {weights}")
+        self.models, self.weights, self.crop_size = models, weights, sizes.pop()
+
+    def prepare(self, state: MapState) -> list:
+        return [model.prepare(state) for model in self.models]
+
+    def count(self, prepared: list, actions: torch.Tensor, counted: torch.Tensor) -> torch.Tensor:
+        parts = zip(self.models, prepared, self.weights, strict=True)
+        return sum(weight * model.count(p, actions, counted) for model, p, weight in parts if weight)
 
 
 @dataclass
@@ -376,6 +400,30 @@ def cem(
 PLANNERS = ("cem", "exhaustive")
 
 
+@dataclass(frozen=True)
+class RevisitDiscount:
+    """Scores of pushes starting within ``radius_m`` of an earlier push start of the trial, times
+    ``factor``. A push where the trial pushed before reveals about half what one elsewhere does (foliage
+    swings back into place), while every model, seeing one frame, predicts it as much (issue 14's test
+    benchmark, all plants and models). 1 is the paper's planner."""
+
+    factor: float = 1.0
+    radius_m: float = 0.05
+
+    def __post_init__(self):
+        if not 0.0 < self.factor <= 1.0:
+            raise ValueError(f"The revisit discount factor must lie in (0, 1] (1: none), got {self.factor}")
+        if self.radius_m <= 0.0:
+            raise ValueError(f"The revisit radius must be positive (metres), got {self.radius_m}")
+
+    def weights(self, pushes: np.ndarray, earlier_starts: np.ndarray) -> np.ndarray:
+        """(N,) factor for pushes (N, 5) within the radius of any of ``earlier_starts`` (M, 2), else 1."""
+        if self.factor == 1.0 or len(earlier_starts) == 0:
+            return np.ones(len(pushes))
+        distance = np.linalg.norm(pushes[:, None, :2] - earlier_starts[None], axis=2).min(1)
+        return np.where(distance < self.radius_m, self.factor, 1.0)
+
+
 class PushChooser:
     """Chooses the pushes of one trial from the workspace maps and C_t: PPG with a reveal model, or a
     baseline that ignores the scene. ``reset`` starts a trial with its own random stream."""
@@ -402,25 +450,36 @@ class PPG(PushChooser):
         median_blur: int = 0,
         planner: str = "cem",
         cem_settings: CEMSettings | None = None,
+        revisit: RevisitDiscount | None = None,
     ):
         if planner not in PLANNERS:
             raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}")
         self.name, self.setup, self.median_blur = name, setup, median_blur
         self.scorer = PushScorer(setup, model)
         self.planner, self.cem_settings = planner, cem_settings or CEMSettings()
+        self.revisit = revisit or RevisitDiscount()
+        self.earlier_starts: list[np.ndarray] = []
+
+    def reset(self, rng: np.random.Generator) -> None:
+        super().reset(rng)
+        self.earlier_starts = []
 
     def choose(self, maps: MapImages, revealed: np.ndarray) -> Push:
         state = MapState.from_maps(maps, self.median_blur)
+        earlier = np.array(self.earlier_starts).reshape(-1, 2)
 
         def score(pushes):
-            return self.scorer(state, pushes, revealed)
+            return self.scorer(state, pushes, revealed) * self.revisit.weights(pushes, earlier)
 
         space = self.setup.action_space
         if self.planner == "exhaustive":
-            self.last_plan = exhaustive(score, space)
+            plan = exhaustive(score, space)
         else:
-            self.last_plan = cem(score, space, self.rng, self.cem_settings)
-        return Push.from_array(self.last_plan.push)
+            plan = cem(score, space, self.rng, self.cem_settings)
+        plan.score /= float(self.revisit.weights(plan.push[None], earlier)[0])  # the model's own prediction
+        self.last_plan = plan
+        self.earlier_starts.append(plan.push[:2].copy())
+        return Push.from_array(plan.push)
 
 
 class RevealedSpace:

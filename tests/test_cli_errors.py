@@ -24,6 +24,10 @@ USER_ERRORS = {  # command line -> what the message must name
         ["ppg-benchmark", "--sim.plant=cactus", "--output_dir=/tmp/x"],
         "Unknown plant 'cactus'; choose one of",
     ),
+    "bad revisit discount": (
+        ["ppg-benchmark", "--revisit_discount=0", "--output_dir=/tmp/x"],
+        "The revisit discount factor must lie in (0, 1] (1: none), got 0",
+    ),
     "missing checkpoint": (
         ["ppg-publish-policy", "--policy_path=/nonexistent/run", "--repo_id=me/srpnet"],
         "Cannot load an SRPNet policy from /nonexistent/run",

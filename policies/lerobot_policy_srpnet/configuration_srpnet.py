@@ -14,7 +14,7 @@ from ppg_lerobot.baselines import baseline_names
 from ppg_lerobot.features import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY
 from ppg_lerobot.labels import check_rule, get_rule
 from ppg_lerobot.model import ModelInputs, check_crop_fits
-from ppg_lerobot.planner import PLANNERS, CEMSettings, check_scoring
+from ppg_lerobot.planner import PLANNERS, CEMSettings, RevisitDiscount, check_scoring
 from ppg_lerobot.planning_net import bf16_is_fast
 from ppg_lerobot.plants import PlantSetup, get_plant, known_plants
 
@@ -87,6 +87,11 @@ class SRPNetConfig(PreTrainedConfig):
     # A push's score over the new space in its crop: count (the paper: pixels whose probability reaches
     # reveal_threshold) | expected (the sum of the probabilities: the expected new area, no threshold)
     scoring: str = "count"
+    # Scores of pushes starting within revisit_radius_m of an earlier push of the trial, times
+    # revisit_discount (foliage swings back there; 1: the paper's planner). A checkpoint stores the one
+    # chosen for it on validation seeds, as it does its reveal_threshold.
+    revisit_discount: float = 1.0
+    revisit_radius_m: float = 0.05
     cem_iterations: int = 3
     cem_samples: int = 300
     cem_elite_fraction: float = 0.2
@@ -144,6 +149,7 @@ class SRPNetConfig(PreTrainedConfig):
         if not 0.0 < self.reveal_threshold < 1.0:
             raise ValueError(f"reveal_threshold must lie in (0, 1), got {self.reveal_threshold}")
         check_scoring(self.scoring)
+        _ = self.revisit  # a bad discount or radius fails here
         if not 0.0 <= self.color_jitter <= 1.0:
             raise ValueError(f"color_jitter must lie in [0, 1], got {self.color_jitter}")
 
@@ -183,6 +189,10 @@ class SRPNetConfig(PreTrainedConfig):
     @property
     def cem_settings(self) -> CEMSettings:
         return CEMSettings(self.cem_iterations, self.cem_samples, self.cem_elite_fraction)
+
+    @property
+    def revisit(self) -> RevisitDiscount:
+        return RevisitDiscount(self.revisit_discount, self.revisit_radius_m)
 
     @property
     def observation_delta_indices(self) -> None:

@@ -19,7 +19,15 @@ from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, MapImages
 from ppg_lerobot.integrity import verify_checksums
 from ppg_lerobot.label_storage import batch_labels, has_labels
 from ppg_lerobot.model import Crops, RevealPredictor, crop_at_pushes, crop_origin, median_blur
-from ppg_lerobot.planner import PPG, MapState, NetworkModel, PushChooser, RevealedSpace, crops_of_planes
+from ppg_lerobot.planner import (
+    PPG,
+    MapState,
+    NetworkModel,
+    PushChooser,
+    RevealedSpace,
+    RevealModel,
+    crops_of_planes,
+)
 
 from .configuration_srpnet import DEPTH_UNITS, SRPNET, SRPNetConfig
 from .model_card import model_card
@@ -151,17 +159,18 @@ class SRPNetPolicy(PreTrainedPolicy):
             config.scoring,
         )
 
-    def push_chooser(self, method: str | None = None) -> PushChooser:
-        """What picks the pushes in ``select_action``: PPG with this network, or one of the baselines."""
+    def push_chooser(self, method: str | None = None, reveal_model: RevealModel | None = None) -> PushChooser:
+        """What picks the pushes in ``select_action``: PPG with this network (or with ``reveal_model`` built
+        from it), or one of the baselines."""
         method = method or self.config.method
         setup, config = self.config.setup, self.config
-        planner = {"planner": config.planner, "cem_settings": config.cem_settings}
+        planner = {"planner": config.planner, "cem_settings": config.cem_settings, "revisit": config.revisit}
         if method != SRPNET:
             return baseline_chooser(method, setup, **planner)
         image_blind = not (config.use_rgb or config.use_height)
         label = "PPG w/ SRPNet" + (" (no image)" if image_blind else "")
         blur = config.model_inputs.height_scaling.median_blur
-        return PPG(label, setup, self.reveal_model(), blur, **planner)
+        return PPG(label, setup, reveal_model or self.reveal_model(), blur, **planner)
 
     def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
         return self.select_action(batch, **kwargs)[:, None]

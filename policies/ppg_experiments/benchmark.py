@@ -27,7 +27,7 @@ from tqdm import tqdm
 from ppg_lerobot.baselines import baseline_chooser, baseline_names
 from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.evaluation import mean_ci
-from ppg_lerobot.planner import PushChooser
+from ppg_lerobot.planner import BlendedModel, PushChooser, RevisitDiscount
 from ppg_lerobot.plants import get_plant, plant_setup
 from ppg_lerobot.sim import SimConfig
 from ppg_lerobot.trials import Setting, TrialRunner
@@ -39,16 +39,18 @@ logger = logging.getLogger(__name__)
 
 SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM = "srpnet", "srpnet_no_image", "spaghetti", "tiling", "random"
 SRPNET_EXPECTED = "srpnet_expected"  # the same network, a push scored by its expected new area
+SRPNET_PRIOR = "srpnet_prior"  # its scores blended with the image-blind SRPNet's (prior_weight of them)
 # srpnet and srpnet_no_image score a push by the paper's thresholded count; srpnet_expected by the sum
 # of the predicted probabilities (SRPNetConfig.scoring)
-SCORING_OF = {SRPNET: "count", SRPNET_NO_IMAGE: "count", SRPNET_EXPECTED: "expected"}
-BENCHMARK_METHODS = (SRPNET, SRPNET_EXPECTED, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
-EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, SRPNET_EXPECTED)  # Fig. 5
-TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, SRPNET_EXPECTED)  # Fig. 6: no tiling
+SCORING_OF = {SRPNET: "count", SRPNET_NO_IMAGE: "count", SRPNET_EXPECTED: "expected", SRPNET_PRIOR: "count"}
+BENCHMARK_METHODS = (SRPNET, SRPNET_EXPECTED, SRPNET_PRIOR, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
+EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, SRPNET_EXPECTED, SRPNET_PRIOR)  # Fig. 5
+TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, SRPNET_EXPECTED, SRPNET_PRIOR)  # Fig. 6: no tiling
 # The paired differences reported (same seeds): SRPNet minus each of these
 COMPARED_WITH = {
     SRPNET: (SRPNET_NO_IMAGE, SPAGHETTI, TILING),
     SRPNET_EXPECTED: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
+    SRPNET_PRIOR: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
 }
 
 
@@ -71,6 +73,13 @@ class BenchmarkConfig:
     targeted_steps: int = 10
     target_rect: list[float] = field(default_factory=lambda: [-0.10, 0.10, -0.05, 0.15])  # m
     planner: str = "cem"  # cem | exhaustive
+    # Every PPG method's scores of pushes starting within revisit_radius_m of an earlier push of the trial,
+    # times revisit_discount (1: the paper's planner; ppg_lerobot.planner.RevisitDiscount). None: each
+    # SRPNet checkpoint's own (chosen on validation seeds) and the paper's for the hand-crafted models
+    revisit_discount: float | None = None
+    revisit_radius_m: float | None = None
+    # srpnet_prior: the image-blind SRPNet's share of the blended score (the full SRPNet's is 1 - it)
+    prior_weight: float = 0.5
     seed: int = 90000  # first scene seed; trial i uses seed + i on every method (training used < 10000)
     workers: int = 2  # processes; each runs torch on one thread
     # What every scene shares (--sim.size for smaller scenes, camera, timeline, the sensor model); the
@@ -102,7 +111,21 @@ def setting_of(cfg: BenchmarkConfig, name: str, target_rect: list[float] | None 
         raise ValueError(f"Setting {name!r}: {err} (write plant/variant, e.g. vines/sparse)") from None
 
 
+PAPER_PLANNER = RevisitDiscount()  # no discount
+
+
+def revisit_of(cfg: BenchmarkConfig, default: RevisitDiscount = PAPER_PLANNER) -> RevisitDiscount:
+    """The benchmark's revisit discount, where it sets one, over ``default``."""
+    factor = default.factor if cfg.revisit_discount is None else cfg.revisit_discount
+    return RevisitDiscount(factor, default.radius_m if cfg.revisit_radius_m is None else cfg.revisit_radius_m)
+
+
 def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
+    revisit_of(cfg)  # a bad discount or radius fails before any trial runs
+    if not 0.0 <= cfg.prior_weight <= 1.0:
+        raise ValueError(
+            f"prior_weight is the image-blind model's share of the score: give it in [0, 1], not {cfg.prior_weight}"
+        )
     unknown = [m for m in cfg.methods if m not in BENCHMARK_METHODS]
     if unknown:
         raise ValueError(f"Unknown methods {unknown}; choose from {list(BENCHMARK_METHODS)}")
@@ -149,7 +172,7 @@ class MethodBook:
         return self.methods[key]
 
     def checkpoint(self, plant: str, method: str) -> Path:
-        method = SRPNET if method == SRPNET_EXPECTED else method
+        method = SRPNET if method in (SRPNET_EXPECTED, SRPNET_PRIOR) else method
         if (plant, method) in self.checkpoints:
             return self.checkpoints[(plant, method)]
         default = get_plant(plant).default_checkpoints.get(method)
@@ -158,17 +181,31 @@ class MethodBook:
         return PRETRAINED_DIR / default
 
     def _build(self, plant: str, method: str) -> PushChooser:
+        cfg = self.cfg
         if method in baseline_names():
-            return baseline_chooser(method, plant_setup(plant), planner=self.cfg.planner)
-        path = self.checkpoint(plant, method)
-        policy = load_policy(path)
-        if policy.config.plant != plant:
-            raise ValueError(f"{path} is an SRPNet for {policy.config.plant}, not {plant}")
-        policy.config.planner, policy.config.scoring = self.cfg.planner, SCORING_OF[method]
+            return baseline_chooser(method, plant_setup(plant), planner=cfg.planner, revisit=revisit_of(cfg))
+        policy = self._policy(plant, method)
+        if method == SRPNET_PRIOR:
+            prior = self._policy(plant, SRPNET_NO_IMAGE).reveal_model()
+            blend = BlendedModel([policy.reveal_model(), prior], [1 - cfg.prior_weight, cfg.prior_weight])
+            chooser = policy.push_chooser(SRPNET, blend)
+            chooser.name += f", {cfg.prior_weight:g} image-blind"
+            return chooser
         chooser = policy.push_chooser(SRPNET)
         if method == SRPNET_EXPECTED:
             chooser.name += ", expected area"
         return chooser
+
+    def _policy(self, plant: str, method: str):
+        """The method's SRPNet, with the benchmark's planner settings."""
+        cfg, path = self.cfg, self.checkpoint(plant, method)
+        policy = load_policy(path)
+        if policy.config.plant != plant:
+            raise ValueError(f"{path} is an SRPNet for {policy.config.plant}, not {plant}")
+        policy.config.planner, policy.config.scoring = cfg.planner, SCORING_OF[method]
+        revisit = revisit_of(cfg, policy.config.revisit)
+        policy.config.revisit_discount, policy.config.revisit_radius_m = revisit.factor, revisit.radius_m
+        return policy
 
 
 _worker: tuple[MethodBook, TrialRunner] | None = None
@@ -399,6 +436,13 @@ def paired_differences(trials: dict[str, list[dict]]) -> list[dict]:
     return rows
 
 
+def difference_cell(row: dict, sign: str = "") -> str:
+    """A paired difference as ``mean [low, high]``, marked where its CI excludes 0 (``sign="+"`` signs them)."""
+    low, high = row["ci95_cm2"]
+    mark = " (above 0)" if low > 0 else " (below 0)" if high < 0 else ""
+    return f"{row['mean_cm2']:{sign}.1f} [{low:{sign}.1f}, {high:{sign}.1f}]{mark}"
+
+
 def differences_table(rows: list[dict]) -> list[str]:
     lines = [
         "### Paired differences: final area of one method minus another's on the same seeds (cm^2), mean [95% CI]",
@@ -407,11 +451,8 @@ def differences_table(rows: list[dict]) -> list[str]:
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
-        low, high = r["ci95_cm2"]
-        mark = " (above 0)" if low > 0 else " (below 0)" if high < 0 else ""
         lines.append(
-            f"| {r['experiment']} | {r['setting']} | {r['method']} | {r['minus']} | {r['trials']} "
-            f"| {r['mean_cm2']:.1f} [{low:.1f}, {high:.1f}]{mark} |"
+            f"| {r['experiment']} | {r['setting']} | {r['method']} | {r['minus']} | {r['trials']} | {difference_cell(r)} |"
         )
     return [*lines, ""]
 

@@ -17,6 +17,7 @@ from .benchmark import (
     SRPNET,
     SRPNET_EXPECTED,
     SRPNET_NO_IMAGE,
+    SRPNET_PRIOR,
     TILING,
     differences_table,
     paired_differences,
@@ -26,6 +27,7 @@ BEGIN, END = "<!-- benchmark-tables: begin -->", "<!-- benchmark-tables: end -->
 COLUMNS = {
     SRPNET: "PPG w/ SRPNet",
     SRPNET_EXPECTED: "PPG w/ SRPNet, expected area",
+    SRPNET_PRIOR: "PPG w/ SRPNet and image-blind prior",
     SRPNET_NO_IMAGE: "PPG w/ SRPNet, no image",
     SPAGHETTI: "PPG w/ spaghetti",
     TILING: "Tiling",
@@ -68,11 +70,19 @@ def run_description(summary: dict) -> str:
     counts = {e: len({t["seed"] for t in records}) for e, records in trials.items()}
     sensor = "on" if config["sim"].get("sensor", {}).get("enabled") else "off"
     steps = {len(t["revealed_cm2"]) - 1 for t in trials["exploration"]}
+    revisit = "revisit_discount" in config and config["revisit_discount"] != 1.0  # runs before it had none
+    planner = config["planner"] + (
+        ""
+        if not revisit
+        else ", each checkpoint's revisit discount"
+        if config["revisit_discount"] is None
+        else f", revisit discount {config['revisit_discount']:g}"
+    )
     return (
         f"cm^2 after the last push, mean [95% bootstrap CI]; {counts['exploration']} trials of "
         f"{'/'.join(map(str, sorted(steps))) or '-'} pushes per setting, {counts['single_step']} single pushes "
         f"per plant, {counts['targeted']} targeted trials; scene seeds from {config['seed']}, planner "
-        f"{config['planner']}, sensor model {sensor} (methods see it, the area is measured on exact frames)."
+        f"{planner}, sensor model {sensor} (methods see it, the area is measured on exact frames)."
     )
 
 

@@ -159,7 +159,8 @@ def test_save_and_load_round_trip_and_a_mismatched_checkpoint_is_named(labelled_
 
 def test_select_action_plans_a_feasible_push_and_keeps_the_revealed_space(labelled_vines):
     labelled = LeRobotDataset("local/vines_all", root=labelled_vines)
-    policy = SRPNetPolicy(dataset_config(labelled_vines, cem_samples=40))
+    policy = SRPNetPolicy(dataset_config(labelled_vines, cem_samples=40, revisit_discount=0.5))
+    assert policy.chooser.revisit.factor == 0.5
     frames = [{k: v[None] for k, v in labelled[i].items() if isinstance(v, torch.Tensor)} for i in range(2)]
     push = policy.select_action(frames[0])
     assert push.shape == (1, 5) and VINES.action_space.is_feasible(Push.from_array(push[0].numpy()))
@@ -167,8 +168,9 @@ def test_select_action_plans_a_feasible_push_and_keeps_the_revealed_space(labell
     assert start.any()
     policy.select_action(frames[1])
     assert (policy.revealed_space.revealed >= start).all()
+    assert len(policy.chooser.earlier_starts) == 2  # the pushes the revisit discount keeps away from
     policy.reset()
-    assert policy.revealed_space.revealed is None
+    assert policy.revealed_space.revealed is None and not policy.chooser.earlier_starts
     batch = {k: torch.cat([frames[0][k], frames[1][k]]) for k in frames[0]}
     with pytest.raises(ValueError, match="one trial at a time"):
         policy.select_action(batch)
@@ -242,3 +244,5 @@ def test_a_preset_sizes_the_network_and_explicit_fields_override_it():
     assert (full_resolution.widths, full_resolution.network_size) == (cpu.widths, full_resolution.crop_size)
     with pytest.raises(ValueError, match="preset must be one of"):
         SRPNetConfig(preset="huge")
+    with pytest.raises(ValueError, match=r"revisit radius must be positive"):
+        SRPNetConfig(revisit_radius_m=0.0)

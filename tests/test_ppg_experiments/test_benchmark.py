@@ -26,6 +26,71 @@ def test_the_readme_benchmark_tables_are_the_committed_run():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
+def test_the_prior_method_blends_srpnet_with_its_image_blind_model_under_the_revisit_discount():
+    from ppg_experiments.average_precision import load_policy
+    from ppg_experiments.benchmark import BenchmarkConfig, MethodBook
+
+    from ppg_lerobot.geometry import MapImages
+    from ppg_lerobot.planner import BlendedModel, NetworkModel
+    from ppg_lerobot.plants.dracaena import DRACAENA
+
+    book = MethodBook(BenchmarkConfig(prior_weight=0.25, revisit_discount=0.5))
+    chooser = book.get("dracaena", "srpnet_prior")
+    blend = chooser.scorer.model
+    assert isinstance(blend, BlendedModel) and blend.weights == [0.75, 0.25]
+    assert [m.predictor.image_blind for m in blend.models] == [False, True]
+    assert all(isinstance(m, NetworkModel) for m in blend.models) and chooser.revisit.factor == 0.5
+    assert book.get("dracaena", "spaghetti").revisit.factor == 0.5  # every PPG method plans alike
+    # by default each checkpoint plans with the discount chosen for it on val, the hand-crafted models with none
+    own = MethodBook(BenchmarkConfig())
+    assert (
+        own.get("dracaena", "srpnet").revisit.factor
+        == load_policy(project_checkpoint("dracaena")).config.revisit_discount
+    )
+    assert (
+        own.get("dracaena", "srpnet_no_image").revisit.factor == 1.0 == own.get("dracaena", "spaghetti").revisit.factor
+    )
+    shape = DRACAENA.workspace_map.shape
+    rng = np.random.default_rng(0)
+    maps = MapImages(
+        rng.integers(0, 255, (*shape, 3), dtype=np.uint8), np.full(shape, 0.3, np.float32), np.ones(shape, bool)
+    )
+    chooser.reset(rng)
+    push = chooser.choose(maps, np.zeros(shape, bool))
+    assert DRACAENA.action_space.is_feasible(push) and chooser.last_plan.score > 0
+
+
+def test_two_runs_pair_on_their_common_seeds(tmp_path):
+    from ppg_experiments.run_comparison import paired_across_runs
+
+    def run(finals: dict) -> dict:
+        records = [
+            {"setting": "vines/base", "key": key, "seed": seed, "revealed_cm2": [0.0, area]}
+            for (key, seed), area in finals.items()
+        ]
+        return {"trials": {"exploration": records, "single_step": [], "targeted": []}}
+
+    candidate = run({("srpnet", 1): 110.0, ("srpnet", 2): 130.0, ("srpnet", 3): 500.0, ("tiling", 1): 50.0})
+    baseline = run({("srpnet", 1): 100.0, ("srpnet", 2): 100.0, ("spaghetti", 1): 70.0})
+    (row,) = paired_across_runs(candidate, baseline)  # seed 3 and the methods of one run only are left out
+    assert (row["method"], row["trials"], row["mean_cm2"]) == ("srpnet", 2, pytest.approx(20.0))
+    assert row["ci95_cm2"][0] <= 20.0 <= row["ci95_cm2"][1]
+    # the candidate as a run still going (trials.jsonl), the baseline as a finished one (results.json)
+    lines = [json.dumps({"experiment": "exploration", **t}) for t in candidate["trials"]["exploration"]]
+    (tmp_path / "trials.jsonl").write_text("\n".join(lines) + "\n")
+    (tmp_path / "results.json").write_text(json.dumps(baseline))
+
+    def compare(baseline_file):
+        script = str(PROJECT / "scripts" / "compare_benchmark_runs.py")
+        return run_command("python", script, f"--candidate={tmp_path / 'trials.jsonl'}", f"--baseline={baseline_file}")
+
+    result = compare(tmp_path / "results.json")
+    assert result.returncode == 0 and "| exploration | vines/base | srpnet | 2 | 120.0 | 100.0 | +20.0" in result.stdout
+    (tmp_path / "other.json").write_text(json.dumps(run({("tiling", 9): 1.0})))
+    result = compare(tmp_path / "other.json")
+    assert result.returncode == 2 and "share no trials" in result.stderr and "Traceback" not in result.stderr
+
+
 @pytest.mark.slow
 def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path):
     out = tmp_path / "bench"
@@ -33,6 +98,7 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path):
         "ppg-benchmark",
         f"--output_dir={out}",
         "--methods=[tiling,random,spaghetti,srpnet_no_image,srpnet,srpnet_expected]",
+        "--revisit_discount=0.5",
         "--settings=[vines/base]",
         "--single_step_plants=[vines]",
         "--single_step_trials=2",

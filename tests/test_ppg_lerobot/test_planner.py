@@ -7,6 +7,8 @@ import torch
 from ppg_lerobot.baselines import SpaghettiModel, tiling_sequence
 from ppg_lerobot.geometry import MapImages
 from ppg_lerobot.planner import (
+    PPG,
+    BlendedModel,
     CEMSettings,
     CropModel,
     GridIndex,
@@ -15,6 +17,7 @@ from ppg_lerobot.planner import (
     PreparedMap,
     PushScorer,
     RevealedSpace,
+    RevisitDiscount,
     cem,
     exhaustive,
 )
@@ -93,6 +96,52 @@ def test_exhaustive_and_cem_agree_where_one_push_sees_the_most_new_space():
     revealed = nothing_yet.copy()
     revealed[150:170, 250:260] = True
     assert scorer(state, best.push[None], revealed)[0] == 200
+
+
+def test_the_revisit_discount_moves_the_next_push_away_from_where_the_trial_pushed():
+    """One bright patch the model always predicts revealed, and C_t never told: the paper's planner pushes
+    at the same start again; with the discount the next push starts beyond the radius, and the score it
+    reports is still the model's own prediction."""
+    rgb = np.zeros((*VINES.workspace_map.shape, 3), dtype=np.uint8)
+    rgb[150:170, 250:270, 0] = 255
+    maps = MapImages(rgb, np.zeros(VINES.workspace_map.shape, np.float32), np.ones(VINES.workspace_map.shape, bool))
+    nothing_yet = np.zeros(VINES.workspace_map.shape, dtype=bool)
+
+    def two_pushes(revisit):
+        ppg = PPG("test", VINES, CropModel(VINES, square_predictor, 200), planner="exhaustive", revisit=revisit)
+        ppg.reset(np.random.default_rng(0))
+        first = ppg.choose(maps, nothing_yet).to_array()
+        second = ppg.choose(maps, nothing_yet).to_array()
+        return first, second, ppg.last_plan.score
+
+    first, second, _ = two_pushes(None)
+    assert np.array_equal(first, second)
+    radius = 0.05
+    first_d, second_d, score = two_pushes(RevisitDiscount(0.5, radius))
+    assert np.array_equal(first_d, first) and score == 400
+    assert np.linalg.norm(second_d[:2] - first_d[:2]) >= radius
+    # a new trial forgets the earlier pushes
+    ppg = PPG(
+        "test", VINES, CropModel(VINES, square_predictor, 200), planner="exhaustive", revisit=RevisitDiscount(0.5)
+    )
+    for _ in range(2):
+        ppg.reset(np.random.default_rng(0))
+        assert np.array_equal(ppg.choose(maps, nothing_yet).to_array(), first)
+    with pytest.raises(ValueError, match="revisit discount factor must lie in"):
+        RevisitDiscount(0.0)
+
+
+def test_a_blend_scores_the_weighted_sum_of_its_models():
+    state = vines_state((150, 170, 250, 270))
+    nothing_yet = np.zeros(VINES.workspace_map.shape, dtype=bool)
+    sees = CropModel(VINES, square_predictor, 200)
+    blind = CropModel(VINES, lambda crops: torch.full(crops.rgb[:, 0].shape, 0.6), 200)  # everywhere, 0.6
+    pushes = VINES.action_space.grid()[::50]
+    alone = [PushScorer(VINES, model)(state, pushes, nothing_yet) for model in (sees, blind)]
+    blended = PushScorer(VINES, BlendedModel([sees, blind], [0.75, 0.25]))(state, pushes, nothing_yet)
+    assert np.allclose(blended, 0.75 * alone[0] + 0.25 * alone[1]) and alone[0].any() and alone[1].any()
+    with pytest.raises(ValueError, match="one crop size"):
+        BlendedModel([sees, CropModel(VINES, square_predictor, 100)], [0.5, 0.5])
 
 
 def maps_with_board(board_cols: slice) -> MapImages:
