@@ -21,6 +21,7 @@ from ppg_lerobot.planner import (
     cem,
     exhaustive,
 )
+from ppg_lerobot.planning_net import bf16_is_fast
 from ppg_lerobot.plants.dracaena import DRACAENA
 from ppg_lerobot.plants.vines import VINES
 
@@ -305,7 +306,7 @@ def test_expected_area_scoring_sums_the_probabilities_of_one_forward_pass(setup)
         state, pushes, revealed
     )
     counted = PushScorer(setup, CropModel(setup, policy.predict_revealed, 200))(state, pushes, revealed)
-    for dtype, tolerance in ((torch.float32, 1e-3), (torch.bfloat16, BF16_MEAN_TOLERANCE)):
+    for dtype, tolerance in ((torch.float32, 1e-3), (torch.bfloat16, BF16_MEAN_TOLERANCE))[: 2 if BF16_HERE else 1]:
         model = NetworkModel(setup, policy.model, 0.5, dtype, scoring="expected")
         scores = PushScorer(setup, model)(state, pushes, revealed)
         assert np.abs(scores - naive).max() <= tolerance * 200 * 200, (dtype, np.abs(scores - naive).max())
@@ -319,12 +320,29 @@ def test_an_unknown_scoring_is_named():
         CropModel(VINES, lambda crops: None, 200, scoring="mean")
 
 
+BF16_HERE = bf16_is_fast("cpu")  # torch runs bfloat16 convolutions on this CPU (AVX-512 BW/VL/DQ or AVX-NE-CONVERT)
+needs_bf16 = pytest.mark.skipif(not BF16_HERE, reason="this CPU has no bfloat16 convolutions")
+# the planning steps that run everywhere: in bfloat16 where the CPU can, else float32
+FAST_DTYPE = "bfloat16" if BF16_HERE else "float32"
+
+
+def test_planning_in_bfloat16_where_the_cpu_cannot_is_refused_with_the_fix():
+    policy, state = random_policy_and_state(VINES, "float32")
+    model = NetworkModel(VINES, policy.model, 0.5, torch.bfloat16)
+    if BF16_HERE:
+        assert model.prepare(state).decoder is not None
+    else:
+        with pytest.raises(ValueError, match=r"plan in float32 \(--policy.dtype=float32, or auto\)"):
+            model.prepare(state)
+
+
 # bfloat16 keeps 8 bits of mantissa: pixels near the threshold flip. Stated tolerance: the scores differ by
 # at most 0.5 % of the crop on average and 2 % at worst (measured: 0.01-0.13 % and 0.1-0.4 %), and the
 # push bf16 picks scores within 2 % of the fp32 best, by fp32.
 BF16_MEAN_TOLERANCE, BF16_MAX_TOLERANCE, BF16_BEST_TOLERANCE = 0.005, 0.02, 0.02
 
 
+@needs_bf16
 @pytest.mark.parametrize("setup", [VINES, DRACAENA], ids=lambda s: s.name)
 def test_the_bfloat16_planning_path_agrees_with_float32(setup):
     policy, state = random_policy_and_state(setup, "bfloat16")
@@ -339,8 +357,8 @@ def test_the_bfloat16_planning_path_agrees_with_float32(setup):
 
 
 def test_planning_reuses_its_decoder_until_the_weights_change():
-    policy, state = random_policy_and_state(VINES, "bfloat16")
-    model = NetworkModel(VINES, policy.model, 0.5, torch.bfloat16)
+    policy, state = random_policy_and_state(VINES, FAST_DTYPE)
+    model = NetworkModel(VINES, policy.model, 0.5, getattr(torch, FAST_DTYPE))
     first = model.prepare(state).decoder
     assert model.prepare(state).decoder is first
     with torch.no_grad():
@@ -349,9 +367,9 @@ def test_planning_reuses_its_decoder_until_the_weights_change():
 
 
 def test_crops_encoded_earlier_in_a_planning_step_score_as_fresh_ones():
-    policy, state = random_policy_and_state(VINES, "bfloat16")
+    policy, state = random_policy_and_state(VINES, FAST_DTYPE)
     pushes, revealed = some_pushes_and_c_t(VINES)
-    model = NetworkModel(VINES, policy.model, 0.5, torch.bfloat16)
+    model = NetworkModel(VINES, policy.model, 0.5, getattr(torch, FAST_DTYPE))
     fresh = PushScorer(VINES, model)(state, pushes, revealed)
     elsewhere = VINES.action_space.grid()[5::97]  # other starts
     # a third of the starts kept, then reused; the bank overflowing and starting again; a call beyond it
