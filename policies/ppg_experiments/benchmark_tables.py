@@ -23,7 +23,17 @@ from .benchmark import (
     paired_differences,
 )
 
-BEGIN, END = "<!-- benchmark-tables: begin -->", "<!-- benchmark-tables: end -->"
+# The README's blocks of tables, by name, and the committed run (in the policy's pretrained/) behind each
+COMMITTED_RUNS = {"": "benchmark_results.json", "dracaena-revisit": "benchmark_dracaena_revisit.json"}
+
+
+def markers(block: str = "") -> tuple[str, str]:
+    """The lines that open and close a README block of tables (``block`` "" is the main one)."""
+    name = f" {block}" if block else ""
+    return f"<!-- benchmark-tables{name}: begin -->", f"<!-- benchmark-tables{name}: end -->"
+
+
+BEGIN, END = markers()
 COLUMNS = {
     SRPNET: "PPG w/ SRPNet",
     SRPNET_EXPECTED: "PPG w/ SRPNet, expected area",
@@ -86,24 +96,27 @@ def run_description(summary: dict) -> str:
     )
 
 
-def readme_block(summary: dict) -> str:
+def readme_block(summary: dict, block: str = "") -> str:
+    begin, end = markers(block)
     differences = summary.get("paired_differences") or paired_differences(summary["trials"])
-    lines = [BEGIN, "", run_description(summary), "", *areas_table(summary), "", *differences_table(differences), END]
+    lines = [begin, "", run_description(summary), "", *areas_table(summary), "", *differences_table(differences), end]
     return "\n".join(lines)
 
 
-def with_block(readme: str, block: str) -> str:
-    """``readme`` with the text between the markers (inclusive) replaced by ``block``."""
-    start, end = readme.find(BEGIN), readme.find(END)
-    if start < 0 or end < start:
-        raise ValueError(f"The README has no benchmark tables block: add the lines {BEGIN!r} and {END!r} where they go")
-    return readme[:start] + block + readme[end + len(END) :]
+def with_block(readme: str, text: str, block: str = "") -> str:
+    """``readme`` with the text between ``block``'s markers (inclusive) replaced by ``text``."""
+    begin, end = markers(block)
+    start, stop = readme.find(begin), readme.find(end)
+    if start < 0 or stop < start:
+        raise ValueError(f"The README has no benchmark tables block: add the lines {begin!r} and {end!r} where they go")
+    return readme[:start] + text + readme[stop + len(end) :]
 
 
-def update_readme(readme_path: Path, summary: dict, check: bool = False) -> bool:
-    """Write the tables into the README (or, with ``check``, only compare); True when it was up to date."""
+def update_readme(readme_path: Path, summary: dict, check: bool = False, block: str = "") -> bool:
+    """Write the tables into the README's ``block`` (or, with ``check``, only compare); True when it was
+    up to date."""
     readme = readme_path.read_text()
-    updated = with_block(readme, readme_block(summary))
+    updated = with_block(readme, readme_block(summary, block), block)
     if not check and updated != readme:
         readme_path.write_text(updated)
     return updated == readme

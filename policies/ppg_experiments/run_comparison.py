@@ -35,9 +35,13 @@ def final_by_seed(summary: dict) -> dict[tuple[str, str, str], dict[int, float]]
     return finals
 
 
-def paired_across_runs(candidate: dict, baseline: dict) -> list[dict]:
-    """One row per (experiment, setting, method) that both runs hold on common seeds."""
+def paired_across_runs(candidate: dict, baseline: dict, methods: tuple[str, str] | None = None) -> list[dict]:
+    """One row per (experiment, setting, method) that both runs hold on common seeds; with ``methods``
+    (candidate's method key, baseline's), that method of the candidate run against that of the baseline."""
     ours, theirs = final_by_seed(candidate), final_by_seed(baseline)
+    if methods is not None:
+        ours = {(e, s, methods[0]): v for (e, s, m), v in ours.items() if m == methods[0]}
+        theirs = {(e, s, methods[0]): v for (e, s, m), v in theirs.items() if m == methods[1]}
     rows = []
     for key in ours.keys() & theirs.keys():
         seeds = sorted(ours[key].keys() & theirs[key].keys())
@@ -49,7 +53,7 @@ def paired_across_runs(candidate: dict, baseline: dict) -> list[dict]:
             {
                 "experiment": key[0],
                 "setting": key[1],
-                "method": key[2],
+                "method": key[2] if methods is None else f"{methods[0]} - {methods[1]}",
                 "trials": len(seeds),
                 "candidate_cm2": mean_ci(a).mean,
                 "baseline_cm2": mean_ci(b).mean,

@@ -75,6 +75,8 @@ def test_two_runs_pair_on_their_common_seeds(tmp_path):
     (row,) = paired_across_runs(candidate, baseline)  # seed 3 and the methods of one run only are left out
     assert (row["method"], row["trials"], row["mean_cm2"]) == ("srpnet", 2, pytest.approx(20.0))
     assert row["ci95_cm2"][0] <= 20.0 <= row["ci95_cm2"][1]
+    (across,) = paired_across_runs(candidate, baseline, ("tiling", "spaghetti"))  # one method against another
+    assert (across["method"], across["trials"], across["mean_cm2"]) == ("tiling - spaghetti", 1, pytest.approx(-20.0))
     # the candidate as a run still going (trials.jsonl), the baseline as a finished one (results.json)
     lines = [json.dumps({"experiment": "exploration", **t}) for t in candidate["trials"]["exploration"]]
     (tmp_path / "trials.jsonl").write_text("\n".join(lines) + "\n")
