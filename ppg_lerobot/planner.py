@@ -154,12 +154,12 @@ class NetworkModel:
     def decoder(self, device: torch.device) -> PlanningDecoder:
         """The planning decoder, rebuilt only when a weight changed (every in-place update bumps its version)."""
         weights = (device, *(t._version for t in self.predictor.net.state_dict(keep_vars=True).values()))
-        if self.dtype == torch.bfloat16 and not bf16_is_fast(device):
-            raise ValueError(
-                f"Planning in bfloat16 needs bfloat16 convolutions, which {device} lacks (a CPU needs AVX-512 "
-                "BW/VL/DQ or AVX-NE-CONVERT): plan in float32 (--policy.dtype=float32, or auto)"
-            )
         if self._weights != weights:
+            if self.dtype == torch.bfloat16 and not bf16_is_fast(device):
+                raise ValueError(
+                    f"Planning in bfloat16 needs bfloat16 convolutions, which {device} lacks (a CPU needs AVX-512 "
+                    "BW/VL/DQ or AVX-NE-CONVERT): plan in float32 (--policy.dtype=float32, or auto)"
+                )
             self._decoder, self._weights = PlanningDecoder(self.predictor.net, self.dtype, device), weights
         return self._decoder
 
