@@ -236,6 +236,21 @@ def job_key(experiment: str, setting: str, method: str, seed: int, steps: int) -
     return experiment, setting, method, seed, steps
 
 
+def read_trials_log(log: Path) -> list[dict]:
+    """The trials a run's ``trials.jsonl`` holds; a line cut short by a kill is left out, with a warning."""
+    records = []
+    for number, line in enumerate(log.read_text().splitlines(), 1):
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            logger.warning(
+                "%s line %d was cut short (the run was killed while writing it): its trial is left out, and a resumed run runs it again",
+                log,
+                number,
+            )
+    return records
+
+
 def finished_trials(out: Path, cfg: BenchmarkConfig) -> list[dict]:
     """The trials an earlier run into ``out`` finished, checked to come from the same configuration; a
     line cut short by a kill is dropped (its trial runs again) and the log rewritten without it."""
@@ -253,14 +268,7 @@ def finished_trials(out: Path, cfg: BenchmarkConfig) -> list[dict]:
                 f"{out} holds trials of another configuration (it differs in {differs}); "
                 "pass another --output_dir, or --overwrite=true to start again"
             )
-    records, lines = [], log.read_text().splitlines()
-    for number, line in enumerate(lines, 1):
-        try:
-            records.append(json.loads(line))
-        except json.JSONDecodeError:
-            logger.warning(
-                "%s line %d was cut short (the run was killed while writing it): that trial runs again", log, number
-            )
+    records = read_trials_log(log)
     log.write_text("".join(json.dumps(r) + "\n" for r in records))
     saved.write_text(json.dumps(config, indent=1))
     return records

@@ -6,18 +6,18 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from statistics import fmean
 
 from ppg_lerobot.evaluation import mean_ci
 
-from .benchmark import difference_cell
+from .benchmark import difference_cell, read_trials_log
 
 
 def load_run(path: Path) -> dict:
     """A run's trials from its results.json, or from its trials.jsonl (a run still going, or stopped)."""
     if path.suffix == ".jsonl":
         trials: dict[str, list[dict]] = {}
-        for line in path.read_text().splitlines():
-            record = json.loads(line)
+        for record in read_trials_log(path):
             trials.setdefault(record.pop("experiment"), []).append(record)
         return {"trials": trials}
     summary = json.loads(path.read_text())
@@ -55,8 +55,8 @@ def paired_across_runs(candidate: dict, baseline: dict, methods: tuple[str, str]
                 "setting": key[1],
                 "method": key[2] if methods is None else f"{methods[0]} - {methods[1]}",
                 "trials": len(seeds),
-                "candidate_cm2": mean_ci(a).mean,
-                "baseline_cm2": mean_ci(b).mean,
+                "candidate_cm2": fmean(a),
+                "baseline_cm2": fmean(b),
                 "mean_cm2": difference.mean,
                 "ci95_cm2": [difference.low, difference.high],
             }
