@@ -22,8 +22,9 @@ from .actions import ActionSpace, Push
 from .geometry import MapImages
 from .labels import reveal, visible_space
 from .model import Crops, RevealPredictor, crop_origin, crops_of_one_map, median_blur
-from .planning_net import PlanningDecoder, bf16_is_fast, score_margins
+from .planning_net import PlanningDecoder, score_margins
 from .plants import PlantSetup
+from .precision import bf16_is_fast
 
 
 @dataclass
@@ -158,7 +159,7 @@ class NetworkModel:
             if self.dtype == torch.bfloat16 and not bf16_is_fast(device):
                 raise ValueError(
                     f"Planning in bfloat16 needs bfloat16 convolutions, which {device} lacks (a CPU needs AVX-512 "
-                    "BW/VL/DQ or AVX-NE-CONVERT): plan in float32 (--policy.dtype=float32, or auto)"
+                    "BW/VL/DQ or AVX-NE-CONVERT): plan in float32 (--policy.precision=float32, or auto)"
                 )
             self._decoder, self._weights = PlanningDecoder(self.predictor.net, self.dtype, device), weights
         return self._decoder

@@ -26,17 +26,6 @@ from .model import SRPNet, _folded
 CHANNELS_LAST = torch.channels_last
 
 
-def bf16_is_fast(device: torch.device | str) -> bool:
-    """Whether bfloat16 convolutions run natively here (AVX-512 BF16 / AMX on a CPU, any CUDA GPU with
-    bf16): what the planner's and the trainer's "auto" precision picks."""
-    device = torch.device(device)
-    if device.type == "cuda":
-        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
-    if device.type == "cpu":
-        return bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
-    return False
-
-
 def compose_up_and_conv(up_weight: torch.Tensor, conv_weight: torch.Tensor) -> torch.Tensor:
     """The 4 x 4 stride-2 (padding 1) transposed-conv kernel equal to a 2 x 2 stride-2 transposed conv
     (``up_weight`` (C_in, C_mid, 2, 2), no bias) followed by a 3 x 3 conv with zero padding 1

@@ -73,7 +73,7 @@ def train_outcome(root: Path, out: Path) -> tuple[str, str]:
             f"--output_dir={out}",
             "--policy.device=cpu",
             "--num_workers=0",
-            "--wandb.enable=false",
+            "--trackio.enable=false",
         ],
         capture_output=True,
         text=True,

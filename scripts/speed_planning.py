@@ -39,7 +39,7 @@ AUTHORS_BATCH = 300
 def load(path: Path) -> SRPNetPolicy:
     """The checkpoint as trained, in float32 and NCHW: the baselines run it as shipped."""
     config = PreTrainedConfig.from_pretrained(path)
-    config.dtype = "float32"
+    config.precision = "float32"
     return SRPNetPolicy.from_pretrained(path, config=config).eval()
 
 

@@ -9,7 +9,7 @@
   same ``loss_on_crops``;
 
 each for the paper's network (widths 64..512 at 200 px) and the CPU network of the project's checkpoints
-(widths 16..128 at 100 px), in float32 (as shipped before: NCHW), bfloat16 (``--policy.dtype``: autocast,
+(widths 16..128 at 100 px), in float32 (as shipped before: NCHW), bfloat16 (``--policy.precision``: autocast,
 channels_last activations) and bfloat16 with ``--policy.compile_model=true``. Prints a markdown table
 (speed-ups against the first precision on the same path), each lerobot-train path's slow-down against
 the in-memory one, and each dataset's size on disk.
@@ -24,8 +24,8 @@ from pathlib import Path
 import torch
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot_policy_srpnet import SRPNetPolicy
+from lerobot_policy_srpnet.labelled_crops import expand, load_crops
 from ppg_experiments.experiment import DatasetArgs, LabelledDataset
-from ppg_experiments.labelled_crops import expand, load_crops
 
 from ppg_lerobot.features import MAP_RGB_KEY
 
@@ -34,9 +34,9 @@ NETWORKS = {  # name: (table label, SRPNet config)
     "cpu": ("CPU (16-128, 100 px)", {"widths": [16, 16, 32, 64, 128], "network_size": 100, "action_channels": 128}),
 }
 PRECISIONS = {
-    "float32": {"dtype": "float32"},
-    "bfloat16": {"dtype": "bfloat16"},
-    "bfloat16 + compile": {"dtype": "bfloat16", "compile_model": True},
+    "float32": {"precision": "float32"},
+    "bfloat16": {"precision": "bfloat16"},
+    "bfloat16 + compile": {"precision": "bfloat16", "compile_model": True},
 }
 
 
@@ -112,7 +112,7 @@ def main() -> None:
         crops = load_crops(
             first.repo_id,
             first.root,
-            first.policy_config(**size, dtype="float32"),
+            first.policy_config(**size, precision="float32"),
             first.episodes["train"][: max(1, args.cache_pushes // 10)],
         )
         paths = [("in-memory", first)] + (

@@ -139,9 +139,15 @@ def lerobot_train(
     launcher: tuple[str, ...] = (),
     command: str | None = None,
     timeout: int = 300,
+    trackio_dir: Path | None = None,
 ) -> subprocess.CompletedProcess:
     """The stock lerobot-train on a tiny dataset, CPU, a checkpoint at the last step (``launcher``: e.g.
-    ``accelerate launch ...`` in front of it, which then gets ``command``, default the script's path)."""
+    ``accelerate launch ...`` in front of it, which then gets ``command``, default the script's path).
+    Trackio is off, or with ``trackio_dir`` logs locally there and never to the Hub."""
+    tracking = ["--trackio.enable=false"] if trackio_dir is None else ["--trackio.push_to_hub=false"]
+    environment = (
+        None if trackio_dir is None else {**os.environ, "TRACKIO_DIR": str(trackio_dir), "HF_HUB_OFFLINE": "1"}
+    )
     return subprocess.run(
         [
             *launcher,
@@ -156,11 +162,12 @@ def lerobot_train(
             f"--output_dir={output}",
             "--policy.device=cpu",
             "--num_workers=0",
-            "--wandb.enable=false",
+            *tracking,
         ],
         capture_output=True,
         text=True,
         timeout=timeout,
+        env=environment,
     )
 
 

@@ -74,7 +74,7 @@ def test_the_toy_plant_is_recorded_and_labelled_by_its_own_rule(labelled_toy):
 def toy_policy(root, **overrides) -> SRPNetPolicy:
     args = DatasetArgs("local/toy_labelled", str(root / "labelled"))
     tiny = {"widths": [8, 8, 16, 16, 32], "network_size": 50, "action_channels": 16, "crop_size": 100}
-    return SRPNetPolicy(LabelledDataset.open(args).policy_config(**tiny, dtype="float32", **overrides))
+    return SRPNetPolicy(LabelledDataset.open(args).policy_config(**tiny, precision="float32", **overrides))
 
 
 def test_srpnet_trains_a_step_and_plans_on_the_toy_plant(labelled_toy):

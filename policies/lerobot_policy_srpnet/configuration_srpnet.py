@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 
 import torch
@@ -15,8 +16,8 @@ from ppg_lerobot.features import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY
 from ppg_lerobot.labels import check_rule, get_rule
 from ppg_lerobot.model import ModelInputs, check_crop_fits
 from ppg_lerobot.planner import PLANNERS, CEMSettings, RevisitDiscount, check_scoring
-from ppg_lerobot.planning_net import bf16_is_fast
 from ppg_lerobot.plants import PlantSetup, get_plant, known_plants
+from ppg_lerobot.precision import AUTO, check_precision, resolve_precision
 
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
 PAPER_REVEAL_THRESHOLD = 0.5
@@ -40,7 +41,7 @@ NETWORK_PRESETS = {
     # the cpu widths at the paper's resolution (4x the FLOPs): the size compared with cpu (issue 14)
     "cpu_200px": NetworkPreset((16, 16, 32, 64, 128), network_size=200, action_channels=128, optimizer_lr=1e-3),
 }
-DTYPES = {"bfloat16": torch.bfloat16, "float32": torch.float32}
+logger = logging.getLogger(__name__)
 SRPNET = "srpnet"  # the method that plans with this network; the others are ppg_lerobot.baselines'
 
 
@@ -66,13 +67,20 @@ class SRPNetConfig(PreTrainedConfig):
     flip_augmentation: bool = True
     color_jitter: float = 0.5  # ColorJitter strength on RGB; 0 turns it off
 
-    # Precision of training (lerobot-train reads this field, as for LeRobot's own pi0) and of planning:
-    # bfloat16 | float32 | auto (bfloat16 where the device runs it natively: AVX-512 BF16 / AMX, CUDA).
+    # LeRobot's parameter storage dtype: SRPNet's weights stay float32, so only None (float32) fits. A string
+    # here is LeRobot 0.6's precision setting, from an old config.json or --policy.precision, and is migrated.
+    dtype: str | None = None
+    # Precision of training and planning: bfloat16 | float32 | auto (bfloat16 where the device running the
+    # code runs it natively: AVX-512 BF16 / AMX, CUDA). Resolved where it runs, never stored resolved.
     # Training autocasts to bfloat16 and keeps the weights in float32; planning casts a copy of them.
-    dtype: str = "auto"
+    precision: str = AUTO
     compile_model: bool = False  # torch.compile the UNet for training (as LeRobot's pi0): about a minute to
     # compile on a CPU, then faster steps (scripts/speed_training.py measures how much)
 
+    # Every val_ap_freq training steps (counted from the start of this process), the paper's AP on the
+    # dataset's val split (ppg-label's splits), logged to the console and to lerobot-train's Trackio run
+    # (eval/val_ap); 0 turns it off.
+    val_ap_freq: int = 500
     huber_delta: float = 0.1
     height_loss_weight: float = 1.0
     depth_unit: str = "mm"  # how map depth reaches the policy: LeRobot decodes to mm unless told "m"
@@ -115,6 +123,7 @@ class SRPNetConfig(PreTrainedConfig):
     push_to_hub: bool = False
 
     def __post_init__(self):
+        self._migrate_legacy_dtype()
         super().__post_init__()
         if self.preset not in NETWORK_PRESETS:
             raise ValueError(f"preset must be one of {sorted(NETWORK_PRESETS)}, got {self.preset!r}")
@@ -125,10 +134,7 @@ class SRPNetConfig(PreTrainedConfig):
                 setattr(self, name, getattr(preset, name))
         if self.plant is not None:
             get_plant(self.plant)  # an unknown plant fails here, naming the known ones
-        if self.dtype == "auto":
-            self.dtype = "bfloat16" if bf16_is_fast(self.device) else "float32"
-        if self.dtype not in DTYPES:
-            raise ValueError(f"dtype must be one of {sorted(DTYPES)} or auto, got {self.dtype!r}")
+        check_precision(self.precision)
         if self.depth_unit not in DEPTH_UNITS:
             raise ValueError(f"depth_unit must be one of {sorted(DEPTH_UNITS)}, got {self.depth_unit!r}")
         if self.crop_size <= 0 or self.network_size <= 0 or self.crop_size % self.network_size:
@@ -150,6 +156,8 @@ class SRPNetConfig(PreTrainedConfig):
             raise ValueError(f"reveal_threshold must lie in (0, 1), got {self.reveal_threshold}")
         check_scoring(self.scoring)
         _ = self.revisit  # a bad discount or radius fails here
+        if self.val_ap_freq < 0:
+            raise ValueError(f"val_ap_freq must be a number of training steps (0: off), got {self.val_ap_freq}")
         if not 0.0 <= self.color_jitter <= 1.0:
             raise ValueError(f"color_jitter must lie in [0, 1], got {self.color_jitter}")
 
@@ -159,9 +167,30 @@ class SRPNetConfig(PreTrainedConfig):
             raise ValueError("SRPNetConfig.plant is unset and no workspace map feature names it")
         return get_plant(self.plant).setup
 
+    def _migrate_legacy_dtype(self) -> None:
+        """LeRobot 0.7 made ``dtype`` the parameter storage type (a torch.dtype); SRPNet's precision moved
+        to ``precision``. 0.6.1 configs stored the training machine's resolved answer there, never the
+        request, so a stored bfloat16 or float32 says nothing of what the user asked: it becomes auto."""
+        if self.dtype is None:
+            return
+        legacy = self.dtype if isinstance(self.dtype, str) else str(self.dtype).removeprefix("torch.")
+        self.dtype = None  # weights stay float32
+        if legacy == AUTO:
+            return
+        check_precision(legacy)
+        logger.warning(
+            "SRPNet: dtype=%r is LeRobot 0.6's precision setting, now --policy.precision; it is read as "
+            "precision=%s, since 0.6.1 stored the training machine's answer there, not the request. Pass "
+            "--policy.precision=%s to force it.",
+            legacy,
+            self.precision,
+            legacy,
+        )
+
     @property
-    def torch_dtype(self) -> torch.dtype:
-        return DTYPES[self.dtype]
+    def compute_dtype(self) -> torch.dtype:
+        """The precision, resolved on this machine for this config's device."""
+        return resolve_precision(self.precision, self.device)
 
     @property
     def predicts_height_drop(self) -> bool:

@@ -14,11 +14,11 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from ppg_lerobot.actions import Push
 from ppg_lerobot.augmentation import Augmentation
 from ppg_lerobot.baselines import baseline_chooser
-from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED
-from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, MapImages
+from ppg_lerobot.features import REVEALED
+from ppg_lerobot.geometry import MapImages
 from ppg_lerobot.integrity import verify_checksums
-from ppg_lerobot.label_storage import batch_labels, has_labels
-from ppg_lerobot.model import Crops, RevealPredictor, crop_at_pushes, crop_origin, median_blur
+from ppg_lerobot.label_storage import has_labels
+from ppg_lerobot.model import Crops, RevealPredictor, crop_origin
 from ppg_lerobot.planner import (
     PPG,
     MapState,
@@ -29,8 +29,8 @@ from ppg_lerobot.planner import (
     crops_of_planes,
 )
 
-from .configuration_srpnet import DEPTH_UNITS, SRPNET, SRPNetConfig
-from .model_card import model_card
+from .batch_inputs import check_labelled, crops_from_batch, observation_maps
+from .configuration_srpnet import SRPNET, SRPNetConfig
 
 logger = logging.getLogger(__name__)
 
@@ -54,7 +54,7 @@ class SRPNetPolicy(PreTrainedPolicy):
             config.predicts_height_drop,
             config.action_channels,
         )
-        self.model.channels_last = config.dtype == "bfloat16"  # oneDNN's bf16 kernels want channels_last
+        self.model.channels_last = config.compute_dtype == torch.bfloat16  # oneDNN's bf16 kernels want it
         if config.compile_model:
             self.model.net.compile()  # in place: the state dict (and so checkpoints) keeps its keys
         self.augmentation = Augmentation(config.flip_augmentation, config.color_jitter)
@@ -66,6 +66,11 @@ class SRPNetPolicy(PreTrainedPolicy):
                 torch.distributed.get_backend(),
             )
         self.chooser = self.push_chooser()
+        self.validation = None
+        if dataset_meta is not None:  # lerobot-train
+            from .labelled_crops import ValidationAP  # it decodes with this module's crops
+
+            self.validation = ValidationAP.for_dataset(dataset_meta, config.val_ap_freq)
         self.reset()
 
     @classmethod
@@ -79,18 +84,6 @@ class SRPNetPolicy(PreTrainedPolicy):
                 f"The SRPNet weights at {pretrained_name_or_path} do not fit its config.json (was config.json edited, "
                 f"or copied from another run?): {str(err).splitlines()[1].strip() if len(str(err).splitlines()) > 1 else err}"
             ) from err
-
-    def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
-        """SRPNet's own card for ``lerobot-train --policy.push_to_hub=true`` (LeRobot's generic one would
-        describe no inputs, outputs or use)."""
-        training = None
-        if cfg is not None:
-            processes = torch.distributed.get_world_size() if torch.distributed.is_initialized() else 1
-            training = {"steps": cfg.steps, "batch_size": cfg.batch_size, "processes": processes}
-        card = model_card(self, None, self.config.repo_id, tags or [], dataset_repo_id, training)
-        if license:
-            card.data.license = license
-        return card
 
     def get_optim_params(self) -> dict:
         return self.parameters()
@@ -107,7 +100,10 @@ class SRPNetPolicy(PreTrainedPolicy):
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
         if not has_labels(batch):
             raise KeyError(f"The batch has no labels ({REVEALED}): train on a dataset labelled by ppg-label")
-        return self.loss_on_crops(self.crops(batch))
+        loss, metrics = self.loss_on_crops(self.crops(batch))
+        if self.training and self.validation is not None:
+            self.validation.after_step(self)
+        return loss, metrics
 
     def loss_on_crops(self, crops: Crops, generator: torch.Generator | None = None) -> tuple[torch.Tensor, dict]:
         if self.training:
@@ -118,10 +114,10 @@ class SRPNetPolicy(PreTrainedPolicy):
         return losses["loss"], {k: v.item() for k, v in losses.items() if k != "loss"}
 
     def autocast(self) -> torch.autocast:
-        """The network's forward in ``config.dtype``: bfloat16 autocast (weights and loss stay float32), or
-        float32. lerobot-train's own autocast (from the same field) then changes nothing."""
+        """The network's forward in the config's precision, resolved on this machine: bfloat16 autocast
+        (weights and loss stay float32), or float32."""
         device = next(self.parameters()).device.type
-        return torch.autocast(device, dtype=torch.bfloat16, enabled=self.config.dtype == "bfloat16")
+        return torch.autocast(device, dtype=torch.bfloat16, enabled=self.config.compute_dtype == torch.bfloat16)
 
     @torch.no_grad()
     def predict_revealed(self, crops: Crops) -> torch.Tensor:
@@ -154,7 +150,7 @@ class SRPNetPolicy(PreTrainedPolicy):
             config.setup,
             self.model,
             config.reveal_threshold,
-            config.torch_dtype,
+            config.compute_dtype,
             config.planner_batch_size,
             config.scoring,
         )
@@ -215,89 +211,3 @@ def target_mask(config: SRPNetConfig) -> np.ndarray | None:
         found = None if mask is None else mask.shape
         raise ValueError(f"The target mask {path} must be a {wmap.shape} workspace-map image, got {found}")
     return np.asarray(mask).astype(bool)
-
-
-def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> MapImages:
-    """One observation's workspace maps, as the planner and the label rule take them."""
-    for key in (MAP_RGB_KEY, MAP_DEPTH_KEY):
-        if key not in batch:
-            raise KeyError(f"SRPNet plans from the workspace maps; the observation has no {key!r}")
-    rgb, depth = batch[MAP_RGB_KEY], batch[MAP_DEPTH_KEY]
-    if rgb.ndim == 3:
-        rgb, depth = rgb[None], depth[None]
-    if len(rgb) != 1:
-        raise ValueError(
-            f"SRPNet plans one trial at a time; got a batch of {len(rgb)} observations "
-            "(run lerobot-eval with --eval.batch_size=1)"
-        )
-    rgb = rgb.float() / 255 if not rgb.is_floating_point() else rgb.float()
-    height, valid = map_height(
-        depth.reshape(1, 1, *depth.shape[-2:]), config.depth_unit, config.setup.workspace_map.depth_plane
-    )
-    return MapImages(
-        rgb=(rgb[0].permute(1, 2, 0).cpu().numpy() * 255).round().astype(np.uint8),
-        height=height[0, 0].cpu().numpy(),
-        valid=valid[0].cpu().numpy(),
-    )
-
-
-def check_labelled(features: dict, config: SRPNetConfig) -> None:
-    """Raise a ValueError naming the missing label streams of a dataset SRPNet is to train on."""
-    needed = [REVEALED] + ([HEIGHT_DROP] if config.predicts_height_drop else [])
-    missing = [k for k in needed if k not in features]
-    if missing:
-        raise ValueError(
-            f"The dataset lacks the label streams {missing}; SRPNet trains on datasets labelled by ppg-label "
-            "(a height-decrease head needs a rule that regresses it, such as the Dracaena's)"
-        )
-
-
-def map_height(depth: torch.Tensor, depth_unit: str, depth_plane: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """Map depth (B, 1, H, W) in ``depth_unit`` -> height above the surface (m) and where it is valid."""
-    depth_m = depth.float() * DEPTH_UNITS[depth_unit]
-    if not torch.isfinite(depth_m).all():
-        raise ValueError(f"{MAP_DEPTH_KEY} contains non-finite values")
-    valid = depth_m >= NO_DEPTH_BELOW_M
-    if not valid.any() and (depth_m > 0).any():  # metres read as mm: every reading under the cut-off
-        raise ValueError(
-            f"{MAP_DEPTH_KEY} has readings but none reaches {NO_DEPTH_BELOW_M} m read as {depth_unit!r}: is the "
-            "depth in metres (a robot's observation, not a decoded dataset)? Pass --policy.depth_unit=m"
-        )
-    if valid.any() and depth_m[valid].max() > 2 * depth_plane:
-        raise ValueError(
-            f"{MAP_DEPTH_KEY} reaches {float(depth_m[valid].max()):.1f} m from a plane {depth_plane} m above the "
-            f"surface: is the depth really in {depth_unit!r}? Set --policy.depth_unit to match "
-            "--dataset.depth_output_unit"
-        )
-    return torch.where(valid, depth_plane - depth_m, 0.0), valid[:, 0]
-
-
-def crops_from_batch(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Crops:
-    """Crop each stream at the pushes first, then convert it: a batch of full maps is large, its crops
-    are a quarter of it."""
-    for key in (MAP_RGB_KEY, MAP_DEPTH_KEY, "action"):
-        if key not in batch:
-            raise KeyError(f"SRPNet needs {key!r} in its batch (a ppg workspace map and the push)")
-    wmap, size = config.setup.workspace_map, config.crop_size
-    actions = batch["action"].float()
-
-    def crop(maps: torch.Tensor) -> torch.Tensor:
-        return crop_at_pushes(wmap, maps, actions, size)
-
-    blur = config.model_inputs.height_scaling.median_blur
-    depth = batch[MAP_DEPTH_KEY]
-    if blur:  # the median sees the whole map, as at planning time
-        height, depth_valid = map_height(depth, config.depth_unit, wmap.depth_plane)
-        height, depth_valid = crop(median_blur(height, blur)), crop(depth_valid[:, None])[:, 0]
-    else:
-        height, depth_valid = map_height(crop(depth), config.depth_unit, wmap.depth_plane)
-    rgb = crop(batch[MAP_RGB_KEY])
-    rgb = rgb.float() / 255 if not rgb.is_floating_point() else rgb.float()
-    crops = Crops(rgb=rgb, height=height, depth_valid=depth_valid, actions=actions)
-    if has_labels(batch):
-        labels = batch_labels(batch, DEPTH_UNITS[config.depth_unit])
-        crops.revealed = crop(labels.revealed[:, None])[:, 0]
-        crops.valid = crop(labels.valid[:, None])[:, 0] & depth_valid
-        if labels.height_drop is not None:
-            crops.height_drop = crop(labels.height_drop[:, None])[:, 0]
-    return crops

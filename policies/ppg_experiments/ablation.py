@@ -14,9 +14,11 @@ import draccus
 import numpy as np
 import torch
 from lerobot_policy_srpnet.configuration_srpnet import PAPER_REVEAL_THRESHOLD
+from lerobot_policy_srpnet.labelled_crops import expand, load_crops
 from lerobot_policy_srpnet.modeling_srpnet import SRPNetPolicy
 
 from ppg_lerobot.cli import user_errors_exit_cleanly
+from ppg_lerobot.precision import precision_name
 from ppg_lerobot.training import (
     TrainSettings,
     predict_split,
@@ -28,7 +30,6 @@ from ppg_lerobot.training import (
 from ppg_lerobot.visualize import save_prediction_figure
 
 from .experiment import AP_FILE, DatasetArgs, LabelledDataset, ModelArgs, save_checkpoint
-from .labelled_crops import expand, load_crops
 
 logger = logging.getLogger(__name__)
 
@@ -94,7 +95,7 @@ def run_ablation(cfg: AblationConfig) -> dict:
             "val_f1_threshold": threshold,
             "val_f1": val_f1,
             "val_at_paper_threshold": at_paper_threshold,
-            "dtype": policy.config.dtype,  # trained and evaluated in it
+            "dtype": precision_name(policy.config.compute_dtype),  # trained and evaluated in it
         }
         (out / name / AP_FILE).write_text(json.dumps(ap, indent=2))
         results[name] = {
@@ -104,7 +105,7 @@ def run_ablation(cfg: AblationConfig) -> dict:
             "best_step": fit.best_step,
             "val_f1_threshold": threshold,
             "val_at_paper_threshold": at_paper_threshold,
-            "dtype": policy.config.dtype,
+            "dtype": precision_name(policy.config.compute_dtype),
             "train_seconds": fit.train_seconds,
             "samples_per_second": fit.samples_per_second,
             "history": fit.history,

@@ -19,13 +19,14 @@ import draccus
 import torch
 from draccus.utils import DecodingError
 from lerobot_policy_srpnet.configuration_srpnet import PAPER_REVEAL_THRESHOLD
+from lerobot_policy_srpnet.labelled_crops import expand, load_crops
 from lerobot_policy_srpnet.modeling_srpnet import SRPNetPolicy
 
 from ppg_lerobot.cli import user_errors_exit_cleanly
+from ppg_lerobot.precision import precision_name
 from ppg_lerobot.training import predict_split, split_average_precision, split_scores_at, split_threshold
 
 from .experiment import AP_FILE, DatasetArgs, LabelledDataset, save_checkpoint
-from .labelled_crops import expand, load_crops
 
 logger = logging.getLogger(__name__)
 
@@ -94,7 +95,7 @@ def evaluate(cfg: APConfig) -> dict:
         "val_f1_threshold": threshold,
         "val_f1": val_f1,
         "val_at_paper_threshold": split_scores_at(val_probabilities, crops["val"], PAPER_REVEAL_THRESHOLD),
-        "dtype": best.config.dtype,  # evaluated in it (--policy.dtype picks)
+        "dtype": precision_name(best.config.compute_dtype),  # evaluated in it (--policy.precision picks)
         "checkpoints_scored": len(candidates),
         "pushes": {split: len(c.actions) for split, c in crops.items()},
     }

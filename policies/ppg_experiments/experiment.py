@@ -47,7 +47,7 @@ class LabelledDataset:
 
     @classmethod
     def open(cls, args: DatasetArgs) -> "LabelledDataset":
-        from .labelled_crops import episodes_by_split
+        from lerobot_policy_srpnet.labelled_crops import episodes_by_split
 
         if not args.root:
             raise ValueError("Give the labelled dataset with --dataset.root (and --dataset.repo_id)")

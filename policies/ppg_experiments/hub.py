@@ -15,12 +15,12 @@ from tempfile import TemporaryDirectory
 
 import draccus
 from huggingface_hub import HfApi
-from lerobot_policy_srpnet.model_card import model_card
 
 from ppg_lerobot.cli import user_errors_exit_cleanly
 
 from .average_precision import load_policy
 from .experiment import AP_FILE
+from .model_card import model_card
 
 logger = logging.getLogger(__name__)
 

@@ -18,7 +18,7 @@ from typing import ClassVar
 import gymnasium as gym
 import numpy as np
 import torch
-from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.configs import FeatureType, PipelineFeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.processor import ObservationProcessorStep, PolicyProcessorPipeline
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE, OBS_STR
@@ -133,7 +133,13 @@ class MapDepthAsImage(ObservationProcessorStep):
         return observation
 
     def transform_features(self, features):
-        return features
+        """The same move on the features (lerobot-eval checks a checkpoint's inputs against them)."""
+        observation = dict(features[PipelineFeatureType.OBSERVATION])
+        depth = observation.pop(f"{OBS_STR}.{MAP_DEPTH}", None)
+        if depth is not None:
+            rows, cols = depth.shape[:2]
+            observation[f"{OBS_IMAGES}.{MAP_DEPTH}"] = PolicyFeature(FeatureType.VISUAL, (1, rows, cols))
+        return {**features, PipelineFeatureType.OBSERVATION: observation}
 
 
 @EnvConfig.register_subclass("ppg_sim")

@@ -11,9 +11,9 @@ from conftest import BIN, TINY_SRPNET, TINY_SRPNET_FLAGS, dataset_config, lerobo
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset
 from lerobot_policy_srpnet import SRPNetPolicy, make_srpnet_pre_post_processors
+from lerobot_policy_srpnet.labelled_crops import expand, load_crops
 from ppg_experiments.average_precision import APConfig, evaluate, load_policy
 from ppg_experiments.experiment import DatasetArgs, LabelledDataset, save_checkpoint
-from ppg_experiments.labelled_crops import expand, load_crops
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.features import HEIGHT_DROP, REVEALED, REVEALED_VALID
@@ -80,11 +80,35 @@ def test_loss_falls_when_overfitting_a_handful_of_pushes(labelled_vines):
 
 
 @pytest.mark.slow
-def test_lerobot_train_trains_srpnet_and_fine_tunes_its_checkpoint(labelled_vines, tmp_path):
-    result = lerobot_train(labelled_vines, tmp_path / "run", "--policy.type=srpnet", *TINY_SRPNET_FLAGS)
+def logged_to_trackio(trackio_dir: Path, key: str) -> list[tuple[int, float]]:
+    """(step, value) of ``key`` in every run of the local Trackio store at ``trackio_dir`` (project lerobot)."""
+    script = (
+        "import json; from trackio.sqlite_storage import SQLiteStorage as S; "
+        f"print(json.dumps([(log['step'], log[{key!r}]) for run in S.get_runs('lerobot') "
+        f"for log in S.get_logs('lerobot', run) if {key!r} in log]))"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, env={"TRACKIO_DIR": str(trackio_dir)}
+    )
+    assert result.returncode == 0, result.stderr
+    return [tuple(pair) for pair in json.loads(result.stdout)]
+
+
+def test_lerobot_train_trains_srpnet_logs_its_val_ap_locally_and_fine_tunes_it(labelled_vines, tmp_path):
+    result = lerobot_train(
+        labelled_vines,
+        tmp_path / "run",
+        "--policy.type=srpnet",
+        "--policy.val_ap_freq=2",
+        *TINY_SRPNET_FLAGS,
+        steps=4,
+        trackio_dir=tmp_path / "trackio",
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     assert "ce:" in result.stderr + result.stdout  # SRPNet's own loss term is logged
-    checkpoint = tmp_path / "run" / "checkpoints" / "000003" / "pretrained_model"
+    val_ap = logged_to_trackio(tmp_path / "trackio", "eval/val_ap")  # the val split of ppg-label's splits
+    assert [step for step, _ in val_ap] == [2, 4] and all(0 < ap <= 1 for _, ap in val_ap), val_ap
+    checkpoint = tmp_path / "run" / "checkpoints" / "000004" / "pretrained_model"
     saved = json.loads((checkpoint / "config.json").read_text())
     assert saved["type"] == "srpnet" and saved["plant"] == "vines" and saved["widths"] == TINY_SRPNET["widths"]
     assert REVEALED not in saved["input_features"]
@@ -98,15 +122,16 @@ def test_lerobot_train_trains_srpnet_and_fine_tunes_its_checkpoint(labelled_vine
 
 
 @pytest.mark.slow
-def test_a_checkpoint_trained_in_bfloat16_records_it_and_plans_in_float32(labelled_vines, tmp_path):
+def test_a_checkpoint_trained_in_bfloat16_records_the_request_and_plans_in_float32(labelled_vines, tmp_path):
     result = lerobot_train(
-        labelled_vines, tmp_path / "run", "--policy.type=srpnet", "--policy.dtype=bfloat16", *TINY_SRPNET_FLAGS
+        labelled_vines, tmp_path / "run", "--policy.type=srpnet", "--policy.precision=bfloat16", *TINY_SRPNET_FLAGS
     )
     assert result.returncode == 0, result.stderr[-3000:]
     checkpoint = tmp_path / "run" / "checkpoints" / "000003" / "pretrained_model"
-    assert json.loads((checkpoint / "config.json").read_text())["dtype"] == "bfloat16"
+    saved = json.loads((checkpoint / "config.json").read_text())
+    assert saved["precision"] == "bfloat16" and saved["dtype"] is None  # LeRobot's dtype: float32 weights
     config = PreTrainedConfig.from_pretrained(checkpoint)
-    config.dtype = "float32"  # what --policy.dtype=float32 does in a LeRobot CLI
+    config.precision = "float32"  # what --policy.precision=float32 does in a LeRobot CLI
     policy = SRPNetPolicy.from_pretrained(checkpoint, config=config)
     assert policy.reveal_model().dtype == torch.float32 and not policy.model.channels_last
     frame = {
@@ -132,7 +157,7 @@ def test_depth_in_the_wrong_unit_is_named(labelled_vines):
     )
     with pytest.raises(ValueError, match="is the depth really in 'm'"):
         SRPNetPolicy(config).forward(batch)
-    from lerobot_policy_srpnet.modeling_srpnet import map_height
+    from lerobot_policy_srpnet.batch_inputs import map_height
 
     robot_depth = torch.full((1, 1, 4, 4), 0.95)  # metres, as a robot publishes them
     with pytest.raises(ValueError, match=r"Pass --policy\.depth_unit=m"):
@@ -217,14 +242,13 @@ def test_lerobot_train_pushes_srpnet_with_its_card_to_the_hub(labelled_vines, tm
     assert result.returncode == 0, result.stderr[-3000:]
     calls = json.loads(record.read_text())
     uploads = [c for c in calls if c["call"] == "upload_folder"]
-    policy_upload = uploads[0]  # then the pre- and postprocessor, each its own upload
-    assert policy_upload["repo_id"] == "me/srpnet_vines"
-    assert {"config.json", "model.safetensors", "train_config.json", "README.md"} <= set(policy_upload["files"])
-    card = policy_upload["readme"]
-    assert "# SRPNet for vines" in card and "library_name: lerobot" in card and "- srpnet" in card
-    assert "`lerobot-train` on `local/vines`, 3 steps, batch 2 per process x 1 process(es)" in card
-    assert "Not evaluated yet" in card
-    assert any("policy_preprocessor.json" in u["files"] for u in uploads[1:])
+    # LeRobot 0.7: the policy, then the pre- and postprocessor, then LeRobot's card with the train config
+    assert [u["repo_id"] for u in uploads] == ["me/srpnet_vines"] * 4
+    assert {"config.json", "model.safetensors"} <= set(uploads[0]["files"])
+    assert any("policy_preprocessor.json" in u["files"] for u in uploads[1:3])
+    assert {"README.md", "train_config.json"} <= set(uploads[3]["files"])
+    card = uploads[3]["readme"]
+    assert "library_name: lerobot" in card and "- srpnet" in card and "observation.images.map_rgb" in card
 
 
 def test_a_preset_sizes_the_network_and_explicit_fields_override_it():

@@ -53,7 +53,7 @@ def fixed_crops(plant: str) -> Crops:
 
 def policy_and_outputs(plant: str, weights: dict | None) -> tuple[SRPNetPolicy, dict]:
     rows, cols = plant_setup(plant).workspace_map.shape
-    config = SRPNetConfig(plant=plant, device="cpu", dtype="float32", **TINY)
+    config = SRPNetConfig(plant=plant, device="cpu", precision="float32", **TINY)
     config.input_features = {
         MAP_RGB_KEY: PolicyFeature(FeatureType.VISUAL, (3, rows, cols)),
         MAP_DEPTH_KEY: PolicyFeature(FeatureType.VISUAL, (1, rows, cols)),

@@ -7,10 +7,10 @@ import pytest
 import torch
 from conftest import TINY_SRPNET, dataset_config
 from lerobot_policy_srpnet import SRPNetPolicy
+from lerobot_policy_srpnet.labelled_crops import expand, load_crops
 from ppg_experiments.ablation import AblationConfig, run_ablation
 from ppg_experiments.average_precision import load_policy
 from ppg_experiments.experiment import DatasetArgs, LabelledDataset, ModelArgs, save_checkpoint
-from ppg_experiments.labelled_crops import expand, load_crops
 
 from ppg_lerobot.model import Crops
 from ppg_lerobot.training import TrainSettings, train

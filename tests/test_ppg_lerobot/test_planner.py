@@ -21,9 +21,9 @@ from ppg_lerobot.planner import (
     cem,
     exhaustive,
 )
-from ppg_lerobot.planning_net import bf16_is_fast
 from ppg_lerobot.plants.dracaena import DRACAENA
 from ppg_lerobot.plants.vines import VINES
+from ppg_lerobot.precision import bf16_is_fast
 
 
 def distance_score(target: np.ndarray):
@@ -332,7 +332,7 @@ def test_planning_in_bfloat16_where_the_cpu_cannot_is_refused_with_the_fix():
     if BF16_HERE:
         assert model.prepare(state).decoder is not None
     else:
-        with pytest.raises(ValueError, match=r"plan in float32 \(--policy.dtype=float32, or auto\)"):
+        with pytest.raises(ValueError, match=r"plan in float32 \(--policy.precision=float32, or auto\)"):
             model.prepare(state)
 
 

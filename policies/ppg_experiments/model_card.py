@@ -1,5 +1,6 @@
-"""SRPNet's model card: what ``ppg-publish-policy`` uploads, and what ``lerobot-train
---policy.push_to_hub=true`` uploads through ``SRPNetPolicy.generate_model_card``."""
+"""SRPNet's model card, with its AP: what ``ppg-publish-policy`` uploads. (``lerobot-train
+--policy.push_to_hub=true`` uploads LeRobot's own card, which since LeRobot 0.7 lists the inputs, outputs,
+training and dataset.)"""
 
 from __future__ import annotations
 
@@ -13,11 +14,8 @@ def model_card(
     ap: dict | None,
     repo_id: str,
     extra_tags: list[str] = (),
-    dataset_repo_id: str | None = None,
-    training: dict | None = None,
 ) -> ModelCard:
-    """The card of ``policy``; ``ap``: its ``ap.json`` (none: not evaluated yet); ``training``: steps,
-    batch size and processes of the lerobot-train run that made it."""
+    """The card of ``policy``; ``ap``: its ``ap.json`` (none: not evaluated yet)."""
     config = policy.config
     inputs = [
         name for name, on in (("RGB", config.use_rgb), ("height", config.use_height), ("push", config.use_action)) if on
@@ -33,12 +31,7 @@ def model_card(
         "- **Outputs:** per-pixel probability of being revealed"
         + (" and the height decrease" if config.predicts_height_drop else ""),
     ]
-    dataset = (ap or {}).get("dataset") or dataset_repo_id
-    if training:
-        lines.append(
-            f"- **Training:** `lerobot-train` on `{dataset}`, {training['steps']} steps, batch {training['batch_size']}"
-            f" per process x {training['processes']} process(es), {config.dtype}"
-        )
+    dataset = (ap or {}).get("dataset")
     lines += ["", "## Average precision", ""]
     if ap:
         lines += [

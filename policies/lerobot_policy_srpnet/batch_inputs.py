@@ -1,0 +1,101 @@
+"""From LeRobot batches to SRPNet's inputs: the crops around each push (with their labels, when the
+batch has them), heights from map depth, and one observation's maps for planning. Shared by the policy
+and by the commands that decode a labelled split once (``labelled_crops``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED
+from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, MapImages
+from ppg_lerobot.label_storage import batch_labels, has_labels
+from ppg_lerobot.model import Crops, crop_at_pushes, median_blur
+
+from .configuration_srpnet import DEPTH_UNITS, SRPNetConfig
+
+
+def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> MapImages:
+    """One observation's workspace maps, as the planner and the label rule take them."""
+    for key in (MAP_RGB_KEY, MAP_DEPTH_KEY):
+        if key not in batch:
+            raise KeyError(f"SRPNet plans from the workspace maps; the observation has no {key!r}")
+    rgb, depth = batch[MAP_RGB_KEY], batch[MAP_DEPTH_KEY]
+    if rgb.ndim == 3:
+        rgb, depth = rgb[None], depth[None]
+    if len(rgb) != 1:
+        raise ValueError(
+            f"SRPNet plans one trial at a time; got a batch of {len(rgb)} observations "
+            "(run lerobot-eval with --eval.batch_size=1)"
+        )
+    rgb = rgb.float() / 255 if not rgb.is_floating_point() else rgb.float()
+    height, valid = map_height(
+        depth.reshape(1, 1, *depth.shape[-2:]), config.depth_unit, config.setup.workspace_map.depth_plane
+    )
+    return MapImages(
+        rgb=(rgb[0].permute(1, 2, 0).cpu().numpy() * 255).round().astype(np.uint8),
+        height=height[0, 0].cpu().numpy(),
+        valid=valid[0].cpu().numpy(),
+    )
+
+
+def check_labelled(features: dict, config: SRPNetConfig) -> None:
+    """Raise a ValueError naming the missing label streams of a dataset SRPNet is to train on."""
+    needed = [REVEALED] + ([HEIGHT_DROP] if config.predicts_height_drop else [])
+    missing = [k for k in needed if k not in features]
+    if missing:
+        raise ValueError(
+            f"The dataset lacks the label streams {missing}; SRPNet trains on datasets labelled by ppg-label "
+            "(a height-decrease head needs a rule that regresses it, such as the Dracaena's)"
+        )
+
+
+def map_height(depth: torch.Tensor, depth_unit: str, depth_plane: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Map depth (B, 1, H, W) in ``depth_unit`` -> height above the surface (m) and where it is valid."""
+    depth_m = depth.float() * DEPTH_UNITS[depth_unit]
+    if not torch.isfinite(depth_m).all():
+        raise ValueError(f"{MAP_DEPTH_KEY} contains non-finite values")
+    valid = depth_m >= NO_DEPTH_BELOW_M
+    if not valid.any() and (depth_m > 0).any():  # metres read as mm: every reading under the cut-off
+        raise ValueError(
+            f"{MAP_DEPTH_KEY} has readings but none reaches {NO_DEPTH_BELOW_M} m read as {depth_unit!r}: is the "
+            "depth in metres (a robot's observation, not a decoded dataset)? Pass --policy.depth_unit=m"
+        )
+    if valid.any() and depth_m[valid].max() > 2 * depth_plane:
+        raise ValueError(
+            f"{MAP_DEPTH_KEY} reaches {float(depth_m[valid].max()):.1f} m from a plane {depth_plane} m above the "
+            f"surface: is the depth really in {depth_unit!r}? Set --policy.depth_unit to match "
+            "--dataset.depth_output_unit"
+        )
+    return torch.where(valid, depth_plane - depth_m, 0.0), valid[:, 0]
+
+
+def crops_from_batch(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Crops:
+    """Crop each stream at the pushes first, then convert it: a batch of full maps is large, its crops
+    are a quarter of it."""
+    for key in (MAP_RGB_KEY, MAP_DEPTH_KEY, "action"):
+        if key not in batch:
+            raise KeyError(f"SRPNet needs {key!r} in its batch (a ppg workspace map and the push)")
+    wmap, size = config.setup.workspace_map, config.crop_size
+    actions = batch["action"].float()
+
+    def crop(maps: torch.Tensor) -> torch.Tensor:
+        return crop_at_pushes(wmap, maps, actions, size)
+
+    blur = config.model_inputs.height_scaling.median_blur
+    depth = batch[MAP_DEPTH_KEY]
+    if blur:  # the median sees the whole map, as at planning time
+        height, depth_valid = map_height(depth, config.depth_unit, wmap.depth_plane)
+        height, depth_valid = crop(median_blur(height, blur)), crop(depth_valid[:, None])[:, 0]
+    else:
+        height, depth_valid = map_height(crop(depth), config.depth_unit, wmap.depth_plane)
+    rgb = crop(batch[MAP_RGB_KEY])
+    rgb = rgb.float() / 255 if not rgb.is_floating_point() else rgb.float()
+    crops = Crops(rgb=rgb, height=height, depth_valid=depth_valid, actions=actions)
+    if has_labels(batch):
+        labels = batch_labels(batch, DEPTH_UNITS[config.depth_unit])
+        crops.revealed = crop(labels.revealed[:, None])[:, 0]
+        crops.valid = crop(labels.valid[:, None])[:, 0] & depth_valid
+        if labels.height_drop is not None:
+            crops.height_drop = crop(labels.height_drop[:, None])[:, 0]
+    return crops
