@@ -5,11 +5,11 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-PACKAGES := -e '.[test,viz]' -e './robots[franka]' -e ./policies
+PACKAGES := -e '.[test,viz]' -e './robots[franka]' -e ./robots/env -e ./policies
 
 .PHONY: setup demo test
 
-$(STAMP): pyproject.toml robots/pyproject.toml policies/pyproject.toml scripts/install_system_deps.sh
+$(STAMP): pyproject.toml robots/pyproject.toml robots/env/pyproject.toml policies/pyproject.toml scripts/install_system_deps.sh
 	scripts/install_system_deps.sh
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip

@@ -16,9 +16,10 @@ import torch
 
 from .actions import Push
 from .model import Crops, crop_at_pushes
-from .planner import PPG, CropModel, PushChooser
+from .planner import PPG, PushChooser
 from .plants import PlantSetup
 from .registry import registered
+from .scorers import CropScorer
 
 SPAGHETTI_CROP = 200  # map px scored around each push start (the masks reach no further)
 
@@ -31,7 +32,7 @@ def tiling_sequence(setup: PlantSetup, rng: np.random.Generator) -> Iterator[Pus
             yield pushes[i]
 
 
-class SpaghettiModel:
+class SpaghettiPredictor:
     """The hand-crafted model as a drop-in for SRPNet's ``predict_revealed``: certainty 1 inside its mask."""
 
     def __init__(self, setup: PlantSetup, crop_size: int):
@@ -83,7 +84,7 @@ class SpaghettiBaseline(Baseline):
     """PPG with the plant's hand-crafted model in SRPNet's place."""
 
     def chooser(self, setup: PlantSetup, **planner) -> PushChooser:
-        model = CropModel(setup, SpaghettiModel(setup, SPAGHETTI_CROP), SPAGHETTI_CROP)
+        model = CropScorer(setup, SpaghettiPredictor(setup, SPAGHETTI_CROP), SPAGHETTI_CROP)
         return PPG(setup.plant.spaghetti_baseline_name, setup, model, **planner)
 
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from . import planning_kernels
 from .model import SRPNet, _folded
 
 CHANNELS_LAST = torch.channels_last
@@ -136,8 +135,12 @@ class PlanningDecoder:
             raise RuntimeError("PlanningDecoder folds batch norm's running statistics: call .eval() first")
         self.dtype, self.device = dtype, torch.device(device)
         fused = dtype == torch.bfloat16 and self.device.type == "cpu"
-        self.add_relu = planning_kernels.add_relu if fused else _add_relu
-        self.count_revealed = planning_kernels.count_revealed if fused else _count
+        if fused:
+            from . import planning_kernels  # numba: compiled on first use, loaded only when planning needs it
+
+            self.add_relu, self.count_revealed = planning_kernels.add_relu, planning_kernels.count_revealed
+        else:
+            self.add_relu, self.count_revealed = _add_relu, _count
         with torch.no_grad():
             self.encoder = [self._cast(*_folded(block)) for block in net.encoder]
             self.bottleneck_channels = net.encoder[-1][0].out_channels

@@ -18,8 +18,9 @@ import numpy as np
 
 from .actions import Push
 from .geometry import MapImages
-from .planner import PushChooser, RevealedSpace
+from .planner import PushChooser
 from .plants import PlantSetup
+from .revealed_space import RevealedSpace
 from .sim import PlantSim, SimConfig
 
 

@@ -1,11 +1,11 @@
 """What importing each of the project's LeRobot plugins costs and changes, as a LeRobot CLI imports it.
 
 Each plugin is imported in a fresh interpreter after what every LeRobot CLI has imported already
-(``lerobot.configs``, the robot, camera, teleoperator, env and policy bases) and after ``mujoco``, so that
-a replaced GL backend shows. Reported per plugin: the import's wall time (best of ``--repeats`` fresh
-processes), the heavy modules it pulled in, and every change to the process's global state: environment
-variables, MuJoCo's chosen GL context, signal handlers, torch's thread count, the root logger's level
-and handlers, and the warnings filters.
+(``lerobot.configs``, the robot, camera, teleoperator, env and policy bases). Reported per plugin: the
+import's wall time (best of ``--repeats`` fresh processes), the heavy modules it pulled in (MuJoCo, numba,
+open3d, the fused planning kernels, the simulator), and every change to the process's global state: environment
+variables, signal handlers, torch's thread count, the root logger's level and handlers, the warnings
+filters, and MuJoCo's GL backend (imported afterwards: still the one MUJOCO_GL picks).
 
     python scripts/plugin_import_check.py            # a table
     python scripts/plugin_import_check.py --json     # the same as JSON (tests read it)
@@ -19,20 +19,17 @@ import subprocess
 import sys
 
 PLUGINS = ("lerobot_robot_ppg", "lerobot_env_ppg", "lerobot_policy_srpnet")
-HEAVY = ("mujoco", "numba", "llvmlite", "open3d", "cv2", "ppg_lerobot.planner", "ppg_lerobot.sim.simulator")
+HEAVY = ("mujoco", "numba", "llvmlite", "open3d", "ppg_lerobot.planning_kernels", "ppg_lerobot.sim.simulator")
 
 PROBE = r"""
 import json, logging, os, signal, sys, time, warnings
 import lerobot.configs, lerobot.robots, lerobot.cameras, lerobot.teleoperators, lerobot.envs.configs
 import lerobot.policies.pretrained, lerobot.processor
-import mujoco
 import torch
-from mujoco.rendering.classic import gl_context
 
 def state():
     return {
         "environ": dict(os.environ),
-        "gl_context": repr(getattr(gl_context, "GLContext", None)),
         "signals": {s.name: repr(signal.getsignal(s)) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)},
         "torch_threads": torch.get_num_threads(),
         "root_logger": [logging.getLogger().level, [repr(h) for h in logging.getLogger().handlers]],
@@ -54,6 +51,12 @@ for key in before:
     elif before[key] != after[key]:
         changes[key] = [before[key], after[key]]
 heavy = sorted(m for m in json.loads(sys.argv[2]) if m in sys.modules and m not in modules)
+# MuJoCo's GL backend, chosen from MUJOCO_GL when mujoco is imported, must still be its own choice
+from mujoco.rendering.classic import gl_context
+expected = "mujoco." + (os.environ.get("MUJOCO_GL") or "glfw")
+chosen = getattr(gl_context.GLContext, "__module__", "")
+if chosen != expected:
+    changes["mujoco_gl_context"] = [expected, chosen]
 print(json.dumps({"seconds": seconds, "changes": changes, "heavy_modules": heavy}))
 """
 

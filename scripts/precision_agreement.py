@@ -18,7 +18,8 @@ from ppg_experiments.average_precision import load_policy
 from tqdm import tqdm
 
 from ppg_lerobot.actions import Push
-from ppg_lerobot.planner import MapState, NetworkModel, PushScorer, cem
+from ppg_lerobot.scorers import MapState, NetworkScorer, PushScorer
+from ppg_lerobot.search import cem
 from ppg_lerobot.sim import PlantSim, SimConfig
 from ppg_lerobot.trials import RevealedArea
 
@@ -29,7 +30,7 @@ def agreement(plant: str, trials: int, steps: int) -> dict:
     policy = load_policy(PRETRAINED_DIR / plant)
     config, setup = policy.config, policy.config.setup
     scorers = {
-        dtype: PushScorer(setup, NetworkModel(setup, policy.model, config.reveal_threshold, dtype))
+        dtype: PushScorer(setup, NetworkScorer(setup, policy.model, config.reveal_threshold, dtype))
         for dtype in (torch.float32, torch.bfloat16)
     }
     blur = config.model_inputs.height_scaling.median_blur

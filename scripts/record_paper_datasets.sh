@@ -33,7 +33,7 @@ for seed in "${seeds[@]}"; do
   if [[ -f $chunk/meta/.recorded ]]; then echo "$chunk: recorded already"; continue; fi
   rm -rf "$chunk"
   "$BIN"/lerobot-record --robot.type=ppg_sim --robot.sim.plant="$plant" --robot.sim.seed="$seed" \
-    --robot.sim.sensor.enabled=true --robot.publish_camera=false \
+    --robot.sim.sensor.enabled=true --robot.publish_camera=false --robot.stop_on_sigterm=true \
     --teleop.type=ppg_random_push --teleop.plant="$plant" --teleop.seed="$seed" --teleop.pushes_per_trial=10 \
     --teleop.trials=$chunk_trials --dataset.repo_id="local/${plant}_$seed" --dataset.root="$chunk" \
     --dataset.num_episodes=$chunk_episodes --dataset.fps=$fps --dataset.episode_time_s=60 --dataset.reset_time_s=0 \

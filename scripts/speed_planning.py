@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Per-step planning time on this machine, side by side in one process, on the same network and scene:
 
-- PPG's planner (``NetworkModel``: composed kernels, per-crop halves, fused per-push passes), exhaustive
+- PPG's planner (``NetworkScorer``: composed kernels, per-crop halves, fused per-push passes), exhaustive
   and CEM, in float32 and in bfloat16;
 - the authors' algorithm: cut every candidate's crop, then the full UNet in batches of 300, float32
   (their exhaustive ``cem_controller`` mode);
@@ -29,8 +29,10 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot_policy_srpnet import PRETRAINED_DIR, SRPNetPolicy
 
 from ppg_lerobot.model import Crops, crop_at_pushes
-from ppg_lerobot.planner import CEMSettings, MapState, NetworkModel, PushScorer, RevealedSpace, cem, exhaustive
 from ppg_lerobot.planning_net import CHANNELS_LAST, PlanningDecoder
+from ppg_lerobot.revealed_space import RevealedSpace
+from ppg_lerobot.scorers import MapState, NetworkScorer, PushScorer
+from ppg_lerobot.search import CEMSettings, cem, exhaustive
 from ppg_lerobot.sim import PlantSim, SimConfig
 
 AUTHORS_BATCH = 300
@@ -122,7 +124,7 @@ def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
     settings = CEMSettings()
     rows = []
     for dtype in (torch.float32, torch.bfloat16):
-        model = NetworkModel(
+        model = NetworkScorer(
             setup, policy.model, policy.config.reveal_threshold, dtype, policy.config.planner_batch_size
         )
 

@@ -15,9 +15,11 @@ from ppg_lerobot.baselines import baseline_names
 from ppg_lerobot.features import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY
 from ppg_lerobot.labels import check_rule, get_rule
 from ppg_lerobot.model import ModelInputs, check_crop_fits
-from ppg_lerobot.planner import PLANNERS, CEMSettings, RevisitDiscount, check_scoring
+from ppg_lerobot.planner import RevisitDiscount
 from ppg_lerobot.plants import PlantSetup, get_plant, known_plants
 from ppg_lerobot.precision import AUTO, check_precision, resolve_precision
+from ppg_lerobot.scorers import check_scoring
+from ppg_lerobot.search import PLANNERS, CEMSettings
 
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
 PAPER_REVEAL_THRESHOLD = 0.5
@@ -38,7 +40,7 @@ NETWORK_PRESETS = {
     "paper": NetworkPreset((64, 64, 128, 256, 512), network_size=200, action_channels=128, optimizer_lr=1e-5),
     # the project's checkpoints: a quarter of the widths at half the resolution, trained briefly at 1e-3
     "cpu": NetworkPreset((16, 16, 32, 64, 128), network_size=100, action_channels=128, optimizer_lr=1e-3),
-    # the cpu widths at the paper's resolution (4x the FLOPs): the size compared with cpu (issue 14)
+    # the cpu widths at the paper's resolution (4x the FLOPs): the vines checkpoint's (pretrained/README.md)
     "cpu_200px": NetworkPreset((16, 16, 32, 64, 128), network_size=200, action_channels=128, optimizer_lr=1e-3),
 }
 logger = logging.getLogger(__name__)
@@ -104,7 +106,7 @@ class SRPNetConfig(PreTrainedConfig):
     cem_samples: int = 300
     cem_elite_fraction: float = 0.2
     planner_seed: int = 0
-    planner_batch_size: int = 32  # pushes per decoder pass (of 16, 32, 64: 32 fastest on this CPU, bfloat16)
+    planner_batch_size: int = 32  # pushes per decoder pass (of 16, 32, 64: 32 fastest in bfloat16 on an AMX Xeon)
     label_rule: str | None = None  # how C_t grows after each push; None: the plant's rule
     target_rect: list[float] | None = None  # targeted revealing: [x_min, x_max, y_min, y_max] in metres
     target_mask: str | None = None  # or a workspace-map mask file (.npy, or an image: nonzero = target)

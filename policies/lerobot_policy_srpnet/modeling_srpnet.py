@@ -19,15 +19,9 @@ from ppg_lerobot.geometry import MapImages
 from ppg_lerobot.integrity import verify_checksums
 from ppg_lerobot.label_storage import has_labels
 from ppg_lerobot.model import Crops, RevealPredictor, crop_origin
-from ppg_lerobot.planner import (
-    PPG,
-    MapState,
-    NetworkModel,
-    PushChooser,
-    RevealedSpace,
-    RevealModel,
-    crops_of_planes,
-)
+from ppg_lerobot.planner import PPG, PushChooser
+from ppg_lerobot.revealed_space import RevealedSpace
+from ppg_lerobot.scorers import MapState, NetworkScorer, RevealScorer, crops_of_planes
 
 from .batch_inputs import check_labelled, crops_from_batch, observation_maps
 from .configuration_srpnet import SRPNET, SRPNetConfig
@@ -143,10 +137,10 @@ class SRPNetPolicy(PreTrainedPolicy):
         full[r : r + config.crop_size, c : c + config.crop_size] = probability[0].float().numpy()
         return full
 
-    def reveal_model(self) -> NetworkModel:
-        """The network as the planner uses it (see ``ppg_lerobot.planner.NetworkModel``; plans in eval mode)."""
+    def reveal_model(self) -> NetworkScorer:
+        """The network as the planner uses it (see ``ppg_lerobot.planner.NetworkScorer``; plans in eval mode)."""
         config = self.config
-        return NetworkModel(
+        return NetworkScorer(
             config.setup,
             self.model,
             config.reveal_threshold,
@@ -155,7 +149,7 @@ class SRPNetPolicy(PreTrainedPolicy):
             config.scoring,
         )
 
-    def push_chooser(self, method: str | None = None, reveal_model: RevealModel | None = None) -> PushChooser:
+    def push_chooser(self, method: str | None = None, reveal_model: RevealScorer | None = None) -> PushChooser:
         """What picks the pushes in ``select_action``: PPG with this network (or with ``reveal_model`` built
         from it), or one of the baselines."""
         method = method or self.config.method
@@ -169,7 +163,13 @@ class SRPNetPolicy(PreTrainedPolicy):
         return PPG(label, setup, reveal_model or self.reveal_model(), blur, **planner)
 
     def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
-        return self.select_action(batch, **kwargs)[:, None]
+        """Refused: SRPNet plans one push at a time from the trial's state (C_t grows with every
+        observation), so a chunk of pushes planned ahead does not exist, and planning one would change that
+        state. LeRobot's chunked runners (RTC, the remote policy server) need it; sync inference does not."""
+        raise NotImplementedError(
+            "SRPNet plans one push at a time from the space revealed so far: use select_action "
+            "(lerobot-eval, or lerobot-rollout with the default --inference.type=sync), not a chunked runner"
+        )
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:

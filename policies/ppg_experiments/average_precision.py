@@ -42,10 +42,11 @@ class APConfig:
 
 
 def checkpoint_dirs(path: Path) -> list[Path]:
-    """The pretrained_model directories under ``path`` (itself one, or a training run's checkpoints)."""
+    """The pretrained_model directories under ``path`` (itself one, or a training run's checkpoints, with
+    the EMA weights' pretrained_model_ema beside each where lerobot-train kept an EMA)."""
     if (path / "config.json").is_file():
         return [path]
-    found = sorted(p.parent for p in path.glob("checkpoints/*/pretrained_model/config.json"))
+    found = sorted(p.parent for p in path.glob("checkpoints/*/pretrained_model*/config.json"))
     found = [p for p in found if p.parent.name != "last"]
     if not found:
         raise FileNotFoundError(

@@ -27,8 +27,9 @@ from tqdm import tqdm
 from ppg_lerobot.baselines import baseline_chooser, baseline_names
 from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.evaluation import mean_ci
-from ppg_lerobot.planner import BlendedModel, PushChooser, RevisitDiscount
+from ppg_lerobot.planner import PushChooser, RevisitDiscount
 from ppg_lerobot.plants import get_plant, plant_setup
+from ppg_lerobot.scorers import BlendedScorer
 from ppg_lerobot.sim import SimConfig
 from ppg_lerobot.trials import Setting, TrialRunner
 from ppg_lerobot.visualize import plot_calibration, plot_revealed_curves, save_trial_rerun, save_trial_strip
@@ -187,7 +188,7 @@ class MethodBook:
         policy = self._policy(plant, method)
         if method == SRPNET_PRIOR:
             prior = self._policy(plant, SRPNET_NO_IMAGE).reveal_model()
-            blend = BlendedModel([policy.reveal_model(), prior], [1 - cfg.prior_weight, cfg.prior_weight])
+            blend = BlendedScorer([policy.reveal_model(), prior], [1 - cfg.prior_weight, cfg.prior_weight])
             chooser = policy.push_chooser(SRPNET, blend)
             chooser.name += f", {cfg.prior_weight:g} image-blind"
             return chooser

@@ -12,12 +12,11 @@ the after-image, so untouched vines cannot drift.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import os
-from dataclasses import dataclass, field
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must be set before mujoco is imported
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -32,6 +31,7 @@ from ..geometry import (
     make_workspace_maps,
 )
 from ..plants import get_plant, plant_setup
+from .config import SimConfig, check_sim_config
 from .scene import (
     CLASS_OTHER,
     CLASS_PLANT,
@@ -44,85 +44,58 @@ from .scene import (
     quat_from_matrix,
     rotation_zyx,
 )
-from .sensor import SensorConfig, apply_sensor
+from .sensor import apply_sensor
 
 SLEEP_FLAG = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
 NEVER_SLEEP = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
 
 
-def _headless_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
-    """A renderer that works without a display, even if mujoco was imported before MUJOCO_GL was set
-    (it then picked GLFW, which needs an X server)."""
+@contextlib.contextmanager
+def _headless_gl_backend():
+    """EGL for the renderers made inside this block, where MuJoCo's own choice cannot work: no display and
+    GLFW (MuJoCo's default when MUJOCO_GL is unset) or no backend at all. MuJoCo's choice is restored
+    afterwards, so that other renderers in the process keep it."""
     from mujoco.rendering.classic import gl_context
 
     chosen = getattr(gl_context, "GLContext", None)
-    if chosen is not None and chosen.__module__.startswith("mujoco.glfw") and not os.environ.get("DISPLAY"):
-        from mujoco.egl import GLContext as EGLContext
+    module, name = getattr(chosen, "__module__", ""), getattr(chosen, "__name__", "")
+    needs_egl = module.startswith("mujoco.glfw") or name == "_MissingGLContext" or chosen is None
+    if os.environ.get("DISPLAY") or not needs_egl:
+        yield
+        return
+    from mujoco.egl import GLContext as EGLContext
 
-        gl_context.GLContext = EGLContext
+    gl_context.GLContext = EGLContext
     try:
-        return mujoco.Renderer(model, height, width)
-    except mujoco.FatalError as err:
+        yield
+    finally:
+        gl_context.GLContext = chosen
+
+
+def _load_other_llvms_first() -> None:
+    """Mesa's software renderer (llvmpipe, behind EGL without a GPU) loads its LLVM with the first GL
+    context; a library with another LLVM built in that is loaded after it segfaults the process. Triton
+    is one (CUDA builds of torch ship it, and torch.compile and torchvision.ops load it): load it first."""
+    with contextlib.suppress(ImportError):
+        import triton._C.libtriton  # noqa: F401
+
+
+def _headless_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
+    """A renderer that works without a display, whatever MUJOCO_GL said when mujoco was imported."""
+    _load_other_llvms_first()
+    try:
+        with _headless_gl_backend():
+            return mujoco.Renderer(model, height, width)
+    except (mujoco.FatalError, ImportError) as err:
         raise RuntimeError(
             "MuJoCo could not create an OpenGL context for rendering. Headless machines need EGL "
-            "(Debian: libegl1 libegl-mesa0 libgl1-mesa-dri) and MUJOCO_GL=egl set before mujoco is imported."
+            "(Debian: libegl1 libegl-mesa0 libgl1-mesa-dri), or set MUJOCO_GL to a backend that works here."
         ) from err
-
-
-@dataclass
-class PushTimeline:
-    """Durations of the push primitive's phases (simulated seconds)."""
-
-    insert_s: float = 0.4
-    push_speed: float = 0.15  # m/s along the board or ground
-    retract_s: float = 0.3
-    # After the retract, everything the push woke stays awake until it has been calm (tip speed under
-    # the sleep tolerance) for calm_s, at most settle_s; then MuJoCo puts it to sleep.
-    calm_s: float = 1.2
-    settle_s: float = 5.0
-    max_sleep_wait_s: float = 1.0
-
-
-@dataclass
-class SimConfig:
-    """One simulated scene: which plant, how it is seen, how it is pushed. The robot, the env and the
-    benchmark all take this config whole (``--robot.sim.*``, ``--env.sim.*``, ``--sim.*``)."""
-
-    plant: str = "vines"  # a registered plant: vines | dracaena
-    variant: str = "base"  # vines: base | sparse | separated; dracaena: base | grown
-    seed: int = 0  # seed of the (first) plant
-    camera_width: int = 480
-    camera_height: int = 480
-    timeline: PushTimeline = field(default_factory=PushTimeline)
-    # Override of the variant's size, for quick tests: vines in the curtain, leaves on the Dracaena (the
-    # plant's size_field).
-    size: int | None = None
-    # Island sleeping: what makes pushes fast and keeps untouched foliage still. Off only to compare.
-    sleep: bool = True
-    # Rectangle (x_min, x_max, y_min, y_max, m) where no push may start; None keeps the plant's default,
-    # [] removes it.
-    excluded_rect: list[float] | None = None
-    # The camera's errors (depth noise and holes, colour jitter), on by default wherever a scene is
-    # built (recording, lerobot-eval, ppg-benchmark); --*.sim.sensor.enabled=false gives the exact frames.
-    sensor: SensorConfig = field(default_factory=SensorConfig)
-
-    def __post_init__(self):
-        check_sim_config(self)
 
 
 def build_scene(config: SimConfig, seed: int) -> SceneModel:
     plant = get_plant(config.plant)
     return plant.build_scene(plant.scene_params(config.variant, config.size), seed)
-
-
-def check_sim_config(config: SimConfig) -> None:
-    """Fail early, naming the problem, on an unknown plant or variant."""
-    get_plant(config.plant).scene_params(config.variant, config.size)
-    plant_setup(config.plant, config.excluded_rect)
-    if config.camera_width < 16 or config.camera_height < 16:
-        raise ValueError("Camera images must be at least 16 x 16 pixels")
-    if config.size is not None and config.size < 1:
-        raise ValueError(f"size must be at least 1, got {config.size}")
 
 
 @dataclass

@@ -16,7 +16,8 @@ from tqdm import tqdm
 
 from ..actions import Push, sample_grid_pushes
 from ..labels import reveal
-from .simulator import PlantSim, SceneObservation, SimConfig
+from .config import SimConfig
+from .simulator import PlantSim, SceneObservation
 
 
 def revealed_cm2(sim: PlantSim, before: SceneObservation, after: SceneObservation) -> float:

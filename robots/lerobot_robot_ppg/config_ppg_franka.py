@@ -7,12 +7,13 @@ from lerobot.robots import RobotConfig
 
 from ppg_lerobot.plants import plant_setup
 
+from .config_ppg_robot import PPGRobotConfig
 from .config_rgbd_camera import RealSenseRGBDCameraConfig
 
 
 @RobotConfig.register_subclass("ppg_franka")
 @dataclass
-class PPGFrankaRobotConfig(RobotConfig):
+class PPGFrankaRobotConfig(PPGRobotConfig):
     """A Franka arm (franky-control) with an RGB-D camera: one action is one push, as on ``ppg_sim``.
 
     ``calibration_path`` is the set-up's calibration file (``ppg_lerobot.arm``): workspace frame <-> robot
@@ -32,7 +33,6 @@ class PPGFrankaRobotConfig(RobotConfig):
     tracking_check_m: float = 0.001  # after a recovery, home and a check motion must track this well
     realtime: bool = True  # false only for franky-sim or bench tests on a kernel without PREEMPT_RT
     excluded_rect: list[float] | None = None  # as on ppg_sim: where no push may start
-    publish_camera: bool = True  # also publish the raw camera RGB-D, not only the workspace maps
     tool_radius: float = 0.03  # the tool's footprint, masked out of the camera image (m)
 
     def __post_init__(self):

@@ -5,12 +5,14 @@ from dataclasses import dataclass, field
 from lerobot.cameras import CameraConfig
 from lerobot.robots import RobotConfig
 
-from ppg_lerobot.sim.simulator import SimConfig
+from ppg_lerobot.sim.config import SimConfig
+
+from .config_ppg_robot import PPGRobotConfig
 
 
 @RobotConfig.register_subclass("ppg_sim")
 @dataclass
-class PPGSimRobotConfig(RobotConfig):
+class PPGSimRobotConfig(PPGRobotConfig):
     """The simulated plant test-bed as a LeRobot robot: one action is one push.
 
     A push with a negative length ends the trial: the tool parks and, if anything was pushed since the
@@ -22,6 +24,5 @@ class PPGSimRobotConfig(RobotConfig):
     # --robot.sim.plant, .variant, .seed (the first plant), .size, .sensor.*, ...
     sim: SimConfig = field(default_factory=SimConfig)
     new_plant_each_trial: bool = True
-    publish_camera: bool = True  # also publish the raw camera RGB-D, not only the workspace maps
     # LeRobot expects robots to carry cameras; the simulator renders its own.
     cameras: dict[str, CameraConfig] = field(default_factory=dict)

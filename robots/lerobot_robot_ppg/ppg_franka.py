@@ -79,7 +79,8 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
 
     @check_if_already_connected
     def connect(self, calibrate: bool = True) -> None:
-        stop_like_ctrl_c_on_sigterm()  # a killed recording keeps its finished episodes
+        if self.config.stop_on_sigterm:  # a killed recording keeps its finished episodes
+            stop_like_ctrl_c_on_sigterm()
         self.camera.connect()
         self.camera_model = self.camera.intrinsics.camera_model(self.calibration.workspace_from_camera)
         if self.setup.workspace_map.projection == "board":

@@ -57,7 +57,8 @@ class PPGSimRobot(NothingToCalibrate, Robot):
 
     @check_if_already_connected
     def connect(self, calibrate: bool = True) -> None:
-        stop_like_ctrl_c_on_sigterm()  # a killed recording keeps its finished episodes
+        if self.config.stop_on_sigterm:  # a killed recording keeps its finished episodes
+            stop_like_ctrl_c_on_sigterm()
         self.sim = PlantSim(self.config.sim)
         self.trial, self.push_index = 0, 0
         logger.info("Simulated %s (%s) ready, seed %d", self.config.sim.plant, self.config.sim.variant, self.sim.seed)

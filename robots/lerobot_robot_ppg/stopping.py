@@ -1,7 +1,8 @@
-"""A recording stopped with SIGTERM (``kill <pid>``, a job scheduler) ends as Ctrl-C ends it.
+"""A recording stopped with SIGTERM (``kill <pid>``, a job scheduler) ends as Ctrl-C ends it, where the robot's
+config opts in (``--robot.stop_on_sigterm=true``): the handler is process-wide.
 
-Python's default for SIGTERM is to exit at once, and LeRobot 0.6.1 writes a dataset's parquet footer and
-its episode metadata only when it finalizes: a recording killed so leaves nothing that loads. As a
+Python's default for SIGTERM is to exit at once, and LeRobot writes a dataset's parquet footer and its
+episode metadata only when it finalizes: a recording killed so leaves nothing that loads. As a
 KeyboardInterrupt, LeRobot's ``record`` finalizes and keeps every finished episode (the one in progress
 is dropped, as with Ctrl-C). SIGKILL cannot be caught; nothing helps there.
 """

@@ -80,6 +80,7 @@ def test_srpnet_outputs_and_loss_match_the_pinned_artifact(plant):
         ARTIFACTS.mkdir(exist_ok=True)
         weights = {f"weights.{k}": v.contiguous() for k, v in policy.state_dict().items()}
         save_file({**weights, **{f"outputs.{k}": v.contiguous() for k, v in outputs.items()}}, path)
+        pytest.skip(f"regenerated {path.name}: nothing was checked (rerun without PPG_REGENERATE_ARTIFACTS)")
     pinned = load_file(path)
     weights = {k.removeprefix("weights."): v for k, v in pinned.items() if k.startswith("weights.")}
     _, outputs = policy_and_outputs(plant, weights)

@@ -37,7 +37,7 @@ def test_lerobot_eval_runs_trials_and_sums_the_revealed_area(tmp_path, method, c
 
 def test_the_env_rewards_new_space_and_refuses_a_nan_push():
     import gymnasium as gym
-    from lerobot_robot_ppg.env_ppg_sim import GYM_ID
+    from lerobot_env_ppg import GYM_ID
 
     env = gym.make(GYM_ID, sim=SimConfig(size=6), max_episode_steps=2)
     try:

@@ -200,7 +200,10 @@ def complete_pushes(root: Path) -> int:
 def stop_recording_in_its_third_episode(root, stop: signal.Signals) -> None:
     """A recording of trials of 3 pushes in 3 s episodes (trials straddle episodes, so stopping cuts
     one), stopped with ``stop`` 1.5 s into its third episode."""
-    command = lerobot_record_command(root, "--teleop.trials=4", "--dataset.episode_time_s=3", pushes=3, episodes=6)
+    options = ["--teleop.trials=4", "--dataset.episode_time_s=3"]
+    if stop == signal.SIGTERM:
+        options.append("--robot.stop_on_sigterm=true")
+    command = lerobot_record_command(root, *options, pushes=3, episodes=6)
     recording = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 240
     while saved_episodes(root) < 2:
@@ -229,7 +232,8 @@ def resume_with_one_trial(root) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
 def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tmp_path, stop):
-    """Ctrl-C, or SIGTERM (which the ppg robots turn into Ctrl-C), in the middle of a trial: LeRobot keeps
+    """Ctrl-C, or SIGTERM (which the ppg robots turn into Ctrl-C on --robot.stop_on_sigterm=true), in the
+    middle of a trial: LeRobot keeps
     the finished episodes, resuming appends, and every complete push is labelled once."""
     from ppg_datasets.label import LabelConfig, label_dataset
 

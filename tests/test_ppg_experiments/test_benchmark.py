@@ -31,15 +31,15 @@ def test_the_prior_method_blends_srpnet_with_its_image_blind_model_under_the_rev
     from ppg_experiments.benchmark import BenchmarkConfig, MethodBook
 
     from ppg_lerobot.geometry import MapImages
-    from ppg_lerobot.planner import BlendedModel, NetworkModel
     from ppg_lerobot.plants.dracaena import DRACAENA
+    from ppg_lerobot.scorers import BlendedScorer, NetworkScorer
 
     book = MethodBook(BenchmarkConfig(prior_weight=0.25, revisit_discount=0.5))
     chooser = book.get("dracaena", "srpnet_prior")
     blend = chooser.scorer.model
-    assert isinstance(blend, BlendedModel) and blend.weights == [0.75, 0.25]
+    assert isinstance(blend, BlendedScorer) and blend.weights == [0.75, 0.25]
     assert [m.predictor.image_blind for m in blend.models] == [False, True]
-    assert all(isinstance(m, NetworkModel) for m in blend.models) and chooser.revisit.factor == 0.5
+    assert all(isinstance(m, NetworkScorer) for m in blend.models) and chooser.revisit.factor == 0.5
     assert book.get("dracaena", "spaghetti").revisit.factor == 0.5  # every PPG method plans alike
     # by default each checkpoint plans with the discount chosen for it on val, the hand-crafted models with none
     own = MethodBook(BenchmarkConfig())

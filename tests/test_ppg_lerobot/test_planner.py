@@ -4,26 +4,15 @@ import numpy as np
 import pytest
 import torch
 
-from ppg_lerobot.baselines import SpaghettiModel, tiling_sequence
+from ppg_lerobot.baselines import SpaghettiPredictor, tiling_sequence
 from ppg_lerobot.geometry import MapImages
-from ppg_lerobot.planner import (
-    PPG,
-    BlendedModel,
-    CEMSettings,
-    CropModel,
-    GridIndex,
-    MapState,
-    NetworkModel,
-    PreparedMap,
-    PushScorer,
-    RevealedSpace,
-    RevisitDiscount,
-    cem,
-    exhaustive,
-)
+from ppg_lerobot.planner import PPG, RevisitDiscount
 from ppg_lerobot.plants.dracaena import DRACAENA
 from ppg_lerobot.plants.vines import VINES
 from ppg_lerobot.precision import bf16_is_fast
+from ppg_lerobot.revealed_space import RevealedSpace
+from ppg_lerobot.scorers import BlendedScorer, CropScorer, MapState, NetworkScorer, PreparedMap, PushScorer
+from ppg_lerobot.search import CEMSettings, GridIndex, cem, exhaustive
 
 
 def distance_score(target: np.ndarray):
@@ -83,7 +72,7 @@ def vines_state(bright_box) -> MapState:
 
 def test_exhaustive_and_cem_agree_where_one_push_sees_the_most_new_space():
     state = vines_state((150, 170, 250, 270))  # a 20 x 20 px bright patch right of centre
-    scorer = PushScorer(VINES, CropModel(VINES, square_predictor, 200))
+    scorer = PushScorer(VINES, CropScorer(VINES, square_predictor, 200))
     nothing_yet = np.zeros(VINES.workspace_map.shape, dtype=bool)
 
     def score(pushes):
@@ -109,7 +98,7 @@ def test_the_revisit_discount_moves_the_next_push_away_from_where_the_trial_push
     nothing_yet = np.zeros(VINES.workspace_map.shape, dtype=bool)
 
     def two_pushes(revisit):
-        ppg = PPG("test", VINES, CropModel(VINES, square_predictor, 200), planner="exhaustive", revisit=revisit)
+        ppg = PPG("test", VINES, CropScorer(VINES, square_predictor, 200), planner="exhaustive", revisit=revisit)
         ppg.reset(np.random.default_rng(0))
         first = ppg.choose(maps, nothing_yet).to_array()
         second = ppg.choose(maps, nothing_yet).to_array()
@@ -123,7 +112,7 @@ def test_the_revisit_discount_moves_the_next_push_away_from_where_the_trial_push
     assert np.linalg.norm(second_d[:2] - first_d[:2]) >= radius
     # a new trial forgets the earlier pushes
     ppg = PPG(
-        "test", VINES, CropModel(VINES, square_predictor, 200), planner="exhaustive", revisit=RevisitDiscount(0.5)
+        "test", VINES, CropScorer(VINES, square_predictor, 200), planner="exhaustive", revisit=RevisitDiscount(0.5)
     )
     for _ in range(2):
         ppg.reset(np.random.default_rng(0))
@@ -135,14 +124,14 @@ def test_the_revisit_discount_moves_the_next_push_away_from_where_the_trial_push
 def test_a_blend_scores_the_weighted_sum_of_its_models():
     state = vines_state((150, 170, 250, 270))
     nothing_yet = np.zeros(VINES.workspace_map.shape, dtype=bool)
-    sees = CropModel(VINES, square_predictor, 200)
-    blind = CropModel(VINES, lambda crops: torch.full(crops.rgb[:, 0].shape, 0.6), 200)  # everywhere, 0.6
+    sees = CropScorer(VINES, square_predictor, 200)
+    blind = CropScorer(VINES, lambda crops: torch.full(crops.rgb[:, 0].shape, 0.6), 200)  # everywhere, 0.6
     pushes = VINES.action_space.grid()[::50]
     alone = [PushScorer(VINES, model)(state, pushes, nothing_yet) for model in (sees, blind)]
-    blended = PushScorer(VINES, BlendedModel([sees, blind], [0.75, 0.25]))(state, pushes, nothing_yet)
+    blended = PushScorer(VINES, BlendedScorer([sees, blind], [0.75, 0.25]))(state, pushes, nothing_yet)
     assert np.allclose(blended, 0.75 * alone[0] + 0.25 * alone[1]) and alone[0].any() and alone[1].any()
     with pytest.raises(ValueError, match="one crop size"):
-        BlendedModel([sees, CropModel(VINES, square_predictor, 100)], [0.5, 0.5])
+        BlendedScorer([sees, CropScorer(VINES, square_predictor, 100)], [0.5, 0.5])
 
 
 def maps_with_board(board_cols: slice) -> MapImages:
@@ -170,7 +159,7 @@ def test_targeted_revealing_ignores_space_outside_the_target():
     space.observe(maps_with_board(slice(0, 10)))
     assert space.revealed[:, :300].all()  # everything outside the target counts as revealed already
     state = vines_state((150, 170, 150, 170))  # bright patch outside the target
-    scorer = PushScorer(VINES, CropModel(VINES, square_predictor, 200))
+    scorer = PushScorer(VINES, CropScorer(VINES, square_predictor, 200))
     assert exhaustive(lambda p: scorer(state, p, space.revealed), VINES.action_space).score == 0
     state = vines_state((150, 170, 320, 340))  # inside the target
     assert exhaustive(lambda p: scorer(state, p, space.revealed), VINES.action_space).score == 400
@@ -230,9 +219,9 @@ def test_the_radial_model_fills_a_sector_and_ppg_uses_it_like_srpnet():
     assert mask[pixel(wmap, 0.25, 0.1)] and not mask[pixel(wmap, -0.2, 0.0)]  # the swept sector only
     radial = Push(0.2, 0.0, 0.225, 0.0, 0.15)  # along the radius: no angle swept, nothing revealed
     assert not DRACAENA.plant.spaghetti_mask(DRACAENA, radial).any()
-    model = SpaghettiModel(DRACAENA, crop_size=200)
+    model = SpaghettiPredictor(DRACAENA, crop_size=200)
     state = MapState(torch.zeros(3, *wmap.shape), torch.zeros(1, *wmap.shape), torch.ones(wmap.shape, dtype=torch.bool))
-    scorer = PushScorer(DRACAENA, CropModel(DRACAENA, model, 200))
+    scorer = PushScorer(DRACAENA, CropScorer(DRACAENA, model, 200))
     nothing = np.zeros(wmap.shape, dtype=bool)
     scores = scorer(state, np.stack([tangential.to_array(), radial.to_array()]), nothing)
     assert scores[0] > 1000 and scores[1] == 0
@@ -271,7 +260,7 @@ def random_policy_and_state(setup, dtype: str, **overrides):
 
 
 def crops_of(setup, state, pushes):
-    from ppg_lerobot.planner import crops_of_planes
+    from ppg_lerobot.scorers import crops_of_planes
 
     return crops_of_planes(setup.workspace_map, state.planes(), pushes, 200)
 
@@ -289,9 +278,9 @@ def some_pushes_and_c_t(setup):
 def test_the_fast_planning_path_scores_as_one_forward_pass_per_push(setup, use_action):
     policy, state = random_policy_and_state(setup, "float32", use_action=use_action)
     pushes, revealed = some_pushes_and_c_t(setup)
-    naive_model = CropModel(setup, policy.predict_revealed, 200, threshold=0.5)
+    naive_model = CropScorer(setup, policy.predict_revealed, 200, threshold=0.5)
     naive = PushScorer(setup, naive_model)(state, pushes, revealed)
-    fast = PushScorer(setup, NetworkModel(setup, policy.model, 0.5, torch.float32, batch_size=16))
+    fast = PushScorer(setup, NetworkScorer(setup, policy.model, 0.5, torch.float32, batch_size=16))
     scores = fast(state, pushes, revealed)
     assert naive.sum() > 0 and (naive == 0).any()  # some crops lie wholly in C_t
     # the same decisions, up to float rounding of pixels at the threshold itself
@@ -302,12 +291,12 @@ def test_the_fast_planning_path_scores_as_one_forward_pass_per_push(setup, use_a
 def test_expected_area_scoring_sums_the_probabilities_of_one_forward_pass(setup):
     policy, state = random_policy_and_state(setup, "float32")
     pushes, revealed = some_pushes_and_c_t(setup)
-    naive = PushScorer(setup, CropModel(setup, policy.predict_revealed, 200, scoring="expected"))(
+    naive = PushScorer(setup, CropScorer(setup, policy.predict_revealed, 200, scoring="expected"))(
         state, pushes, revealed
     )
-    counted = PushScorer(setup, CropModel(setup, policy.predict_revealed, 200))(state, pushes, revealed)
+    counted = PushScorer(setup, CropScorer(setup, policy.predict_revealed, 200))(state, pushes, revealed)
     for dtype, tolerance in ((torch.float32, 1e-3), (torch.bfloat16, BF16_MEAN_TOLERANCE))[: 2 if BF16_HERE else 1]:
-        model = NetworkModel(setup, policy.model, 0.5, dtype, scoring="expected")
+        model = NetworkScorer(setup, policy.model, 0.5, dtype, scoring="expected")
         scores = PushScorer(setup, model)(state, pushes, revealed)
         assert np.abs(scores - naive).max() <= tolerance * 200 * 200, (dtype, np.abs(scores - naive).max())
     assert naive.sum() > 0 and not np.array_equal(naive, counted)  # a sum of probabilities, not a count
@@ -317,7 +306,7 @@ def test_expected_area_scoring_sums_the_probabilities_of_one_forward_pass(setup)
 
 def test_an_unknown_scoring_is_named():
     with pytest.raises(ValueError, match="Unknown scoring 'mean'; choose one of"):
-        CropModel(VINES, lambda crops: None, 200, scoring="mean")
+        CropScorer(VINES, lambda crops: None, 200, scoring="mean")
 
 
 BF16_HERE = bf16_is_fast("cpu")  # torch runs bfloat16 convolutions on this CPU (AVX-512 BW/VL/DQ or AVX-NE-CONVERT)
@@ -328,7 +317,7 @@ FAST_DTYPE = "bfloat16" if BF16_HERE else "float32"
 
 def test_planning_in_bfloat16_where_the_cpu_cannot_is_refused_with_the_fix():
     policy, state = random_policy_and_state(VINES, "float32")
-    model = NetworkModel(VINES, policy.model, 0.5, torch.bfloat16)
+    model = NetworkScorer(VINES, policy.model, 0.5, torch.bfloat16)
     if BF16_HERE:
         assert model.prepare(state).decoder is not None
     else:
@@ -347,8 +336,8 @@ BF16_MEAN_TOLERANCE, BF16_MAX_TOLERANCE, BF16_BEST_TOLERANCE = 0.005, 0.02, 0.02
 def test_the_bfloat16_planning_path_agrees_with_float32(setup):
     policy, state = random_policy_and_state(setup, "bfloat16")
     pushes, revealed = some_pushes_and_c_t(setup)
-    exact = PushScorer(setup, NetworkModel(setup, policy.model, 0.5, torch.float32))(state, pushes, revealed)
-    fast = PushScorer(setup, NetworkModel(setup, policy.model, 0.5, torch.bfloat16))(state, pushes, revealed)
+    exact = PushScorer(setup, NetworkScorer(setup, policy.model, 0.5, torch.float32))(state, pushes, revealed)
+    fast = PushScorer(setup, NetworkScorer(setup, policy.model, 0.5, torch.bfloat16))(state, pushes, revealed)
     crop_pixels = 200 * 200
     assert exact.max() > 0.05 * crop_pixels  # enough predicted to compare
     difference = np.abs(fast - exact) / crop_pixels
@@ -358,7 +347,7 @@ def test_the_bfloat16_planning_path_agrees_with_float32(setup):
 
 def test_planning_reuses_its_decoder_until_the_weights_change():
     policy, state = random_policy_and_state(VINES, FAST_DTYPE)
-    model = NetworkModel(VINES, policy.model, 0.5, getattr(torch, FAST_DTYPE))
+    model = NetworkScorer(VINES, policy.model, 0.5, getattr(torch, FAST_DTYPE))
     first = model.prepare(state).decoder
     assert model.prepare(state).decoder is first
     with torch.no_grad():
@@ -369,7 +358,7 @@ def test_planning_reuses_its_decoder_until_the_weights_change():
 def test_crops_encoded_earlier_in_a_planning_step_score_as_fresh_ones():
     policy, state = random_policy_and_state(VINES, FAST_DTYPE)
     pushes, revealed = some_pushes_and_c_t(VINES)
-    model = NetworkModel(VINES, policy.model, 0.5, getattr(torch, FAST_DTYPE))
+    model = NetworkScorer(VINES, policy.model, 0.5, getattr(torch, FAST_DTYPE))
     fresh = PushScorer(VINES, model)(state, pushes, revealed)
     elsewhere = VINES.action_space.grid()[5::97]  # other starts
     # a third of the starts kept, then reused; the bank overflowing and starting again; a call beyond it
@@ -379,3 +368,40 @@ def test_crops_encoded_earlier_in_a_planning_step_score_as_fresh_ones():
         scorer._prepared = (state, PreparedMap(prepared.planning_map, prepared.decoder, capacity))
         scorer(state, first, revealed)  # as a first CEM iteration
         assert np.array_equal(scorer(state, pushes, revealed), fresh)
+
+
+def bf16_level(batch=6, channels=8, phase=13, size=25, crops=3, seed=0):
+    """Random bfloat16 inputs of one decoder level, as the planner hands the fused passes them."""
+    g = torch.Generator().manual_seed(seed)
+
+    def bf16(*shape):
+        return torch.randn(*shape, generator=g).to(torch.bfloat16).contiguous(memory_format=torch.channels_last)
+
+    y = bf16(batch, 4 * channels, phase, phase)
+    crop_maps, bias_map = bf16(crops, channels, size, size), bf16(1, channels, size, size)
+    crop_of = torch.randint(0, crops, (batch,), generator=g)
+    return y, crop_maps, crop_of, bias_map
+
+
+def test_the_fused_bfloat16_passes_match_their_torch_reference_on_any_cpu():
+    """The numba kernels work on bfloat16 bit patterns and need no bfloat16 hardware: checked everywhere."""
+    from ppg_lerobot import planning_kernels, planning_net
+
+    y, crop_maps, crop_of, bias_map = bf16_level()
+    fused = planning_kernels.add_relu(y, crop_maps, crop_of, bias_map, 25).float()
+    reference = planning_net._add_relu(y.float(), crop_maps.float(), crop_of, bias_map.float(), 25)
+    assert fused.shape == reference.shape and (fused >= 0).all()
+    assert torch.allclose(fused, reference, rtol=2**-7, atol=2**-7)  # one bfloat16 rounding of the sum
+
+    g = torch.Generator().manual_seed(1)
+    head, head_bias = torch.randn(8, generator=g), 0.1
+    counted = torch.rand(6, 50, 50, generator=g) < 0.7
+    args = (crop_maps.float(), crop_of, bias_map.float(), head, head_bias, counted)
+    for scoring_margin in (0.0, None):  # count at probability 0.5, and expected pixels
+        fused = planning_kernels.count_revealed(
+            y, crop_maps, crop_of, bias_map, head, head_bias, counted, scoring_margin
+        )
+        reference = planning_net._count(y.float(), *args, scoring_margin)
+        assert fused.shape == (6,) and (fused > 0).all()
+        # bfloat16 inputs, float32 arithmetic inside: pixels at the threshold may flip, sums agree closely
+        assert torch.allclose(fused, reference, rtol=0.01, atol=0.005 * 50 * 50), (fused, reference)

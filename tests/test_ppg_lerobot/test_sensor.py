@@ -63,8 +63,8 @@ def test_bad_sensor_settings_are_named():
 
 def test_recording_eval_and_benchmark_see_the_sensor_unless_told_otherwise():
     import draccus
+    from lerobot_env_ppg import PPGSimEnvConfig
     from lerobot_robot_ppg import PPGSimRobotConfig
-    from lerobot_robot_ppg.env_ppg_sim import PPGSimEnvConfig
     from ppg_experiments.benchmark import BenchmarkConfig
 
     # draccus builds a partly overridden nested config from its class defaults: the sensor stays on

@@ -113,12 +113,12 @@ def test_snapshot_restore_replays_a_push_exactly(dracaena_sim_either_way):
     start = dracaena_sim.snapshot()
     push = Push(-0.2, -0.1, 0.225, math.pi / 4, 0.15)
     dracaena_sim.push(push)
-    first = dracaena_sim.observe()
+    first, first_pose = dracaena_sim.observe(), dracaena_sim.ground_truth().plant_pose.copy()
     dracaena_sim.restore(start)
     dracaena_sim.push(push)
     again = dracaena_sim.observe()
     assert np.array_equal(first.camera_depth, again.camera_depth)
-    assert np.array_equal(dracaena_sim.ground_truth().plant_pose, dracaena_sim.ground_truth().plant_pose)
+    assert np.array_equal(first_pose, dracaena_sim.ground_truth().plant_pose)  # the wobble replays too
 
 
 def test_dracaena_wobbles_rigidly_within_bounds(dracaena_sim):

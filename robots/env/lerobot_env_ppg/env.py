@@ -3,25 +3,22 @@ area it newly revealed (cm^2, by the plant's label rule, inside the region of in
 is a trial of ``episode_length`` pushes on a fresh plant (the seed that ``lerobot-eval`` passes).
 
     lerobot-eval --env.type=ppg_sim --env.sim.plant=vines --policy.path=... --eval.n_episodes=10 --eval.batch_size=1
-
 ``lerobot-eval``'s summed reward is then the cumulative revealed area of the paper's 10-step trials.
 A trial succeeds (``is_success``, lerobot-eval's ``pc_success``) once it has revealed ``success_fraction``
 of the space hidden at its start, in the region of interest or the target (default: the plant's, vines
 0.3 and Dracaena 0.2); ``info`` also carries ``revealed_cm2`` and ``revealed_fraction``.
+
+The config (``configuration_ppg_sim``) is what LeRobot imports with the plugin; this module, and the
+simulator with it, loads when gymnasium makes the env.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
-import torch
-from lerobot.configs import FeatureType, PipelineFeatureType, PolicyFeature
-from lerobot.envs.configs import EnvConfig
-from lerobot.processor import ObservationProcessorStep, PolicyProcessorPipeline
-from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE, OBS_STR
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.features import MAP_DEPTH, MAP_RGB, STATE_KEYS, SceneState
@@ -31,7 +28,6 @@ from ppg_lerobot.plants import plant_setup
 from ppg_lerobot.sim import PlantSim, SimConfig
 from ppg_lerobot.trials import RevealedArea
 
-GYM_ID = "gym_ppg_sim/Reveal-v0"
 DEPTH_UNIT_MM = 1000.0  # map depth reaches the policy in mm, as LeRobot decodes it from datasets
 
 
@@ -119,83 +115,3 @@ class PPGRevealEnv(gym.Env):
         if self.sim is not None:
             self.sim.close()
             self.sim = None
-
-
-class MapDepthAsImage(ObservationProcessorStep):
-    """lerobot-eval hands non-pixel arrays over as ``observation.<key>`` (B, H, W, 1); SRPNet, like the
-    datasets, takes map depth as the image ``observation.images.map_depth`` (B, 1, H, W)."""
-
-    def observation(self, observation: dict) -> dict:
-        observation = dict(observation)
-        depth = observation.pop(f"{OBS_STR}.{MAP_DEPTH}", None)
-        if depth is not None:
-            observation[f"{OBS_IMAGES}.{MAP_DEPTH}"] = torch.as_tensor(depth).float().permute(0, 3, 1, 2)
-        return observation
-
-    def transform_features(self, features):
-        """The same move on the features (lerobot-eval checks a checkpoint's inputs against them)."""
-        observation = dict(features[PipelineFeatureType.OBSERVATION])
-        depth = observation.pop(f"{OBS_STR}.{MAP_DEPTH}", None)
-        if depth is not None:
-            rows, cols = depth.shape[:2]
-            observation[f"{OBS_IMAGES}.{MAP_DEPTH}"] = PolicyFeature(FeatureType.VISUAL, (1, rows, cols))
-        return {**features, PipelineFeatureType.OBSERVATION: observation}
-
-
-@EnvConfig.register_subclass("ppg_sim")
-@dataclass
-class PPGSimEnvConfig(EnvConfig):
-    """Trials of pushes on simulated plants; ``target_rect`` ([x_min, x_max, y_min, y_max] m) counts only
-    the space revealed inside it (targeted revealing)."""
-
-    task: str | None = "Reveal-v0"
-    fps: int = 1
-    # --env.sim.plant, .variant, .size, .sensor.*, ...; the seed is lerobot-eval's. The policy sees the
-    # sensed frames, the reward is measured on the exact ones.
-    sim: SimConfig = field(default_factory=SimConfig)
-    episode_length: int = 10  # pushes per trial
-    rule: str | None = None  # how revealed space is measured; None: the plant's label rule
-    target_rect: list[float] | None = None
-    # is_success: the trial revealed this share of the space hidden at its start (ROI or target);
-    # None: the plant's (vines 0.3, Dracaena 0.2)
-    success_fraction: float | None = None
-    features: dict[str, PolicyFeature] = field(default_factory=dict)
-    features_map: dict[str, str] = field(default_factory=dict)
-
-    def __post_init__(self):
-        rows, cols = plant_setup(self.sim.plant).workspace_map.shape
-        self.features = {
-            f"pixels/{MAP_RGB}": PolicyFeature(FeatureType.VISUAL, (rows, cols, 3)),
-            MAP_DEPTH: PolicyFeature(FeatureType.VISUAL, (rows, cols, 1)),
-            "agent_pos": PolicyFeature(FeatureType.STATE, (len(STATE_KEYS),)),
-            ACTION: PolicyFeature(FeatureType.ACTION, (5,)),
-        }
-        self.features_map = {
-            f"pixels/{MAP_RGB}": f"{OBS_IMAGES}.{MAP_RGB}",
-            MAP_DEPTH: f"{OBS_IMAGES}.{MAP_DEPTH}",
-            "agent_pos": OBS_STATE,
-            ACTION: ACTION,
-        }
-        if self.episode_length < 1:
-            raise ValueError(f"episode_length must be at least one push, got {self.episode_length}")
-        if self.target_rect is not None and len(self.target_rect) != 4:
-            raise ValueError(f"target_rect needs [x_min, x_max, y_min, y_max] in metres, got {self.target_rect}")
-        if self.success_fraction is not None and not 0.0 < self.success_fraction <= 1.0:
-            raise ValueError(f"success_fraction must lie in (0, 1], got {self.success_fraction}")
-
-    @property
-    def gym_kwargs(self) -> dict:
-        return {
-            "sim": self.sim,
-            "rule": self.rule,
-            "target_rect": self.target_rect,
-            "success_fraction": self.success_fraction,
-            "max_episode_steps": self.episode_length,
-        }
-
-    def get_env_processors(self):
-        return PolicyProcessorPipeline(steps=[MapDepthAsImage()]), PolicyProcessorPipeline(steps=[])
-
-
-if GYM_ID not in gym.registry:
-    gym.register(id=GYM_ID, entry_point=f"{__name__}:PPGRevealEnv")
