@@ -15,6 +15,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_weights
 
 from .actions import ActionSpace
 from .geometry import WorkspaceMap
@@ -152,8 +153,10 @@ def median_blur(height: torch.Tensor, kernel: int) -> torch.Tensor:
 def _folded(block: nn.Sequential) -> tuple[torch.Tensor, torch.Tensor]:
     """The weight and bias of conv + batch norm (running statistics) as one convolution."""
     conv, norm = block[0], block[1]
-    scale = norm.weight / torch.sqrt(norm.running_var + norm.eps)
-    return conv.weight * scale[:, None, None, None], (conv.bias - norm.running_mean) * scale + norm.bias
+    weight, bias = fuse_conv_bn_weights(
+        conv.weight, conv.bias, norm.running_mean, norm.running_var, norm.eps, norm.weight, norm.bias
+    )
+    return weight.detach(), bias.detach()
 
 
 def _conv(c_in: int, c_out: int) -> nn.Sequential:

@@ -1,6 +1,7 @@
 import contextlib
 import dataclasses
 import os
+import signal
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -140,15 +141,18 @@ def lerobot_train(
     command: str | None = None,
     timeout: int = 300,
     trackio_dir: Path | None = None,
+    stacks_on_timeout: bool = False,
 ) -> subprocess.CompletedProcess:
     """The stock lerobot-train on a tiny dataset, CPU, a checkpoint at the last step (``launcher``: e.g.
     ``accelerate launch ...`` in front of it, which then gets ``command``, default the script's path).
-    Trackio is off, or with ``trackio_dir`` logs locally there and never to the Hub."""
+    Trackio is off, or with ``trackio_dir`` logs locally there and never to the Hub. With
+    ``stacks_on_timeout``, a run past ``timeout`` raises TimeoutExpired carrying every process's Python stack."""
     tracking = ["--trackio.enable=false"] if trackio_dir is None else ["--trackio.push_to_hub=false"]
-    environment = (
-        None if trackio_dir is None else {**os.environ, "TRACKIO_DIR": str(trackio_dir), "HF_HUB_OFFLINE": "1"}
-    )
-    return subprocess.run(
+    environment = {**os.environ, "PYTHONFAULTHANDLER": "1"}
+    if trackio_dir is not None:
+        environment.update(TRACKIO_DIR=str(trackio_dir), HF_HUB_OFFLINE="1")
+    run = run_with_stacks_on_timeout if stacks_on_timeout else subprocess.run
+    return run(
         [
             *launcher,
             command or str(BIN / "lerobot-train"),
@@ -169,6 +173,29 @@ def lerobot_train(
         timeout=timeout,
         env=environment,
     )
+
+
+def run_with_stacks_on_timeout(argv, timeout: float, env=None, **_) -> subprocess.CompletedProcess:
+    """``subprocess.run(argv, capture_output=True, text=True)``; past ``timeout``, every process of the tree
+    gets SIGABRT, so that faulthandler (PYTHONFAULTHANDLER=1) prints where each Python one waits, and the
+    TimeoutExpired raised carries that output."""
+    import psutil
+
+    process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        stdout, stderr = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        root = psutil.Process(process.pid)
+        for member in [*root.children(recursive=True), root]:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                member.send_signal(signal.SIGABRT)
+        try:
+            stdout, stderr = process.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            stdout, stderr = process.communicate()
+        raise subprocess.TimeoutExpired(argv, timeout, output=stdout, stderr=stderr[-20000:]) from None
+    return subprocess.CompletedProcess(argv, process.returncode, stdout, stderr)
 
 
 def dataset_config(root: Path, **overrides):

@@ -35,7 +35,7 @@ T_TRUE, T_FALSE, T_BYTE, T_I16, T_I32, T_I64, T_DOUBLE, T_BINARY, T_LIST, T_STRU
 VARINT_TYPES = (T_I16, T_I32, T_I64)
 MAX_VARINT_BYTES = 10
 MAX_NESTING = 8  # a page header nests 3 deep (its statistics)
-WRITER_OPTIONS = {"compression": "snappy", "use_dictionary": True}  # LeRobot 0.6.1's ParquetWriter
+WRITER_OPTIONS = {"compression": "snappy", "use_dictionary": True}  # LeRobot's ParquetWriter (0.6.1, 0.7.1)
 
 
 class ParquetRecoveryError(ValueError):

@@ -26,7 +26,6 @@ import copy
 import itertools
 import json
 import logging
-import os
 import re
 import shutil
 from dataclasses import dataclass, field
@@ -35,8 +34,10 @@ from typing import TYPE_CHECKING
 
 import draccus
 import numpy as np
+import psutil
 import pyarrow as pa
 import pyarrow.parquet as pq
+from lerobot.datasets.io_utils import write_table_one_row_group_per_episode
 
 from ppg_lerobot.cli import user_errors_exit_cleanly
 
@@ -134,11 +135,7 @@ def data_schema(features: dict) -> pa.Schema:
     """The arrow schema LeRobot writes the data parquet with for ``features``."""
     from lerobot.datasets.feature_utils import get_hf_features_from_features
 
-    import datasets
-
-    hf_features = get_hf_features_from_features(features)
-    empty = datasets.Dataset.from_dict({key: [] for key in hf_features}, features=hf_features)
-    return empty.with_format("arrow")[:].schema
+    return get_hf_features_from_features(features).arrow_schema
 
 
 def read_data_files(root: Path, schema: pa.Schema) -> list[DataFile]:
@@ -473,14 +470,14 @@ def _nothing_finished(root: Path) -> RepairError:
 
 
 def process_writing(paths: list[Path]) -> int | None:
-    """A process that has one of ``paths`` open (Linux /proc), or None: a recording still running looks
-    killed too, and moving its files would lose what it writes next."""
+    """A process that has one of ``paths`` open, or None: a recording still running looks killed too, and
+    moving its files would lose what it writes next."""
     targets = {str(p.resolve()) for p in paths}
-    for fds in Path("/proc").glob("[0-9]*/fd"):
+    for process in psutil.process_iter():
         try:
-            if any(os.readlink(fd) in targets for fd in fds.iterdir()):
-                return int(fds.parent.name)
-        except OSError:  # the process ended, or is not ours to look at
+            if any(f.path in targets for f in process.open_files()):
+                return process.pid
+        except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):  # ended, or not ours to look at
             continue
     return None
 
@@ -608,7 +605,8 @@ def stage(plan: Plan, staged: Path) -> list[Path]:
         episodes = [e for e in plan.episodes if e.data_position == data_file.position]
         if episodes:  # a file with no kept episode is only moved out
             (staged / data_file.path).parent.mkdir(parents=True, exist_ok=True)
-            write_row_groups(staged / data_file.path, plan.data_schema, [e.frames for e in episodes])
+            frames = pa.concat_tables([e.frames for e in episodes]).cast(plan.data_schema)
+            write_table_one_row_group_per_episode(frames, staged / data_file.path)  # as LeRobot writes it
             written.append(data_file.path)
     if plan.metadata is not None:
         (staged / plan.metadata_path).parent.mkdir(parents=True, exist_ok=True)

@@ -73,12 +73,12 @@ def look_at_xyaxes(position: np.ndarray, target: np.ndarray, up: np.ndarray) -> 
 
 
 def quat_from_matrix(rot: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) of a rotation matrix."""
-    w = math.sqrt(max(0.0, 1.0 + rot[0, 0] + rot[1, 1] + rot[2, 2])) / 2.0
-    x = math.copysign(math.sqrt(max(0.0, 1.0 + rot[0, 0] - rot[1, 1] - rot[2, 2])) / 2.0, rot[2, 1] - rot[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1.0 - rot[0, 0] + rot[1, 1] - rot[2, 2])) / 2.0, rot[0, 2] - rot[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1.0 - rot[0, 0] - rot[1, 1] + rot[2, 2])) / 2.0, rot[1, 0] - rot[0, 1])
-    return np.array([w, x, y, z])
+    """(w, x, y, z) of a rotation matrix, as MuJoCo converts it."""
+    import mujoco  # scene builders stay importable without it; they run inside the simulator
+
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot, dtype=np.float64).reshape(9))
+    return quat
 
 
 def rotation_zyx(yaw: float, pitch: float = 0.0, roll: float = 0.0) -> np.ndarray:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +33,7 @@ class ArmUntrusted(ArmFault):
 SETTLE_TIMEOUT_S = 5.0  # how long an arm may take to come to rest after a motion or a reconnect
 RESTART_HINT = "Restart the arm (franky-sim: restart its server), then reconnect the robot"
 CHECK_PROBE_M = 0.01  # the small checked motion after a recovery: down and back up from home
+WAYPOINT_REACHED_M = 0.002  # how near a target counts as reached, for on_waypoint
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,10 @@ class FrankaArm:
         self._robot = None
         self._limits: JointLimits | None = None  # read from the arm when first needed
         self.untrusted: str | None = None  # why the arm may not move, after a failed tracking check
+        # Called from the control loop with k when the tool tip first comes within WAYPOINT_REACHED_M of
+        # target k of a motion, in order: a hook at a push's phases (a push's targets are above the start,
+        # inserted, pushed, retracted, home). Tests inject faults with it at a phase, not at a time.
+        self.on_waypoint: Callable[[int], None] | None = None
 
     @property
     def is_connected(self) -> bool:
@@ -215,7 +220,18 @@ class FrankaArm:
         ]
         motion = franky.CartesianWaypointMotion(waypoints)
         measured: list[np.ndarray] = []
-        motion.register_callback(lambda state, *_: measured.append(np.asarray(state.O_T_EE.matrix)))
+        reached = [0]  # targets reached so far, for on_waypoint
+
+        def on_state(state, *_):
+            measured.append(np.asarray(state.O_T_EE.matrix))
+            hook = self.on_waypoint
+            if hook is not None and reached[0] < len(points):
+                tip = self.calibration.tip_of(measured[-1][None])[0]
+                if np.linalg.norm(tip - points[reached[0]]) < WAYPOINT_REACHED_M:
+                    reached[0] += 1
+                    hook(reached[0] - 1)
+
+        motion.register_callback(on_state)
         start = time.monotonic()
         self._robot.move(motion)
         duration = time.monotonic() - start

@@ -2,7 +2,6 @@
 
 import random
 import re
-import shutil
 import socket
 import subprocess
 
@@ -59,17 +58,17 @@ def losses(log: str) -> list[float]:
 
 
 def train_in_two_processes(labelled, output, flags):
-    """4 steps under accelerate with two gloo processes (13-40 s here). About 2 launches in 5 hang with
-    one process silent after the other logged its rank; the cause is not found yet, so a hung launch
-    (killed at 150 s) gets one more try on a fresh port and directory."""
-    for attempt in range(2):
-        shutil.rmtree(output, ignore_errors=True)
-        try:
-            launcher = accelerate_two_processes()
-            return lerobot_train(labelled, output, *flags, steps=4, batch_size=2, launcher=launcher, timeout=150)
-        except subprocess.TimeoutExpired as hung:
-            print(f"accelerate launch {attempt + 1} hung: {(hung.stderr or b'')[-500:]!r}")
-    raise AssertionError("accelerate with two gloo processes hung twice")
+    """4 steps under accelerate with two gloo processes (25-40 s here), once. The hang the suite used to
+    retry (about 2 launches in 5, LeRobot 0.6.1) did not come back in 12 launches on LeRobot 0.6.1 and
+    0.7.1, at normal and at real-time priority, so there is no retry: a launch still running after 150 s
+    fails with every rank's Python stack (faulthandler, on SIGABRT), to show where it waits."""
+    launcher = accelerate_two_processes()
+    try:
+        return lerobot_train(
+            labelled, output, *flags, steps=4, batch_size=2, launcher=launcher, timeout=150, stacks_on_timeout=True
+        )
+    except subprocess.TimeoutExpired as hung:
+        raise AssertionError(f"accelerate with two gloo processes hung; the ranks' stacks:\n{hung.stderr}") from None
 
 
 @pytest.mark.slow
@@ -81,7 +80,7 @@ def test_two_processes_train_srpnet_to_a_checkpoint_that_plans(request, tmp_path
     result = train_in_two_processes(labelled, tmp_path / "ddp", flags)
     log = result.stdout + result.stderr
     assert result.returncode == 0, log[-3000:]
-    assert "Effective batch size: 2 x 2 = 4" in log  # batch per process x world size
+    assert "Effective batch size: 2 x 2 dp workers x 1 grad accum = 4" in log  # batch per process x world size
     assert "SRPNet trains in process 0 of 2" in log
     policy = SRPNetPolicy.from_pretrained(tmp_path / "ddp" / "checkpoints" / "000004" / "pretrained_model")
     assert policy.config.predicts_height_drop == (fixture == "labelled_dracaena")
@@ -91,7 +90,7 @@ def test_two_processes_train_srpnet_to_a_checkpoint_that_plans(request, tmp_path
     if variant == "vines, full":  # the same total batch in one process learns alike
         single = lerobot_train(labelled, tmp_path / "one", *flags, steps=4, batch_size=4)
         assert single.returncode == 0, single.stderr[-3000:]
-        assert "Effective batch size: 4 x 1 = 4" in single.stdout + single.stderr
+        assert "Effective batch size: 4 x 1 dp workers x 1 grad accum = 4" in single.stdout + single.stderr
         ddp, one = losses(log), losses(single.stdout + single.stderr)
         assert len(ddp) == len(one) == 4
         assert max(abs(a - b) for a, b in zip(ddp, one, strict=True)) < 0.05 * one[0], (ddp, one)

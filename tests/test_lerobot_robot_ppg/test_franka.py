@@ -184,11 +184,29 @@ def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant)
         robot.disconnect()
 
 
-def freeze_mid_push(server) -> None:
+INSERTED = 1  # a push's targets: above the start, inserted, pushed, retracted, home
+
+
+def when_inserted(robot, fault) -> None:
+    """Run ``fault`` once, when the tool reaches its insertion depth: mid-push, whatever the machine's speed."""
+
+    def hook(target: int) -> None:
+        if target == INSERTED:
+            robot.arm.on_waypoint = None
+            fault()
+
+    robot.arm.on_waypoint = hook
+
+
+def freeze_mid_push(robot, server) -> None:
     """Freezing the simulator mid-push drops libfranka's 1 kHz packets: the driver raises, as on a
-    communication fault of a real arm."""
-    threading.Timer(1.2, os.kill, (server.pid, signal.SIGSTOP)).start()
-    threading.Timer(3.0, os.kill, (server.pid, signal.SIGCONT)).start()
+    communication fault of a real arm. It thaws 1.8 s later."""
+
+    def freeze() -> None:
+        os.kill(server.pid, signal.SIGSTOP)
+        threading.Timer(1.8, os.kill, (server.pid, signal.SIGCONT)).start()
+
+    when_inserted(robot, freeze)
 
 
 @pytest.mark.slow
@@ -197,7 +215,7 @@ def test_a_fault_mid_push_recovers_checks_tracking_and_pushes_again(tmp_path, fr
     robot, _ = make_robot(tmp_path, "dracaena", host)
     robot.connect()
     push = Push(0.1, 0.0, 0.225, 0.0, 0.15)
-    freeze_mid_push(server)
+    freeze_mid_push(robot, server)
     with pytest.raises(PushFailed, match=r"failed on the Franka .*recovered from the error and retracted") as failure:
         robot.send_action(push.to_action())
     print(failure.value)
@@ -220,7 +238,7 @@ def test_an_arm_that_fails_its_tracking_check_refuses_every_later_push(tmp_path,
     # a check tolerance no arm meets stands in for an arm that tracks badly after recovering
     robot, _ = make_robot(tmp_path, "dracaena", host, tracking_check_m=1e-7)
     robot.connect()
-    freeze_mid_push(server)
+    freeze_mid_push(robot, server)
     with pytest.raises(PushFailed, match=r"failed its tracking check after recovering .*Restart the arm"):
         robot.send_action(Push(0.1, 0.0, 0.225, 0.0, 0.15).to_action())
     tip = robot.arm.tip()
@@ -237,7 +255,7 @@ def test_losing_the_arm_mid_push_is_a_clear_error(tmp_path, franky_sim):
     host, server = franky_sim
     robot, _ = make_robot(tmp_path, "vines", host)
     robot.connect()
-    threading.Timer(1.0, server.kill).start()
+    when_inserted(robot, server.kill)
     with pytest.raises(PushFailed, match=r"automatic recovery failed, the arm is unreachable"):
         robot.send_action(Push(0.0, 0.0, 0.012, 0.0, 0.15).to_action())
     assert not robot.is_connected

@@ -134,14 +134,16 @@ def test_stock_lerobot_record_discovers_the_plugins_and_records_pushes(recorded_
     assert seeds == {0.0}
 
 
-def test_every_trial_is_one_episode_on_a_fresh_plant(recorded_vines):
+def test_every_trial_is_recorded_whole_on_a_fresh_plant(recorded_vines):
+    """Every trial asked for (3 of 2 pushes) is in the recording with all its pushes and its end frame, each
+    on its own plant, however the machine's speed spread them over lerobot-record's timed episodes."""
     from lerobot.datasets import LeRobotDataset
 
-    dataset = LeRobotDataset("local/ppg_sim_test", root=recorded_vines)
-    assert dataset.num_episodes == 3 and len(dataset) == 9
-    seed = STATE_KEYS.index("scene_seed.pos")
-    per_episode = [{dataset[i]["observation.state"][seed].item() for i in range(3 * e, 3 * e + 3)} for e in range(3)]
-    assert per_episode == [{0.0}, {1.0}, {2.0}]
+    states = LeRobotDataset("local/ppg_sim_test", root=recorded_vines).hf_dataset.with_format("numpy")
+    state = np.asarray(states["observation.state"])
+    seed, index = STATE_KEYS.index("scene_seed.pos"), STATE_KEYS.index("push_index.pos")
+    frames = {(int(s), int(i)) for s, i in zip(state[:, seed], state[:, index], strict=True)}
+    assert {(plant, push) for plant in range(3) for push in range(3)} <= frames
 
 
 @pytest.mark.slow
@@ -174,7 +176,12 @@ def test_lerobot_record_resumes_a_recording(tmp_path):
     resumed = lerobot_record(root, "--resume=true", "--robot.sim.seed=100", episodes=1)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     info = json.loads((root / "meta" / "info.json").read_text())
-    assert info["total_episodes"] == 2 and info["total_frames"] == 6  # 2 pushes and an end, twice
+    assert info["total_episodes"] == 2  # one appended
+    state = np.asarray(LeRobotDataset("local/x", root=root).hf_dataset.with_format("numpy")["observation.state"])
+    seed, index = STATE_KEYS.index("scene_seed.pos"), STATE_KEYS.index("push_index.pos")
+    frames = {(int(s), int(i)) for s, i in zip(state[:, seed], state[:, index], strict=True)}
+    # each recording's trial of 2 pushes whole: the first plant's, and the resumed one's past it
+    assert {(plant, push) for plant in (0, 100) for push in range(3)} <= frames
 
 
 def saved_episodes(root: Path) -> int:
