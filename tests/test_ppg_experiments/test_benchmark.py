@@ -1,6 +1,7 @@
 """The online experiments: the gym env under lerobot-eval, the trial runner and ppg-benchmark."""
 
 import json
+import shlex
 
 import cv2
 import numpy as np
@@ -24,6 +25,34 @@ def test_the_readme_benchmark_tables_are_the_committed_run():
     assert committed["config"]["seed"] >= 100000  # fresh scene seeds: no checkpoint or setting was chosen on them
     result = run_command("python", str(PROJECT / "scripts" / "benchmark_tables.py"), "--check")
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def readme_command(start: str) -> list[str]:
+    """The README's fenced shell command that starts with ``start``, as argv (continuation lines joined)."""
+    text = (PROJECT / "README.md").read_text()
+    at = text.index(start)
+    lines = []
+    for line in text[at:].splitlines():
+        lines.append(line.rstrip("\\ "))
+        if not line.rstrip().endswith("\\"):
+            break
+    return shlex.split(" ".join(lines))
+
+
+def test_the_readme_benchmark_command_reproduces_the_committed_run():
+    import draccus
+    from lerobot_policy_srpnet import PRETRAINED_DIR
+    from ppg_experiments.benchmark import BenchmarkConfig
+
+    argv = readme_command("ppg-benchmark --output_dir=outputs/benchmark_paper")
+    config = draccus.encode(draccus.parse(BenchmarkConfig, args=argv[1:]))
+    committed = json.loads((PRETRAINED_DIR / "benchmark_results.json").read_text())["config"]
+    committed.setdefault("revisit_discount", 1.0)  # the run predates the discount: every method planned with 1
+    differing = {k: (config.get(k), v) for k, v in committed.items() if config.get(k) != v}
+    assert differing == {}, differing
+    defaults = draccus.encode(BenchmarkConfig())
+    unrecorded = {k for k in set(config) - set(committed) if config[k] != defaults[k]}
+    assert not unrecorded, unrecorded  # nothing set that the committed run did not record
 
 
 def test_the_prior_method_blends_srpnet_with_its_image_blind_model_under_the_revisit_discount():
