@@ -35,6 +35,7 @@ from ppg_lerobot.trials import Setting, TrialRunner
 from ppg_lerobot.visualize import plot_calibration, plot_revealed_curves, save_trial_rerun, save_trial_strip
 
 from .average_precision import load_policy
+from .benchmark_stats import calibration, calibration_points, curves, difference_cell, paired_differences
 
 logger = logging.getLogger(__name__)
 
@@ -302,7 +303,7 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
         records.sort(key=lambda t: (order[t["setting"]], t["key"], t["seed"]))
     summary = {
         "config": asdict(cfg),
-        "paired_differences": paired_differences(trials),
+        "paired_differences": paired_differences(trials, COMPARED_WITH),
         "calibration": calibration(trials),
         "trials": trials,
     }
@@ -352,52 +353,6 @@ def write_trial_pictures(cfg: BenchmarkConfig, out: Path) -> Path:
     return strip
 
 
-def curves(records: list[dict]) -> dict[str, dict[str, np.ndarray]]:
-    """{setting: {method label: (trials, steps + 1) revealed cm^2}}."""
-    grouped: dict[str, dict[str, list]] = {}
-    for t in records:
-        grouped.setdefault(t["setting"], {}).setdefault(t["method"], []).append(t["revealed_cm2"])
-    return {s: {m: np.array(v) for m, v in methods.items()} for s, methods in grouped.items()}
-
-
-def calibration_points(records: list[dict]) -> dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]:
-    """{setting: {method: (predicted, revealed)}}: each planned push's predicted new area and the area it
-    revealed (cm^2), for the methods that plan."""
-    points: dict[str, dict[str, tuple[list, list]]] = {}
-    for t in records:
-        for predicted, revealed in zip(t.get("predicted_cm2", []), np.diff(t["revealed_cm2"]), strict=False):
-            if predicted is not None:
-                pair = points.setdefault(t["setting"], {}).setdefault(t["method"], ([], []))
-                pair[0].append(predicted)
-                pair[1].append(float(revealed))
-    return {s: {m: (np.array(p), np.array(r)) for m, (p, r) in ms.items()} for s, ms in points.items()}
-
-
-def calibration(trials: dict[str, list[dict]]) -> list[dict]:
-    """Per experiment, setting and planning method: the mean predicted and revealed new area per push,
-    their ratio and correlation (evidence for why a planner wins or loses)."""
-    rows = []
-    for experiment, records in trials.items():
-        for setting, methods in calibration_points(records).items():
-            for method, (predicted, revealed) in methods.items():
-                spread = len(predicted) > 1 and predicted.std() > 0 and revealed.std() > 0
-                rows.append(
-                    {
-                        "experiment": experiment,
-                        "setting": setting,
-                        "method": method,
-                        "pushes": len(predicted),
-                        "predicted_cm2_per_push": float(predicted.mean()),
-                        "revealed_cm2_per_push": float(revealed.mean()),
-                        "revealed_over_predicted": float(revealed.mean() / predicted.mean())
-                        if predicted.mean()
-                        else None,
-                        "correlation": float(np.corrcoef(predicted, revealed)[0, 1]) if spread else None,
-                    }
-                )
-    return rows
-
-
 def calibration_table(rows: list[dict]) -> list[str]:
     lines = [
         "### Calibration: the planned push's predicted new area against the area it revealed (cm^2 per push)",
@@ -413,43 +368,6 @@ def calibration_table(rows: list[dict]) -> list[str]:
             f"| {r['revealed_cm2_per_push']:.1f} | {ratio} | {corr} |"
         )
     return [*lines, ""]
-
-
-def paired_differences(trials: dict[str, list[dict]]) -> list[dict]:
-    """Per experiment and setting, each SRPNet's final area minus another method's on the same seeds
-    (``COMPARED_WITH``), mean with a 95% bootstrap CI."""
-    rows = []
-    for experiment, records in trials.items():
-        final = {(t["setting"], t["key"], t["seed"]): t["revealed_cm2"][-1] for t in records}
-        labels = {t["key"]: t["method"] for t in records}
-        for setting in dict.fromkeys(t["setting"] for t in records):
-            for method, others in COMPARED_WITH.items():
-                for other in others:
-                    seeds = sorted(
-                        seed for (s, key, seed) in final if s == setting and key == method and (s, other, seed) in final
-                    )
-                    if not seeds:
-                        continue
-                    ci = mean_ci([final[(setting, method, seed)] - final[(setting, other, seed)] for seed in seeds])
-                    rows.append(
-                        {
-                            "experiment": experiment,
-                            "setting": setting,
-                            "method": labels[method],
-                            "minus": labels[other],
-                            "trials": ci.n,
-                            "mean_cm2": ci.mean,
-                            "ci95_cm2": [ci.low, ci.high],
-                        }
-                    )
-    return rows
-
-
-def difference_cell(row: dict, sign: str = "") -> str:
-    """A paired difference as ``mean [low, high]``, marked where its CI excludes 0 (``sign="+"`` signs them)."""
-    low, high = row["ci95_cm2"]
-    mark = " (above 0)" if low > 0 else " (below 0)" if high < 0 else ""
-    return f"{row['mean_cm2']:{sign}.1f} [{low:{sign}.1f}, {high:{sign}.1f}]{mark}"
 
 
 def differences_table(rows: list[dict]) -> list[str]:
@@ -489,7 +407,7 @@ def results_table(trials: dict[str, list[dict]]) -> str:
                     f"| {setting} | {method} | {ci.n} | {ci.mean:.1f} [{ci.low:.1f}, {ci.high:.1f}] | {np.mean(planning):.2f} |"
                 )
         lines.append("")
-    differences = paired_differences(trials)
+    differences = paired_differences(trials, COMPARED_WITH)
     if differences:
         lines += differences_table(differences)
     rows = calibration(trials)

@@ -12,6 +12,7 @@ from pathlib import Path
 from ppg_lerobot.evaluation import mean_ci
 
 from .benchmark import (
+    COMPARED_WITH,
     RANDOM,
     SPAGHETTI,
     SRPNET,
@@ -20,8 +21,8 @@ from .benchmark import (
     SRPNET_PRIOR,
     TILING,
     differences_table,
-    paired_differences,
 )
+from .benchmark_stats import final_areas, paired_differences
 
 # The README's blocks of tables, by name, and the committed run (in the policy's pretrained/) behind each
 COMMITTED_RUNS = {"": "benchmark_results.json", "dracaena-revisit": "benchmark_dracaena_revisit.json"}
@@ -44,14 +45,6 @@ COLUMNS = {
     RANDOM: "Random",
 }
 ROWS = (("exploration", "{setting}"), ("single_step", "single push, {setting}"), ("targeted", "targeted, {setting}"))
-
-
-def final_areas(records: list[dict]) -> dict[tuple[str, str], list[float]]:
-    """(setting, method key) -> the final revealed area of each trial."""
-    areas: dict[tuple[str, str], list[float]] = {}
-    for t in records:
-        areas.setdefault((t["setting"], t["key"]), []).append(t["revealed_cm2"][-1])
-    return areas
 
 
 def areas_table(summary: dict) -> list[str]:
@@ -98,7 +91,7 @@ def run_description(summary: dict) -> str:
 
 def readme_block(summary: dict, block: str = "") -> str:
     begin, end = markers(block)
-    differences = summary.get("paired_differences") or paired_differences(summary["trials"])
+    differences = summary.get("paired_differences") or paired_differences(summary["trials"], COMPARED_WITH)
     lines = [begin, "", run_description(summary), "", *areas_table(summary), "", *differences_table(differences), end]
     return "\n".join(lines)
 

@@ -6,11 +6,9 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from statistics import fmean
 
-from ppg_lerobot.evaluation import mean_ci
-
-from .benchmark import difference_cell, read_trials_log
+from .benchmark import read_trials_log
+from .benchmark_stats import difference_cell, final_by_seed, paired_difference
 
 
 def load_run(path: Path) -> dict:
@@ -26,15 +24,6 @@ def load_run(path: Path) -> dict:
     return summary
 
 
-def final_by_seed(summary: dict) -> dict[tuple[str, str, str], dict[int, float]]:
-    """(experiment, setting, method key) -> {seed: final revealed cm^2}."""
-    finals: dict[tuple[str, str, str], dict[int, float]] = {}
-    for experiment, records in summary["trials"].items():
-        for t in records:
-            finals.setdefault((experiment, t["setting"], t["key"]), {})[t["seed"]] = t["revealed_cm2"][-1]
-    return finals
-
-
 def paired_across_runs(candidate: dict, baseline: dict, methods: tuple[str, str] | None = None) -> list[dict]:
     """One row per (experiment, setting, method) that both runs hold on common seeds; with ``methods``
     (candidate's method key, baseline's), that method of the candidate run against that of the baseline."""
@@ -44,21 +33,19 @@ def paired_across_runs(candidate: dict, baseline: dict, methods: tuple[str, str]
         theirs = {(e, s, methods[0]): v for (e, s, m), v in theirs.items() if m == methods[1]}
     rows = []
     for key in ours.keys() & theirs.keys():
-        seeds = sorted(ours[key].keys() & theirs[key].keys())
-        if not seeds:
+        row = paired_difference(ours[key], theirs[key])
+        if row is None:
             continue
-        a, b = [ours[key][s] for s in seeds], [theirs[key][s] for s in seeds]
-        difference = mean_ci([x - y for x, y in zip(a, b, strict=True)])
         rows.append(
             {
                 "experiment": key[0],
                 "setting": key[1],
                 "method": key[2] if methods is None else f"{methods[0]} - {methods[1]}",
-                "trials": len(seeds),
-                "candidate_cm2": fmean(a),
-                "baseline_cm2": fmean(b),
-                "mean_cm2": difference.mean,
-                "ci95_cm2": [difference.low, difference.high],
+                "trials": row["trials"],
+                "candidate_cm2": row["ours_cm2"],
+                "baseline_cm2": row["theirs_cm2"],
+                "mean_cm2": row["mean_cm2"],
+                "ci95_cm2": row["ci95_cm2"],
             }
         )
     return sorted(rows, key=lambda r: (r["experiment"], r["setting"], r["method"]))
