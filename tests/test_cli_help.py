@@ -17,6 +17,7 @@ COMMANDS = [
     ("lerobot-rollout", "--robot.type=ppg_franka", "--policy.type=srpnet"),
     ("lerobot-rollout", "--robot.type=ppg_sim", "--policy.type=srpnet", "--policy.method=random"),
     ("ppg-label",),
+    ("ppg-check-dataset",),
     ("ppg-repair-recording",),
     ("ppg-publish-dataset",),
     ("ppg-srpnet-ap",),

@@ -39,7 +39,8 @@ class SRPNetPolicy(PreTrainedPolicy):
         dataset_meta = kwargs.get("dataset_meta")
         if dataset_meta is not None:
             check_labelled(dataset_meta.features, config)
-            verify_checksums(dataset_meta.root)  # lerobot-train: damage that decodes would train silently
+            # lerobot-train: every file there at its size; ppg-check-dataset reads every byte first
+            verify_checksums(dataset_meta.root, full=False)
         self.config = config
         self.model = RevealPredictor(
             config.setup.action_space,

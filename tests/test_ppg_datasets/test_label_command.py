@@ -337,7 +337,15 @@ def test_damage_that_still_decodes_is_refused_before_scoring_or_training(labelle
     config = LabelledDataset.open(DatasetArgs("local/x", str(labelled_vines))).policy_config(
         widths=[8, 8, 16, 16, 32], network_size=50
     )
-    with pytest.raises(DamagedDatasetError):  # what lerobot-train builds the policy with
-        SRPNetPolicy(config, dataset_meta=LeRobotDatasetMetadata("local/x", root=copy))
+    result = run_command("ppg-check-dataset", f"--root={copy}")  # the preflight reads every byte
+    assert result.returncode == 2 and "file-000.parquet differs from what ppg-label wrote" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert run_command("ppg-check-dataset", f"--root={labelled_vines}").returncode == 0
+    meta = LeRobotDatasetMetadata("local/x", root=copy)
+    SRPNetPolicy(config, dataset_meta=meta)  # lerobot-train checks sizes only: a flipped bit passes there
+    with data.open("ab") as f:
+        f.write(b"x")  # a file of another size (truncated, appended) is refused where lerobot-train builds it
+    with pytest.raises(DamagedDatasetError, match=r"differs from what ppg-label wrote \(size\)"):
+        SRPNetPolicy(config, dataset_meta=meta)
     (copy / CHECKSUMS_FILE).unlink()  # an earlier version's labelled dataset: nothing to check
     assert not verify_checksums(copy)
