@@ -1,6 +1,6 @@
 #!/usr/bin/env python
 """Does planning in bfloat16 choose as float32 would? Trials of PPG with the project's SRPNet checkpoints,
-planned in bfloat16 (the default on this CPU), on scene seeds no part of the project used (300000+). At
+planned in bfloat16 (auto's choice on a CPU with AVX-512 BF16 / AMX), on scene seeds no part of the project used (300000+). At
 every step the candidates the bfloat16 CEM scored are scored again in float32; reported per plant:
 
 - how often bfloat16's pick is float32's pick among them;

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The paper-size random-push datasets (issue 14): the stock lerobot-record with the sensor model on (the
+# The paper-size random-push datasets (pretrained/README.md, section 1): the stock lerobot-record with the sensor model on (the
 # ppg_sim robot's default), in chunks of trials, then one merge per plant.
 #   vines:    4 chunks of up to 92 trials of 10 pushes, plant seeds 1000, 2000, 3000, 4000 (+ trial
 #             index), and three short ones of up to 30 trials, seeds 5000, 5100, 5200

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Table 1 on the paper-size datasets (issue 14): one ppg-srpnet-ablation run per label rule, network size,
+# Table 1 on the paper-size datasets (pretrained/README.md, section 2): one ppg-srpnet-ablation run per label rule, network size,
 # training seed and group of variants; 2000 steps of 32 (22 epochs of the vines' 2903 train pushes, 28 of
 # the Dracaena's 2280), validated every 200, each variant kept at its best val AP.
 #   groups: main = full, no_image, no_action (the rows with 3 seeds); rest = no_height, no_rgb, no_flip,
