@@ -12,10 +12,8 @@ the after-image, so untouched vines cannot drift.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import math
-import os
 from dataclasses import dataclass
 
 import mujoco
@@ -32,6 +30,7 @@ from ..geometry import (
 )
 from ..plants import get_plant, plant_setup
 from .config import SimConfig, check_sim_config
+from .rendering import headless_renderer
 from .scene import (
     CLASS_OTHER,
     CLASS_PLANT,
@@ -48,49 +47,6 @@ from .sensor import apply_sensor
 
 SLEEP_FLAG = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
 NEVER_SLEEP = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
-
-
-@contextlib.contextmanager
-def _headless_gl_backend():
-    """EGL for the renderers made inside this block, where MuJoCo's own choice cannot work: no display and
-    GLFW (MuJoCo's default when MUJOCO_GL is unset) or no backend at all. MuJoCo's choice is restored
-    afterwards, so that other renderers in the process keep it."""
-    from mujoco.rendering.classic import gl_context
-
-    chosen = getattr(gl_context, "GLContext", None)
-    module, name = getattr(chosen, "__module__", ""), getattr(chosen, "__name__", "")
-    needs_egl = module.startswith("mujoco.glfw") or name == "_MissingGLContext" or chosen is None
-    if os.environ.get("DISPLAY") or not needs_egl:
-        yield
-        return
-    from mujoco.egl import GLContext as EGLContext
-
-    gl_context.GLContext = EGLContext
-    try:
-        yield
-    finally:
-        gl_context.GLContext = chosen
-
-
-def _load_other_llvms_first() -> None:
-    """Mesa's software renderer (llvmpipe, behind EGL without a GPU) loads its LLVM with the first GL
-    context; a library with another LLVM built in that is loaded after it segfaults the process. Triton
-    is one (CUDA builds of torch ship it, and torch.compile and torchvision.ops load it): load it first."""
-    with contextlib.suppress(ImportError):
-        import triton._C.libtriton  # noqa: F401
-
-
-def _headless_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
-    """A renderer that works without a display, whatever MUJOCO_GL said when mujoco was imported."""
-    _load_other_llvms_first()
-    try:
-        with _headless_gl_backend():
-            return mujoco.Renderer(model, height, width)
-    except (mujoco.FatalError, ImportError) as err:
-        raise RuntimeError(
-            "MuJoCo could not create an OpenGL context for rendering. Headless machines need EGL "
-            "(Debian: libegl1 libegl-mesa0 libgl1-mesa-dri), or set MUJOCO_GL to a backend that works here."
-        ) from err
 
 
 def build_scene(config: SimConfig, seed: int) -> SceneModel:
@@ -198,7 +154,7 @@ class PlantSim:
         self._set_sleep_lengths()
         self._presettle()
         self._settled = copy.copy(self.data)
-        self._renderer = _headless_renderer(self.model, self.config.camera_height, self.config.camera_width)
+        self._renderer = headless_renderer(self.model, self.config.camera_height, self.config.camera_width)
         mujoco.mj_forward(self.model, self.data)
         self.camera = self._camera_model()
         is_board = self.setup.workspace_map.projection == "board"
