@@ -5,9 +5,10 @@ load when LeRobot (or you) first asks for them."""
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+from ppg_lerobot.lazy import lazy_exports
 
 from .configuration_srpnet import SRPNetConfig
 
@@ -16,12 +17,9 @@ if TYPE_CHECKING:
     from .processor_srpnet import make_srpnet_pre_post_processors
 
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"  # see pretrained/README.md
-_LAZY = {"SRPNetPolicy": ".modeling_srpnet", "make_srpnet_pre_post_processors": ".processor_srpnet"}
 
 __all__ = ["PRETRAINED_DIR", "SRPNetConfig", "SRPNetPolicy", "make_srpnet_pre_post_processors"]
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name], __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_exports(
+    __name__, {"SRPNetPolicy": ".modeling_srpnet", "make_srpnet_pre_post_processors": ".processor_srpnet"}
+)

@@ -70,7 +70,7 @@ class SRPNetConfig(PreTrainedConfig):
     color_jitter: float = 0.5  # ColorJitter strength on RGB; 0 turns it off
 
     # LeRobot's parameter storage dtype: SRPNet's weights stay float32, so only None (float32) fits. A string
-    # here is LeRobot 0.6's precision setting, from an old config.json or --policy.precision, and is migrated.
+    # here is LeRobot 0.6's precision setting, from an old config.json or --policy.dtype, and is migrated.
     dtype: str | None = None
     # Precision of training and planning: bfloat16 | float32 | auto (bfloat16 where the device running the
     # code runs it natively: AVX-512 BF16 / AMX, CUDA). Resolved where it runs, never stored resolved.

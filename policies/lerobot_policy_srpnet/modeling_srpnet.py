@@ -25,6 +25,7 @@ from ppg_lerobot.scorers import MapState, NetworkScorer, RevealScorer, crops_of_
 
 from .batch_inputs import check_labelled, crops_from_batch, observation_maps
 from .configuration_srpnet import SRPNET, SRPNetConfig
+from .labelled_crops import ValidationAP
 
 logger = logging.getLogger(__name__)
 
@@ -61,11 +62,7 @@ class SRPNetPolicy(PreTrainedPolicy):
                 torch.distributed.get_backend(),
             )
         self.chooser = self.push_chooser()
-        self.validation = None
-        if dataset_meta is not None:  # lerobot-train
-            from .labelled_crops import ValidationAP  # it decodes with this module's crops
-
-            self.validation = ValidationAP.for_dataset(dataset_meta, config.val_ap_freq)
+        self.validation = ValidationAP.for_dataset(dataset_meta, config.val_ap_freq)  # under lerobot-train
         self.reset()
 
     @classmethod
@@ -139,7 +136,7 @@ class SRPNetPolicy(PreTrainedPolicy):
         return full
 
     def reveal_model(self) -> NetworkScorer:
-        """The network as the planner uses it (see ``ppg_lerobot.planner.NetworkScorer``; plans in eval mode)."""
+        """The network as the planner uses it (see ``ppg_lerobot.scorers.NetworkScorer``; plans in eval mode)."""
         config = self.config
         return NetworkScorer(
             config.setup,

@@ -4,19 +4,16 @@ itself (and MuJoCo) loads when first used."""
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
 
+from ..lazy import lazy_exports
 from .config import PushTimeline, SimConfig
 
 if TYPE_CHECKING:
     from .simulator import GroundTruth, PlantSim, PushResult, SceneObservation
 
-_SIMULATOR = ("GroundTruth", "PlantSim", "PushResult", "SceneObservation")
 __all__ = ["GroundTruth", "PlantSim", "PushResult", "PushTimeline", "SceneObservation", "SimConfig"]
 
-
-def __getattr__(name: str):
-    if name in _SIMULATOR:
-        return getattr(importlib.import_module(".simulator", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_exports(
+    __name__, dict.fromkeys(("GroundTruth", "PlantSim", "PushResult", "SceneObservation"), ".simulator")
+)

@@ -4,8 +4,9 @@ each device class (and MuJoCo or franky with it) from the module beside its conf
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from ppg_lerobot.lazy import lazy_exports
 
 from .config_ppg_franka import PPGFrankaRobotConfig
 from .config_ppg_sim import PPGSimRobotConfig
@@ -18,13 +19,16 @@ if TYPE_CHECKING:
     from .random_push import RandomPushTeleop
     from .rgbd_camera import RealSenseRGBDCamera, ReplayRGBDCamera
 
-_DEVICES = {
-    "PPGFrankaRobot": ".ppg_franka",
-    "PPGSimRobot": ".ppg_sim",
-    "RandomPushTeleop": ".random_push",
-    "RealSenseRGBDCamera": ".rgbd_camera",
-    "ReplayRGBDCamera": ".rgbd_camera",
-}
+__getattr__ = lazy_exports(
+    __name__,
+    {
+        "PPGFrankaRobot": ".ppg_franka",
+        "PPGSimRobot": ".ppg_sim",
+        "RandomPushTeleop": ".random_push",
+        "RealSenseRGBDCamera": ".rgbd_camera",
+        "ReplayRGBDCamera": ".rgbd_camera",
+    },
+)
 
 __all__ = [
     "PPGFrankaRobot",
@@ -38,9 +42,3 @@ __all__ = [
     "ReplayRGBDCamera",
     "ReplayRGBDCameraConfig",
 ]
-
-
-def __getattr__(name: str):
-    if name in _DEVICES:
-        return getattr(importlib.import_module(_DEVICES[name], __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -25,20 +25,22 @@ class MapDepthAsImage(ObservationProcessorStep):
     """lerobot-eval hands non-pixel arrays over as ``observation.<key>`` (B, H, W, 1); SRPNet, like the
     datasets, takes map depth as the image ``observation.images.map_depth`` (B, 1, H, W)."""
 
+    SOURCE, TARGET = f"{OBS_STR}.{MAP_DEPTH}", f"{OBS_IMAGES}.{MAP_DEPTH}"
+
     def observation(self, observation: dict) -> dict:
         observation = dict(observation)
-        depth = observation.pop(f"{OBS_STR}.{MAP_DEPTH}", None)
+        depth = observation.pop(self.SOURCE, None)
         if depth is not None:
-            observation[f"{OBS_IMAGES}.{MAP_DEPTH}"] = torch.as_tensor(depth).float().permute(0, 3, 1, 2)
+            observation[self.TARGET] = torch.as_tensor(depth).float().permute(0, 3, 1, 2)
         return observation
 
     def transform_features(self, features):
         """The same move on the features (lerobot-eval checks a checkpoint's inputs against them)."""
         observation = dict(features[PipelineFeatureType.OBSERVATION])
-        depth = observation.pop(f"{OBS_STR}.{MAP_DEPTH}", None)
+        depth = observation.pop(self.SOURCE, None)
         if depth is not None:
             rows, cols = depth.shape[:2]
-            observation[f"{OBS_IMAGES}.{MAP_DEPTH}"] = PolicyFeature(FeatureType.VISUAL, (1, rows, cols))
+            observation[self.TARGET] = PolicyFeature(FeatureType.VISUAL, (1, rows, cols))
         return {**features, PipelineFeatureType.OBSERVATION: observation}
 
 
