@@ -1,5 +1,6 @@
 import contextlib
 import dataclasses
+import functools
 import os
 import signal
 import subprocess
@@ -10,6 +11,7 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
 
 import pytest
+import warm_processes
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.sim import PlantSim, SimConfig
@@ -55,10 +57,19 @@ def dracaena_sim():
     sim.close()
 
 
+def pytest_sessionstart(session):
+    """The fork server for warm commands, before any test raises pytest's priority (``franky_sim``); under
+    pytest-xdist each worker starts its own and the controller, which runs no test, none."""
+    if session.config.pluginmanager.has_plugin("dsession"):  # xdist's controller
+        return
+    warm_processes.start_server()
+
+
 def run_command(name: str, *args: str, timeout: int = 600, **env: str) -> subprocess.CompletedProcess:
-    """An installed console command (a LeRobot CLI or one of ours) as a subprocess, output captured."""
+    """An installed console command (a LeRobot CLI or one of ours, or ``python``) as its own process,
+    output captured: forked warm (``warm_processes``) unless ``env`` changes the environment."""
     environment = {**os.environ, **env} if env else None
-    return subprocess.run([str(BIN / name), *args], capture_output=True, text=True, timeout=timeout, env=environment)
+    return warm_processes.run([str(BIN / name), *args], timeout=timeout, env=environment)
 
 
 def run_commands_concurrently(commands: dict, timeout: int = 300) -> dict:
@@ -106,15 +117,17 @@ def lerobot_record_command(root: Path, *options: str, plant: str = "vines", push
 def lerobot_record(root: Path, *options: str, plant: str = "vines", pushes: int = 2, episodes: int = 1):
     """``lerobot_record_command``, run to its end."""
     command = lerobot_record_command(root, *options, plant=plant, pushes=pushes, episodes=episodes)
-    return subprocess.run(command, capture_output=True, text=True, timeout=600)
+    return warm_processes.run(command, timeout=600)
 
 
 @pytest.fixture(scope="session")
 def recorded_vines(tmp_path_factory) -> Path:
-    """A raw vines interaction log, 3 trials of 2 pushes, recorded once for the session."""
+    """A raw vines interaction log, 3 trials of 2 pushes, recorded once for the session (its log without
+    a traceback: LeRobot logs some errors and goes on)."""
     root = tmp_path_factory.mktemp("recorded") / "vines"
     result = lerobot_record(root, episodes=3)
     assert result.returncode == 0, result.stderr[-3000:]
+    assert "Traceback" not in result.stderr, result.stderr[-3000:]
     return root
 
 
@@ -148,10 +161,15 @@ def lerobot_train(
     Trackio is off, or with ``trackio_dir`` logs locally there and never to the Hub. With
     ``stacks_on_timeout``, a run past ``timeout`` raises TimeoutExpired carrying every process's Python stack."""
     tracking = ["--trackio.enable=false"] if trackio_dir is None else ["--trackio.push_to_hub=false"]
-    environment = {**os.environ, "PYTHONFAULTHANDLER": "1"}
+    environment = None  # warm, with faulthandler on
+    if trackio_dir is not None or launcher:
+        environment = {**os.environ, "PYTHONFAULTHANDLER": "1"}
     if trackio_dir is not None:
         environment.update(TRACKIO_DIR=str(trackio_dir), HF_HUB_OFFLINE="1")
-    run = run_with_stacks_on_timeout if stacks_on_timeout else subprocess.run
+    if stacks_on_timeout:
+        run = run_with_stacks_on_timeout
+    else:
+        run = functools.partial(warm_processes.run, stacks_on_fault=True)
     return run(
         [
             *launcher,
@@ -168,14 +186,12 @@ def lerobot_train(
             "--num_workers=0",
             *tracking,
         ],
-        capture_output=True,
-        text=True,
         timeout=timeout,
         env=environment,
     )
 
 
-def run_with_stacks_on_timeout(argv, timeout: float, env=None, **_) -> subprocess.CompletedProcess:
+def run_with_stacks_on_timeout(argv, timeout: float, env=None) -> subprocess.CompletedProcess:
     """``subprocess.run(argv, capture_output=True, text=True)``; past ``timeout``, every process of the tree
     gets SIGABRT, so that faulthandler (PYTHONFAULTHANDLER=1) prints where each Python one waits, and the
     TimeoutExpired raised carries that output."""

@@ -33,7 +33,7 @@ COMMANDS = [
 
 @pytest.fixture(scope="module")
 def helps() -> dict:
-    """Every command's --help, run side by side (each spends seconds importing LeRobot)."""
+    """Every command's --help, side by side."""
     return run_commands_concurrently({command: (*command, "--help") for command in COMMANDS})
 
 

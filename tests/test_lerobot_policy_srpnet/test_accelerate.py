@@ -13,13 +13,15 @@ from lerobot_policy_srpnet import SRPNetPolicy
 
 from ppg_lerobot.actions import Push
 
-VARIANTS = {  # name: (labelled dataset fixture, flags)
+# name: (labelled dataset fixture, flags). DDP's own failure is a parameter without a gradient: the full
+# network, and the one without its action branch and image inputs. The Dracaena's height head adds an
+# output every step uses, and is trained in one process in test_srpnet.py.
+VARIANTS = {
     "vines, full": ("labelled_vines", []),
     "vines, no action, no image": (
         "labelled_vines",
         ["--policy.use_action=false", "--policy.use_rgb=false", "--policy.use_height=false"],
     ),
-    "dracaena, height head": ("labelled_dracaena", []),
 }
 TRAIN = ["--policy.type=srpnet", *TINY_SRPNET_FLAGS, "--policy.optimizer_lr=1e-3", "--seed=0"]
 
@@ -83,7 +85,6 @@ def test_two_processes_train_srpnet_to_a_checkpoint_that_plans(request, tmp_path
     assert "Effective batch size: 2 x 2 dp workers x 1 grad accum = 4" in log  # batch per process x world size
     assert "SRPNet trains in process 0 of 2" in log
     policy = SRPNetPolicy.from_pretrained(tmp_path / "ddp" / "checkpoints" / "000004" / "pretrained_model")
-    assert policy.config.predicts_height_drop == (fixture == "labelled_dracaena")
     frame = LeRobotDataset("local/x", root=labelled)[0]
     push = policy.select_action({k: v[None] for k, v in frame.items() if isinstance(v, torch.Tensor)})
     assert policy.config.setup.action_space.is_feasible(Push.from_array(push[0].numpy()))

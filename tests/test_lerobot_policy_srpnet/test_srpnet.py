@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import warm_processes
 from conftest import BIN, TINY_SRPNET, TINY_SRPNET_FLAGS, dataset_config, lerobot_train
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset
@@ -52,12 +53,19 @@ def test_labels_reach_forward_unchanged_through_srpnets_processor(labelled_vines
         policy.forward(jittered)
 
 
-def test_the_dracaena_model_learns_the_height_decrease_too(labelled_dracaena):
+def test_the_dracaena_model_learns_the_height_decrease_too(labelled_dracaena, tmp_path):
     config = dataset_config(labelled_dracaena)
     labelled = LeRobotDataset("local/dracaena", root=labelled_dracaena)
     batch = next(iter(torch.utils.data.DataLoader(labelled, batch_size=3)))
     loss, parts = SRPNetPolicy(config).forward(batch)
     assert set(parts) == {"ce", "height"} and torch.isfinite(loss)
+    # under lerobot-train, to a checkpoint with the height head that plans a feasible push
+    result = lerobot_train(labelled_dracaena, tmp_path / "run", "--policy.type=srpnet", *TINY_SRPNET_FLAGS, steps=2)
+    assert result.returncode == 0, result.stderr[-3000:]
+    policy = SRPNetPolicy.from_pretrained(tmp_path / "run" / "checkpoints" / "000002" / "pretrained_model")
+    assert policy.config.predicts_height_drop
+    push = policy.select_action({k: v[None] for k, v in labelled[0].items() if isinstance(v, torch.Tensor)})
+    assert policy.config.setup.action_space.is_feasible(Push.from_array(push[0].numpy()))
 
 
 def test_loss_falls_when_overfitting_a_handful_of_pushes(labelled_vines):
@@ -203,7 +211,7 @@ def test_select_action_plans_a_feasible_push_and_keeps_the_revealed_space(labell
 
 def test_lerobot_rollout_runs_the_planner_on_the_simulated_robot(labelled_vines, tmp_path):
     save_checkpoint(SRPNetPolicy(dataset_config(labelled_vines)), tmp_path / "ckpt")
-    result = subprocess.run(
+    result = warm_processes.run(
         [
             str(BIN / "lerobot-rollout"),
             "--robot.type=ppg_sim",
@@ -219,8 +227,6 @@ def test_lerobot_rollout_runs_the_planner_on_the_simulated_robot(labelled_vines,
             "--play_sounds=false",
             "--return_to_initial_position=false",
         ],
-        capture_output=True,
-        text=True,
         timeout=300,
     )
     assert result.returncode == 0, result.stderr[-3000:]

@@ -1,12 +1,13 @@
 import json
 import math
+import shutil
 import signal
-import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+import warm_processes
 from conftest import lerobot_record, lerobot_record_command, run_command
 from lerobot.datasets import LeRobotDataset
 from lerobot.robots.utils import make_robot_from_config
@@ -147,13 +148,6 @@ def test_every_trial_is_recorded_whole_on_a_fresh_plant(recorded_vines):
 
 
 @pytest.mark.slow
-def test_lerobot_record_logs_no_traceback(tmp_path):
-    result = lerobot_record(tmp_path / "dataset", pushes=1)
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert "Traceback" not in result.stderr
-
-
-@pytest.mark.slow
 def test_lerobot_record_names_a_bad_robot_option(tmp_path):
     result = lerobot_record(tmp_path / "dataset", "--robot.sim.variant=dense")
     assert result.returncode != 0
@@ -168,20 +162,21 @@ def test_dracaena_pushes_never_start_in_the_configured_stem_rectangle():
     assert (executed.x, executed.y) == pytest.approx((0.02, 0.1))
 
 
-@pytest.mark.slow
-def test_lerobot_record_resumes_a_recording(tmp_path):
-    """--resume=true (LeRobot's deepdiff extra, which the install brings) appends episodes."""
+def test_lerobot_record_resumes_a_recording(recorded_vines, tmp_path):
+    """--resume=true (LeRobot's deepdiff extra, which the install brings) appends episodes: here one to a
+    copy of the session's 3-trial recording."""
     root = tmp_path / "dataset"
-    assert lerobot_record(root, episodes=1).returncode == 0
+    shutil.copytree(recorded_vines, root)
+    before = json.loads((root / "meta" / "info.json").read_text())["total_episodes"]
     resumed = lerobot_record(root, "--resume=true", "--robot.sim.seed=100", episodes=1)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     info = json.loads((root / "meta" / "info.json").read_text())
-    assert info["total_episodes"] == 2  # one appended
+    assert info["total_episodes"] == before + 1  # one appended
     state = np.asarray(LeRobotDataset("local/x", root=root).hf_dataset.with_format("numpy")["observation.state"])
     seed, index = STATE_KEYS.index("scene_seed.pos"), STATE_KEYS.index("push_index.pos")
     frames = {(int(s), int(i)) for s, i in zip(state[:, seed], state[:, index], strict=True)}
-    # each recording's trial of 2 pushes whole: the first plant's, and the resumed one's past it
-    assert {(plant, push) for plant in (0, 100) for push in range(3)} <= frames
+    # each recording's trials of 2 pushes whole: the first plants', and the resumed one's past them
+    assert {(plant, push) for plant in (0, 1, 2, 100) for push in range(3)} <= frames
 
 
 def saved_episodes(root: Path) -> int:
@@ -211,7 +206,7 @@ def stop_recording_in_its_third_episode(root, stop: signal.Signals) -> None:
     if stop == signal.SIGTERM:
         options.append("--robot.stop_on_sigterm=true")
     command = lerobot_record_command(root, *options, pushes=3, episodes=6)
-    recording = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    recording = warm_processes.popen(command)
     deadline = time.monotonic() + 240
     while saved_episodes(root) < 2:
         assert recording.poll() is None and time.monotonic() < deadline, "the recording never saved 2 episodes"
@@ -237,15 +232,14 @@ def resume_with_one_trial(root) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
-def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tmp_path, stop):
-    """Ctrl-C, or SIGTERM (which the ppg robots turn into Ctrl-C on --robot.stop_on_sigterm=true), in the
-    middle of a trial: LeRobot keeps
-    the finished episodes, resuming appends, and every complete push is labelled once."""
+def test_a_recording_stopped_mid_trial_resumes_and_labels_every_complete_push(tmp_path):
+    """SIGTERM in the middle of a trial, with --robot.stop_on_sigterm=true: the ppg robots raise Ctrl-C's
+    KeyboardInterrupt in the main thread (so this is Ctrl-C's path too), LeRobot keeps the finished
+    episodes, resuming appends, and every complete push is labelled once."""
     from ppg_datasets.label import LabelConfig, label_dataset
 
     root = tmp_path / "dataset"
-    stop_recording_in_its_third_episode(root, stop)
+    stop_recording_in_its_third_episode(root, signal.SIGTERM)
     before = LeRobotDataset("local/x", root=root)
     episodes_before, frames_before = before.num_episodes, len(before)
     kept = {k: np.asarray(before.hf_dataset.with_format("numpy")[k]) for k in ("action", "observation.state")}

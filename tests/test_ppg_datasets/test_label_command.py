@@ -1,13 +1,12 @@
 import hashlib
 import json
 import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from conftest import BIN, run_command
+from conftest import run_command
 from lerobot.datasets import LeRobotDataset
 from ppg_datasets.label import DatasetReadError, LabelConfig, label_dataset
 from ppg_datasets.schema import SchemaError
@@ -298,18 +297,14 @@ def test_a_trial_the_recording_cut_short_is_reported_loudly(tmp_path):
 @pytest.mark.slow
 def test_lerobot_dataset_viz_shows_raw_and_labelled_datasets(recorded_vines, labelled_vines, tmp_path):
     for name, root in (("raw", recorded_vines), ("labelled", labelled_vines)):
-        result = subprocess.run(
-            [
-                str(BIN / "lerobot-dataset-viz"),
-                "--repo-id=local/x",
-                f"--root={root}",
-                "--episode-index=0",
-                "--save=1",
-                f"--output-dir={tmp_path / name}",
-                "--num-workers=0",
-            ],
-            capture_output=True,
-            text=True,
+        result = run_command(
+            "lerobot-dataset-viz",
+            "--repo-id=local/x",
+            f"--root={root}",
+            "--episode-index=0",
+            "--save=1",
+            f"--output-dir={tmp_path / name}",
+            "--num-workers=0",
             timeout=300,
         )
         assert result.returncode == 0, result.stderr[-3000:]

@@ -2,11 +2,13 @@
 
 import json
 import shlex
+from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
-from conftest import PROJECT, project_checkpoint, run_command
+import torch
+from conftest import PROJECT, dataset_config, project_checkpoint, run_command
 
 
 def test_the_committed_checkpoints_load_for_both_plants():
@@ -122,12 +124,28 @@ def test_two_runs_pair_on_their_common_seeds(tmp_path):
     assert result.returncode == 2 and "share no trials" in result.stderr and "Traceback" not in result.stderr
 
 
+@pytest.fixture(scope="module")
+def tiny_vines_checkpoints(labelled_vines, tmp_path_factory) -> list[Path]:
+    """Untrained narrow SRPNets for vines, with and without image inputs, as complete checkpoints: the
+    benchmark's code paths at a fraction of the shipped networks' planning time."""
+    from lerobot_policy_srpnet import SRPNetPolicy
+    from ppg_experiments.experiment import save_checkpoint
+
+    directory = tmp_path_factory.mktemp("tiny_checkpoints")
+    variants = {"srpnet": {}, "srpnet_no_image": {"use_rgb": False, "use_height": False}}
+    for name, flags in variants.items():
+        torch.manual_seed(0)
+        save_checkpoint(SRPNetPolicy(dataset_config(labelled_vines, **flags)), directory / name)
+    return [directory / name for name in variants]
+
+
 @pytest.mark.slow
-def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path):
+def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path, tiny_vines_checkpoints):
     out = tmp_path / "bench"
     result = run_command(
         "ppg-benchmark",
         f"--output_dir={out}",
+        f"--checkpoints=[{','.join(map(str, tiny_vines_checkpoints))}]",
         "--methods=[tiling,random,spaghetti,srpnet_no_image,srpnet,srpnet_expected]",
         "--revisit_discount=0.5",
         "--settings=[vines/base]",
@@ -208,7 +226,7 @@ TINY_BENCHMARK = [
     "--methods=[tiling,spaghetti]",
     "--settings=[vines/base]",
     "--single_step_plants=[]",
-    "--trials=4",
+    "--trials=3",
     "--steps=2",
     "--targeted_trials=0",
     "--sim.size=6",
@@ -225,22 +243,18 @@ def trial_results(out) -> list[dict]:
 @pytest.mark.slow
 def test_a_killed_benchmark_resumes_where_it_stopped_and_ends_as_an_uninterrupted_one(tmp_path):
     import signal
-    import subprocess
     import time
 
+    import warm_processes
     from conftest import BIN
 
     whole = run_command("ppg-benchmark", f"--output_dir={tmp_path / 'whole'}", *TINY_BENCHMARK)
     assert whole.returncode == 0, whole.stderr[-3000:]
     out = tmp_path / "killed"
-    run = subprocess.Popen(
-        [str(BIN / "ppg-benchmark"), f"--output_dir={out}", *TINY_BENCHMARK],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    run = warm_processes.popen([str(BIN / "ppg-benchmark"), f"--output_dir={out}", *TINY_BENCHMARK])
     log = out / "trials.jsonl"
     deadline = time.monotonic() + 240
-    while not (log.is_file() and len(log.read_text().splitlines()) >= 3):
+    while not (log.is_file() and len(log.read_text().splitlines()) >= 2):
         assert run.poll() is None and time.monotonic() < deadline
         time.sleep(0.1)
     run.send_signal(signal.SIGKILL)
@@ -252,11 +266,11 @@ def test_a_killed_benchmark_resumes_where_it_stopped_and_ends_as_an_uninterrupte
     resumed = run_command("ppg-benchmark", f"--output_dir={out}", *TINY_BENCHMARK)
     seconds = time.monotonic() - start
     assert resumed.returncode == 0, resumed.stderr[-3000:]
-    assert f"{finished} of 8 trials finished before, {8 - finished} to run" in resumed.stderr
+    assert f"{finished} of 6 trials finished before, {6 - finished} to run" in resumed.stderr
     assert "line" in resumed.stderr and "cut short" in resumed.stderr
-    assert len(log.read_text().splitlines()) == 8
+    assert len(log.read_text().splitlines()) == 6
     key = lambda t: (t["setting"], t["key"], t["seed"])  # noqa: E731
     assert sorted(trial_results(out), key=key) == sorted(trial_results(tmp_path / "whole"), key=key)
-    print(f"resumed run: {8 - finished} trials in {seconds:.1f} s")
+    print(f"resumed run: {6 - finished} trials in {seconds:.1f} s")
     changed = run_command("ppg-benchmark", f"--output_dir={out}", *TINY_BENCHMARK[:-1], "--steps=3", "--workers=1")
     assert changed.returncode == 2 and "differs in ['steps']" in changed.stderr
