@@ -6,8 +6,9 @@
 - the authors' algorithm: cut every candidate's crop, then the full UNet in batches of 300, float32
   (their exhaustive ``cem_controller`` mode);
 - the naive loop: one full forward pass per candidate, batch 1, float32;
-- the convolutions' achieved GFLOP/s over the whole step, beside a probe that runs the same per-push
-  convolution shapes alone: how far the step is from what this CPU's conv kernels do.
+- the convolutions' achieved GFLOP/s over each precision's whole exhaustive step, beside a probe that runs
+  the same per-push convolution shapes alone: how far the step is from what this CPU's conv kernels do.
+  bfloat16 runs only where the CPU has bfloat16 convolutions.
 
 That the float32 path scores exactly like one forward pass per push, and bfloat16 within a stated
 tolerance, are tests (tests/test_planner.py).
@@ -30,6 +31,7 @@ from lerobot_policy_srpnet import PRETRAINED_DIR, SRPNetPolicy
 
 from ppg_lerobot.model import Crops, crop_at_pushes
 from ppg_lerobot.planning_net import CHANNELS_LAST, PlanningDecoder
+from ppg_lerobot.precision import bf16_is_fast
 from ppg_lerobot.revealed_space import RevealedSpace
 from ppg_lerobot.scorers import MapState, NetworkScorer, PushScorer
 from ppg_lerobot.search import CEMSettings, cem, exhaustive
@@ -117,13 +119,18 @@ def probe_gflops(shapes, batch_size: int, dtype: torch.dtype, repeats: int = 20)
     return flops / seconds / 1e9
 
 
+def planning_dtypes() -> list[torch.dtype]:
+    """float32, and bfloat16 where this CPU runs bfloat16 convolutions (the planner refuses it elsewhere)."""
+    return [torch.float32, *([torch.bfloat16] if bf16_is_fast(torch.device("cpu")) else [])]
+
+
 def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
     policy = load(path)
     setup, space = policy.config.setup, policy.config.setup.action_space
     state, revealed = observation(policy)
     settings = CEMSettings()
     rows = []
-    for dtype in (torch.float32, torch.bfloat16):
+    for dtype in planning_dtypes():
         model = NetworkScorer(
             setup, policy.model, policy.config.reveal_threshold, dtype, policy.config.planner_batch_size
         )
@@ -154,13 +161,12 @@ def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
                     "push": result.push,
                 }
             )
-        if dtype == torch.bfloat16:
-            image = torch.zeros(1, policy.model.inputs.channels, *(policy.config.network_size,) * 2)
-            per_crop, per_push, shapes = conv_flops(model.decoder(torch.device("cpu")), image)
-            step = rows[-2]  # bfloat16 exhaustive
-            crops = len(np.unique(space.grid()[:, :2], axis=0))
-            step["gflops"] = (per_crop * crops + per_push * step["scored"]) / step["seconds"] / 1e9
-            step["probe_gflops"] = probe_gflops(shapes, policy.config.planner_batch_size, dtype)
+        image = torch.zeros(1, policy.model.inputs.channels, *(policy.config.network_size,) * 2)
+        per_crop, per_push, shapes = conv_flops(model.decoder(torch.device("cpu")), image)
+        step = rows[-2]  # this precision's exhaustive step
+        crops = len(np.unique(space.grid()[:, :2], axis=0))
+        step["gflops"] = (per_crop * crops + per_push * step["scored"]) / step["seconds"] / 1e9
+        step["probe_gflops"] = probe_gflops(shapes, policy.config.planner_batch_size, dtype)
     grid = space.grid()
     cem_candidates = grid[np.random.default_rng(0).integers(0, len(grid), settings.iterations * settings.samples)]
     with torch.no_grad():
