@@ -1,8 +1,10 @@
 """The planner's per-push elementwise work on a CPU, fused into one pass each (numba): PyTorch runs every
-elementwise op as its own pass over memory, and at bfloat16 those passes cost more than the convolutions.
+elementwise op as its own pass over memory. At bfloat16 those passes cost more than the convolutions;
+at float32 they were 42 % of a vines CEM step (torch.profiler, AMD EPYC, AVX2).
 
-Tensors are bfloat16 in channels_last, handed over as their raw 16-bit patterns: (B, H, W, C) uint16.
-Arithmetic is in float32; results are rounded to bfloat16 (nearest even), as PyTorch rounds them.
+Tensors are channels_last, (B, H, W, C) flat per push: float32 as they are, bfloat16 as their raw 16-bit
+patterns (uint16). Arithmetic is in float32; bfloat16 results are rounded to nearest even, as PyTorch
+rounds them. Each kernel is compiled once per element type.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import torch
 from llvmlite import ir
 from numba import njit, prange
 from numba.core import types
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
 
 @intrinsic
@@ -35,16 +37,38 @@ def _bits_of_float(typingctx, value):
 
 
 @njit(inline="always")
-def _wide(bits):
+def _bf16_to_float(bits):
     """bfloat16 bit pattern (uint16) -> float32."""
     return _float_of_bits(np.uint32(bits) << np.uint32(16))
 
 
 @njit(inline="always")
-def _narrow(value):
+def _float_to_bf16(value):
     """float32 -> bfloat16 bit pattern, rounded to nearest even."""
     u = _bits_of_float(value)
     return np.uint16((u + np.uint32(0x7FFF) + ((u >> np.uint32(16)) & np.uint32(1))) >> np.uint32(16))
+
+
+def _wide(stored):
+    """A stored element (float32, or a bfloat16 bit pattern) as float32."""
+
+
+def _narrow(value, like):
+    """float32 ``value`` as an element of ``like``'s type (the output array's)."""
+
+
+@overload(_wide, inline="always")
+def _wide_for(stored):
+    if isinstance(stored, types.Float):
+        return lambda stored: stored
+    return lambda stored: _bf16_to_float(stored)
+
+
+@overload(_narrow, inline="always")
+def _narrow_for(value, like):
+    if isinstance(like.dtype, types.Float):
+        return lambda value, like: value
+    return lambda value, like: _float_to_bf16(value)
 
 
 # The up-path arrives in phase form (see ``planning_net.phase_kernel``): y[b, m, n, (2 r + s) * C + c] is
@@ -66,7 +90,7 @@ def _add_relu(y, phase_side, crop_maps, crop_of, bias_map, size, channels, out):
                 src, dst = src_row + n * _4 * c, dst_row + n * _2 * c
                 for k in range(min(_2 * c, (side - _2 * n) * c)):  # an odd size's last column has one pixel
                     v = _wide(phased[src + k]) + _wide(source[dst + k]) + _wide(bias_map[dst + k])
-                    target[dst + k] = _narrow(max(v, np.float32(0.0)))
+                    target[dst + k] = _narrow(max(v, np.float32(0.0)), target)
 
 
 @njit(parallel=True, fastmath=True, cache=True)
@@ -125,11 +149,19 @@ def _count(
         out[b] = total
 
 
-def _bits(x: torch.Tensor) -> np.ndarray:
-    """(B, C, H, W) bfloat16 channels_last -> its (B, H, W, C) uint16 bit patterns, without a copy."""
+FUSED_DTYPES = (torch.float32, torch.bfloat16)
+
+
+def _flat(x: torch.Tensor) -> np.ndarray:
+    """(B, C, H, W) channels_last CPU tensor -> (B, H * W * C) without a copy: float32 as it is, bfloat16 as
+    its uint16 bit patterns."""
     nhwc = x.permute(0, 2, 3, 1)
-    if x.dtype != torch.bfloat16 or x.device.type != "cpu" or not nhwc.is_contiguous():
-        raise ValueError(f"Expected a bfloat16 channels_last CPU tensor, got {x.dtype} {x.device} {x.stride()}")
+    if x.dtype not in FUSED_DTYPES or x.device.type != "cpu" or not nhwc.is_contiguous():
+        raise ValueError(
+            f"Expected a float32 or bfloat16 channels_last CPU tensor, got {x.dtype} {x.device} {x.stride()}"
+        )
+    if x.dtype == torch.float32:
+        return nhwc.numpy().reshape(len(x), -1)
     return nhwc.view(torch.int16).numpy().view(np.uint16).reshape(len(x), -1)
 
 
@@ -156,11 +188,12 @@ def add_relu(
     y: torch.Tensor, crop_maps: torch.Tensor, crop_of: torch.Tensor, bias_map: torch.Tensor, size: int
 ) -> torch.Tensor:
     """relu(shuffled(y) + crop_maps[crop_of] + bias_map), (B, C, size, size) channels_last: ``y`` is the
-    up-path in phase form (B, 4 C, m, m), ``bias_map`` (1, C, size, size); bfloat16 CPU tensors."""
+    up-path in phase form (B, 4 C, m, m), ``bias_map`` (1, C, size, size); CPU tensors of one of
+    ``FUSED_DTYPES``."""
     _threads()
     channels = crop_maps.shape[1]
     out = torch.empty(len(y), channels, size, size, dtype=y.dtype, memory_format=torch.channels_last)
-    _add_relu(_bits(y), y.shape[-1], _bits(crop_maps), crop_of.numpy(), _bits(bias_map)[0], size, channels, _bits(out))
+    _add_relu(_flat(y), y.shape[-1], _flat(crop_maps), crop_of.numpy(), _flat(bias_map)[0], size, channels, _flat(out))
     return out
 
 
@@ -183,11 +216,11 @@ def count_revealed(
     cols, col_weights = resize_taps(size, counted.shape[-1])
     out = np.empty(len(y), np.float32)
     _count(
-        _bits(y),
+        _flat(y),
         y.shape[-1],
-        _bits(crop_maps),
+        _flat(crop_maps),
         crop_of.numpy(),
-        _bits(bias_map)[0],
+        _flat(bias_map)[0],
         size,
         crop_maps.shape[1],
         head.float().numpy(),

@@ -9,7 +9,7 @@ push up to rounding; tested):
 - what does not depend on the push (the skip half of each convolution, the up-sampling bias seen through
   the 3 x 3 zero padding, batch norm folded in) is a per-crop map, computed once per crop;
 - the push-dependent rest (add the per-crop map, ReLU, the 1 x 1 head, bilinear resize, threshold, count)
-  is one fused pass per level (``planning_kernels``, on a CPU in bfloat16).
+  is one fused pass per level (``planning_kernels``, on a CPU, in float32 and in bfloat16).
 
 Weights and activations are in ``dtype`` (bfloat16 on CPUs with AVX-512 BF16 / AMX, and on CUDA) and
 channels_last, converted once when the decoder is built, never inside the per-push loop.
@@ -134,7 +134,7 @@ class PlanningDecoder:
         if net.training:
             raise RuntimeError("PlanningDecoder folds batch norm's running statistics: call .eval() first")
         self.dtype, self.device = dtype, torch.device(device)
-        fused = dtype == torch.bfloat16 and self.device.type == "cpu"
+        fused = self.device.type == "cpu" and dtype in (torch.float32, torch.bfloat16)
         if fused:
             from . import planning_kernels  # numba: compiled on first use, loaded only when planning needs it
 

@@ -370,28 +370,35 @@ def test_crops_encoded_earlier_in_a_planning_step_score_as_fresh_ones():
         assert np.array_equal(scorer(state, pushes, revealed), fresh)
 
 
-def bf16_level(batch=6, channels=8, phase=13, size=25, crops=3, seed=0):
-    """Random bfloat16 inputs of one decoder level, as the planner hands the fused passes them."""
+def decoder_level(dtype, batch=6, channels=8, phase=13, size=25, crops=3, seed=0):
+    """Random inputs of one decoder level in ``dtype``, as the planner hands the fused passes them."""
     g = torch.Generator().manual_seed(seed)
 
-    def bf16(*shape):
-        return torch.randn(*shape, generator=g).to(torch.bfloat16).contiguous(memory_format=torch.channels_last)
+    def tensor(*shape):
+        return torch.randn(*shape, generator=g).to(dtype).contiguous(memory_format=torch.channels_last)
 
-    y = bf16(batch, 4 * channels, phase, phase)
-    crop_maps, bias_map = bf16(crops, channels, size, size), bf16(1, channels, size, size)
+    y = tensor(batch, 4 * channels, phase, phase)
+    crop_maps, bias_map = tensor(crops, channels, size, size), tensor(1, channels, size, size)
     crop_of = torch.randint(0, crops, (batch,), generator=g)
     return y, crop_maps, crop_of, bias_map
 
 
-def test_the_fused_bfloat16_passes_match_their_torch_reference_on_any_cpu():
-    """The numba kernels work on bfloat16 bit patterns and need no bfloat16 hardware: checked everywhere."""
+# (dtype, add_relu's tolerance: one rounding of the sum, count's relative tolerance). bfloat16 needs no
+# bfloat16 hardware: the kernels work on its bit patterns, so both run on every CPU.
+FUSED = {torch.bfloat16: (2**-7, 0.01), torch.float32: (1e-6, 1e-3)}
+
+
+@pytest.mark.parametrize("dtype", list(FUSED), ids=str)
+def test_the_fused_passes_match_their_torch_reference_on_any_cpu(dtype):
     from ppg_lerobot import planning_kernels, planning_net
 
-    y, crop_maps, crop_of, bias_map = bf16_level()
-    fused = planning_kernels.add_relu(y, crop_maps, crop_of, bias_map, 25).float()
+    add_tolerance, count_tolerance = FUSED[dtype]
+    y, crop_maps, crop_of, bias_map = decoder_level(dtype)
+    fused = planning_kernels.add_relu(y, crop_maps, crop_of, bias_map, 25)
+    assert fused.dtype == dtype
     reference = planning_net._add_relu(y.float(), crop_maps.float(), crop_of, bias_map.float(), 25)
     assert fused.shape == reference.shape and (fused >= 0).all()
-    assert torch.allclose(fused, reference, rtol=2**-7, atol=2**-7)  # one bfloat16 rounding of the sum
+    assert torch.allclose(fused.float(), reference, rtol=add_tolerance, atol=add_tolerance)
 
     g = torch.Generator().manual_seed(1)
     head, head_bias = torch.randn(8, generator=g), 0.1
@@ -403,5 +410,8 @@ def test_the_fused_bfloat16_passes_match_their_torch_reference_on_any_cpu():
         )
         reference = planning_net._count(y.float(), *args, scoring_margin)
         assert fused.shape == (6,) and (fused > 0).all()
-        # bfloat16 inputs, float32 arithmetic inside: pixels at the threshold may flip, sums agree closely
-        assert torch.allclose(fused, reference, rtol=0.01, atol=0.005 * 50 * 50), (fused, reference)
+        # float32 arithmetic inside, summed in another order: pixels at the threshold may flip
+        assert torch.allclose(fused, reference, rtol=count_tolerance, atol=count_tolerance * 50 * 50), (
+            fused,
+            reference,
+        )
