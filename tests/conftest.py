@@ -58,10 +58,7 @@ def dracaena_sim():
 
 
 def pytest_sessionstart(session):
-    """The fork server for warm commands, before any test raises pytest's priority (``franky_sim``); under
-    pytest-xdist each worker starts its own and the controller, which runs no test, none."""
-    if session.config.pluginmanager.has_plugin("dsession"):  # xdist's controller
-        return
+    """The fork server for warm commands, before any test raises pytest's priority (``franky_sim``)."""
     warm_processes.start_server()
 
 
