@@ -67,7 +67,7 @@ def label_keys(features: dict) -> list[str]:
     return [k for k in (REVEALED, REVEALED_VALID, HEIGHT_DROP) if k in features]
 
 
-def batch_labels(batch: dict[str, torch.Tensor], metres_per_depth_unit: float) -> BatchLabels:
+def batch_labels(batch: dict[str, torch.Tensor], metres_per_depth_unit: float = 1.0) -> BatchLabels:
     """The labels of a batch as ``lerobot-train`` delivers it, in either layout.
 
     Image labels must still be exactly 0 or 1: LeRobot's image transforms (``--dataset.image_transforms``)

@@ -54,7 +54,7 @@ def plans(robot, policy, n: int, every: int, steps_per_trial: int, rows: list, s
             robot.new_plant()
             policy.reset()
         obs = robot.get_observation()
-        batch = {
+        batch = {  # in the network's units, as its preprocessor gives them
             MAP_RGB_KEY: torch.from_numpy(obs[MAP_RGB]).permute(2, 0, 1)[None].float() / 255,
             MAP_DEPTH_KEY: torch.from_numpy(obs[MAP_DEPTH]).permute(2, 0, 1)[None].float(),
         }
@@ -77,7 +77,6 @@ def main() -> None:
     robot = PPGSimRobot(PPGSimRobotConfig(sim=SimConfig(plant=args.plant, size=args.size, seed=50000)))
     teleop = RandomPushTeleop(RandomPushTeleopConfig(plant=args.plant, seed=50000, pushes_per_trial=10))
     policy = SRPNetPolicy.from_pretrained(PRETRAINED_DIR / args.plant, config=None)
-    policy.config.depth_unit = "m"  # the robot publishes metres
     robot.connect()
     teleop.connect()
     rows: list = []

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import torch
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
-from lerobot_policy_srpnet import SRPNetPolicy
+from lerobot_policy_srpnet import SRPNetPolicy, make_srpnet_pre_post_processors
 from lerobot_policy_srpnet.labelled_crops import expand, load_crops
 from ppg_experiments.experiment import DatasetArgs, LabelledDataset
 
@@ -59,12 +59,13 @@ def samples_per_second(policy, batches, batch_size: int, steps: int) -> float:
 
 def lerobot_batches(policy, data, batch_size: int, workers: int):
     dataset = LeRobotDataset(data.repo_id, root=data.root, episodes=data.episodes["train"])
+    preprocessor, _ = make_srpnet_pre_post_processors(policy.config)
     loader = torch.utils.data.DataLoader(
         dataset, batch_size=batch_size, shuffle=True, num_workers=workers, generator=torch.Generator().manual_seed(0)
     )
     while True:
         for batch in loader:
-            yield policy.crops(batch)
+            yield policy.crops(preprocessor(batch))
 
 
 def memory_batches(crops, batch_size: int):

@@ -218,6 +218,15 @@ def dataset_config(root: Path, **overrides):
     return LabelledDataset.open(DatasetArgs(root.name, str(root))).policy_config(**{**TINY_SRPNET, **overrides})
 
 
+def preprocessed_frames(config, dataset, indices) -> list[dict]:
+    """Dataset frames, each a batch of one, as SRPNet's preprocessor hands them to the policy."""
+    from lerobot_policy_srpnet import make_srpnet_pre_post_processors
+
+    preprocessor, _ = make_srpnet_pre_post_processors(config)
+    frames = [{k: v[None] for k, v in dataset[i].items() if hasattr(v, "ndim")} for i in indices]
+    return [preprocessor(frame) for frame in frames]
+
+
 def project_checkpoint(name: str) -> Path:
     """One of the project's committed SRPNet checkpoints."""
     from lerobot_policy_srpnet import PRETRAINED_DIR

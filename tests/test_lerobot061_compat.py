@@ -13,6 +13,7 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset
 from lerobot.policies.factory import make_pre_post_processors
 from lerobot_policy_srpnet import SRPNetPolicy
+from lerobot_policy_srpnet.processor_srpnet import SRPNetMapInputsStep
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.features import MAP_RGB_KEY, REVEALED
@@ -60,6 +61,7 @@ def test_a_lerobot061_checkpoint_plans_on_a_lerobot061_dataset_with_its_processo
     config = PreTrainedConfig.from_pretrained(CHECKPOINT)
     policy = SRPNetPolicy.from_pretrained(CHECKPOINT, config=config)
     preprocessor, postprocessor = make_pre_post_processors(config, pretrained_path=str(CHECKPOINT))
+    assert [s.depth_unit for s in preprocessor.steps if isinstance(s, SRPNetMapInputsStep)] == ["mm"]  # added
     frame = first_frame(FIXTURES / "vines_labelled")
     assert frame[MAP_RGB_KEY].dtype == torch.float32
     action = postprocessor(policy.select_action(preprocessor(frame)))

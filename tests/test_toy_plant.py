@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import torch
 import toy_plant
-from conftest import DEPTH_ENCODER_OPTION
+from conftest import DEPTH_ENCODER_OPTION, preprocessed_frames
 from lerobot.configs.dataset import DatasetRecordConfig
 from lerobot.configs.video import DepthEncoderConfig
 from lerobot.datasets import LeRobotDataset
 from lerobot.scripts.lerobot_record import RecordConfig, record
-from lerobot_policy_srpnet import SRPNetPolicy
+from lerobot_policy_srpnet import SRPNetPolicy, make_srpnet_pre_post_processors
 from lerobot_robot_ppg import PPGSimRobotConfig, RandomPushTeleopConfig
 from ppg_datasets.label import LabelConfig, label_dataset
 from ppg_experiments.experiment import DatasetArgs, LabelledDataset
@@ -85,12 +85,13 @@ def test_srpnet_trains_a_step_and_plans_on_the_toy_plant(labelled_toy):
     batch = next(iter(torch.utils.data.DataLoader(labelled, batch_size=2)))
     before = [p.detach().clone() for p in policy.parameters()]
     optimizer = torch.optim.Adam(policy.parameters(), lr=1e-3)
-    loss, _ = policy.forward(batch)
+    preprocessor, _ = make_srpnet_pre_post_processors(policy.config)
+    loss, _ = policy.forward(preprocessor(batch))
     loss.backward()
     optimizer.step()
     assert torch.isfinite(loss) and any(not torch.equal(a, b) for a, b in zip(before, policy.parameters(), strict=True))
 
-    frame = {k: v[None] for k, v in labelled[0].items() if isinstance(v, torch.Tensor)}
+    [frame] = preprocessed_frames(policy.config, labelled, [0])
     policy.eval()
     push = Push.from_array(policy.select_action(frame)[0].numpy())
     assert TOY.action_space.is_feasible(push) and push.theta in (0.0, pytest.approx(math.pi))

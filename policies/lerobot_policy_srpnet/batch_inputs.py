@@ -1,6 +1,7 @@
-"""From LeRobot batches to SRPNet's inputs: the crops around each push (with their labels, when the
-batch has them), heights from map depth, and one observation's maps for planning. Shared by the policy
-and by the commands that decode a labelled split once (``labelled_crops``)."""
+"""From preprocessed LeRobot batches (``processor_srpnet``: float RGB, depth in metres) to SRPNet's inputs:
+the crops around each push (with their labels, when the batch has them), heights from map depth, and one
+observation's maps for planning. Shared by the policy and by the commands that decode a labelled split
+once (``labelled_crops``)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from ppg_lerobot.geometry import NO_DEPTH_BELOW_M, MapImages
 from ppg_lerobot.label_storage import batch_labels, has_labels
 from ppg_lerobot.model import Crops, crop_at_pushes, median_blur
 
-from .configuration_srpnet import DEPTH_UNITS, SRPNetConfig
+from .configuration_srpnet import SRPNetConfig
+from .processor_srpnet import MAP_INPUTS_STEP
 
 
 def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> MapImages:
@@ -28,10 +30,8 @@ def observation_maps(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Ma
             f"SRPNet plans one trial at a time; got a batch of {len(rgb)} observations "
             "(run lerobot-eval with --eval.batch_size=1)"
         )
-    rgb = rgb.float() / 255 if not rgb.is_floating_point() else rgb.float()
-    height, valid = map_height(
-        depth.reshape(1, 1, *depth.shape[-2:]), config.depth_unit, config.setup.workspace_map.depth_plane
-    )
+    height, valid = map_height(depth.reshape(1, 1, *depth.shape[-2:]), config.setup.workspace_map.depth_plane)
+    rgb = float_rgb(rgb)
     return MapImages(
         rgb=(rgb[0].permute(1, 2, 0).cpu().numpy() * 255).round().astype(np.uint8),
         height=height[0, 0].cpu().numpy(),
@@ -50,24 +50,27 @@ def check_labelled(features: dict, config: SRPNetConfig) -> None:
         )
 
 
-def map_height(depth: torch.Tensor, depth_unit: str, depth_plane: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """Map depth (B, 1, H, W) in ``depth_unit`` -> height above the surface (m) and where it is valid."""
-    depth_m = depth.float() * DEPTH_UNITS[depth_unit]
-    if not torch.isfinite(depth_m).all():
-        raise ValueError(f"{MAP_DEPTH_KEY} contains non-finite values")
+def float_rgb(rgb: torch.Tensor) -> torch.Tensor:
+    if not rgb.is_floating_point():
+        raise TypeError(f"{MAP_RGB_KEY} arrived as {rgb.dtype}: {PREPROCESSED}")
+    return rgb.float()
+
+
+def map_height(depth_m: torch.Tensor, depth_plane: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Map depth (B, 1, H, W) in metres -> height above the surface (m) and where it is valid."""
+    if depth_m.max() > 2 * depth_plane:
+        raise ValueError(
+            f"{MAP_DEPTH_KEY} reaches {float(depth_m.max()):.1f} m from a plane {depth_plane} m above the surface: "
+            f"{PREPROCESSED}"
+        )
     valid = depth_m >= NO_DEPTH_BELOW_M
-    if not valid.any() and (depth_m > 0).any():  # metres read as mm: every reading under the cut-off
-        raise ValueError(
-            f"{MAP_DEPTH_KEY} has readings but none reaches {NO_DEPTH_BELOW_M} m read as {depth_unit!r}: is the "
-            "depth in metres (a robot's observation, not a decoded dataset)? Pass --policy.depth_unit=m"
-        )
-    if valid.any() and depth_m[valid].max() > 2 * depth_plane:
-        raise ValueError(
-            f"{MAP_DEPTH_KEY} reaches {float(depth_m[valid].max()):.1f} m from a plane {depth_plane} m above the "
-            f"surface: is the depth really in {depth_unit!r}? Set --policy.depth_unit to match "
-            "--dataset.depth_output_unit"
-        )
     return torch.where(valid, depth_plane - depth_m, 0.0), valid[:, 0]
+
+
+PREPROCESSED = (
+    f"SRPNet takes batches through its preprocessor (the {MAP_INPUTS_STEP!r} step: RGB in [0, 1], depth in "
+    "metres); build it with lerobot.policies.make_pre_post_processors"
+)
 
 
 def crops_from_batch(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Crops:
@@ -85,15 +88,14 @@ def crops_from_batch(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Cr
     blur = config.model_inputs.height_scaling.median_blur
     depth = batch[MAP_DEPTH_KEY]
     if blur:  # the median sees the whole map, as at planning time
-        height, depth_valid = map_height(depth, config.depth_unit, wmap.depth_plane)
+        height, depth_valid = map_height(depth, wmap.depth_plane)
         height, depth_valid = crop(median_blur(height, blur)), crop(depth_valid[:, None])[:, 0]
     else:
-        height, depth_valid = map_height(crop(depth), config.depth_unit, wmap.depth_plane)
-    rgb = crop(batch[MAP_RGB_KEY])
-    rgb = rgb.float() / 255 if not rgb.is_floating_point() else rgb.float()
+        height, depth_valid = map_height(crop(depth), wmap.depth_plane)
+    rgb = float_rgb(crop(batch[MAP_RGB_KEY]))
     crops = Crops(rgb=rgb, height=height, depth_valid=depth_valid, actions=actions)
     if has_labels(batch):
-        labels = batch_labels(batch, DEPTH_UNITS[config.depth_unit])
+        labels = batch_labels(batch)  # the height decrease in metres, as preprocessed
         crops.revealed = crop(labels.revealed[:, None])[:, 0]
         crops.valid = crop(labels.valid[:, None])[:, 0] & depth_valid
         if labels.height_drop is not None:

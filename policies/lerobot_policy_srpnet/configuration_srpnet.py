@@ -85,7 +85,9 @@ class SRPNetConfig(PreTrainedConfig):
     val_ap_freq: int = 500
     huber_delta: float = 0.1
     height_loss_weight: float = 1.0
-    depth_unit: str = "mm"  # how map depth reaches the policy: LeRobot decodes to mm unless told "m"
+    # The unit of the map depth the preprocessor receives: mm from a dataset (LeRobot decodes to mm unless
+    # --dataset.depth_output_unit=m), m from the robots and the env (lerobot-rollout, lerobot-eval)
+    depth_unit: str = "mm"
     reveal_threshold: float = PAPER_REVEAL_THRESHOLD  # a pixel counts as revealed at this probability
     # (ppg-srpnet-ablation and ppg-srpnet-ap --calibrated_output set it to the F1-best one on val)
 

@@ -79,7 +79,8 @@ def load_crops(
 
     if not episodes:
         raise ValueError(f"Nothing to decode for {desc!r}: the split of {root} is empty (too few trials labelled?)")
-    dataset = LeRobotDataset(repo_id, root=root, episodes=episodes, depth_output_unit=config.depth_unit)
+    # decoded straight to the network's units: depth in metres, RGB in [0, 1]
+    dataset = LeRobotDataset(repo_id, root=root, episodes=episodes, depth_output_unit="m")
     check_labelled(dataset.meta.features, config)
     keys = [MAP_RGB_KEY, MAP_DEPTH_KEY, "action", *label_keys(dataset.meta.features)]
     loader = torch.utils.data.DataLoader(dataset, batch_size=16, num_workers=num_workers)

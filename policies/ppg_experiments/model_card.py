@@ -54,7 +54,8 @@ def model_card(
         "```bash",
         f"ppg-srpnet-ap --policy_path={repo_id} --dataset.root=<labelled dataset>",
         f"lerobot-train --policy.path={repo_id} --dataset.root=<labelled dataset> --dataset.repo_id=<id>  # fine-tune",
-        f"lerobot-eval --env.type=ppg_sim --env.sim.plant={config.plant} --policy.path={repo_id} --eval.batch_size=1",
+        f"lerobot-eval --env.type=ppg_sim --env.sim.plant={config.plant} --policy.path={repo_id} --policy.depth_unit=m "
+        "--eval.batch_size=1",
         "```",
         "",
         "```bibtex",

@@ -6,8 +6,7 @@ import socket
 import subprocess
 
 import pytest
-import torch
-from conftest import BIN, TINY_SRPNET_FLAGS, lerobot_train
+from conftest import BIN, TINY_SRPNET_FLAGS, lerobot_train, preprocessed_frames
 from lerobot.datasets import LeRobotDataset
 from lerobot_policy_srpnet import SRPNetPolicy
 
@@ -85,8 +84,8 @@ def test_two_processes_train_srpnet_to_a_checkpoint_that_plans(request, tmp_path
     assert "Effective batch size: 2 x 2 dp workers x 1 grad accum = 4" in log  # batch per process x world size
     assert "SRPNet trains in process 0 of 2" in log
     policy = SRPNetPolicy.from_pretrained(tmp_path / "ddp" / "checkpoints" / "000004" / "pretrained_model")
-    frame = LeRobotDataset("local/x", root=labelled)[0]
-    push = policy.select_action({k: v[None] for k, v in frame.items() if isinstance(v, torch.Tensor)})
+    [frame] = preprocessed_frames(policy.config, LeRobotDataset("local/x", root=labelled), [0])
+    push = policy.select_action(frame)
     assert policy.config.setup.action_space.is_feasible(Push.from_array(push[0].numpy()))
     if variant == "vines, full":  # the same total batch in one process learns alike
         single = lerobot_train(labelled, tmp_path / "one", *flags, steps=4, batch_size=4)

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 import warm_processes
-from conftest import BIN, TINY_SRPNET, TINY_SRPNET_FLAGS, dataset_config, lerobot_train
+from conftest import BIN, TINY_SRPNET, TINY_SRPNET_FLAGS, dataset_config, lerobot_train, preprocessed_frames
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset
 from lerobot_policy_srpnet import SRPNetPolicy, make_srpnet_pre_post_processors
@@ -38,14 +38,15 @@ def test_labels_reach_forward_unchanged_through_srpnets_processor(labelled_vines
     preprocessor, _ = make_srpnet_pre_post_processors(config, labelled.meta.stats)
     batch = next(iter(torch.utils.data.DataLoader(labelled, batch_size=2)))
     processed = preprocessor(batch)
-    for key in (REVEALED, "observation.images.map_rgb", "observation.images.map_depth", "action"):
-        assert torch.equal(processed[key], batch[key]), key  # SRPNet scales its own inputs
+    for key in (REVEALED, "observation.images.map_rgb", "action"):
+        assert torch.equal(processed[key], batch[key]), key  # LeRobot decoded RGB and labels in [0, 1]
+    assert torch.equal(processed["observation.images.map_depth"], batch["observation.images.map_depth"] * 1e-3)
     assert processed[REVEALED].shape == (2, 3, 400, 400)  # the label image: red revealed, green valid
     policy = SRPNetPolicy(config)
     loss, parts = policy.forward(processed)
     assert torch.isfinite(loss) and set(parts) == {"ce"}
     # an earlier version's layout (bool arrays) trains to the same loss
-    labels = batch_labels(processed, 1e-3)
+    labels = batch_labels(processed)
     legacy = {**processed, REVEALED: labels.revealed, REVEALED_VALID: labels.valid}
     assert torch.allclose(policy.eval().forward(legacy)[0], policy.forward(processed)[0])
     jittered = {**processed, REVEALED: processed[REVEALED] * 0.9}  # what LeRobot's image transforms do
@@ -57,14 +58,15 @@ def test_the_dracaena_model_learns_the_height_decrease_too(labelled_dracaena, tm
     config = dataset_config(labelled_dracaena)
     labelled = LeRobotDataset("local/dracaena", root=labelled_dracaena)
     batch = next(iter(torch.utils.data.DataLoader(labelled, batch_size=3)))
-    loss, parts = SRPNetPolicy(config).forward(batch)
+    preprocessor, _ = make_srpnet_pre_post_processors(config)
+    loss, parts = SRPNetPolicy(config).forward(preprocessor(batch))
     assert set(parts) == {"ce", "height"} and torch.isfinite(loss)
     # under lerobot-train, to a checkpoint with the height head that plans a feasible push
     result = lerobot_train(labelled_dracaena, tmp_path / "run", "--policy.type=srpnet", *TINY_SRPNET_FLAGS, steps=2)
     assert result.returncode == 0, result.stderr[-3000:]
     policy = SRPNetPolicy.from_pretrained(tmp_path / "run" / "checkpoints" / "000002" / "pretrained_model")
     assert policy.config.predicts_height_drop
-    push = policy.select_action({k: v[None] for k, v in labelled[0].items() if isinstance(v, torch.Tensor)})
+    push = policy.select_action(preprocessed_frames(policy.config, labelled, [0])[0])
     assert policy.config.setup.action_space.is_feasible(Push.from_array(push[0].numpy()))
 
 
@@ -142,11 +144,7 @@ def test_a_checkpoint_trained_in_bfloat16_records_the_request_and_plans_in_float
     config.precision = "float32"  # what --policy.precision=float32 does in a LeRobot CLI
     policy = SRPNetPolicy.from_pretrained(checkpoint, config=config)
     assert policy.reveal_model().dtype == torch.float32 and not policy.model.channels_last
-    frame = {
-        k: v[None]
-        for k, v in LeRobotDataset("local/vines_all", root=labelled_vines)[0].items()
-        if isinstance(v, torch.Tensor)
-    }
+    frame = preprocessed_frames(config, LeRobotDataset("local/vines_all", root=labelled_vines), [0])[0]
     push = policy.select_action(frame)
     assert VINES.action_space.is_feasible(Push.from_array(push[0].numpy()))
 
@@ -158,18 +156,25 @@ def test_a_raw_dataset_is_refused_for_training(recorded_vines, tmp_path):
     assert "lacks the label streams ['observation.revealed']" in result.stderr
 
 
-def test_depth_in_the_wrong_unit_is_named(labelled_vines):
+def test_depth_in_the_wrong_unit_is_named_and_unprocessed_maps_are_refused(labelled_vines):
     config = dataset_config(labelled_vines, depth_unit="m")  # LeRobot's default decodes to mm
     batch = next(
         iter(torch.utils.data.DataLoader(LeRobotDataset("local/vines_all", root=labelled_vines), batch_size=1))
     )
-    with pytest.raises(ValueError, match="is the depth really in 'm'"):
-        SRPNetPolicy(config).forward(batch)
-    from lerobot_policy_srpnet.batch_inputs import map_height
-
-    robot_depth = torch.full((1, 1, 4, 4), 0.95)  # metres, as a robot publishes them
+    preprocessor, _ = make_srpnet_pre_post_processors(config)
+    with pytest.raises(ValueError, match="is the depth in mm"):
+        preprocessor(batch)
+    robot_depth = {"observation.images.map_depth": torch.full((1, 1, 4, 4), 0.95)}  # metres, as robots give
+    preprocessor, _ = make_srpnet_pre_post_processors(dataset_config(labelled_vines))
     with pytest.raises(ValueError, match=r"Pass --policy\.depth_unit=m"):
-        map_height(robot_depth, "mm", depth_plane=1.0)
+        preprocessor(robot_depth)
+    policy = SRPNetPolicy(dataset_config(labelled_vines))
+    with pytest.raises(ValueError, match="takes batches through its preprocessor"):
+        policy.forward(batch)  # mm where the network takes metres
+    uint8 = preprocessed_frames(policy.config, LeRobotDataset("local/vines_all", root=labelled_vines), [0])[0]
+    uint8["observation.images.map_rgb"] = (uint8["observation.images.map_rgb"] * 255).to(torch.uint8)
+    with pytest.raises(TypeError, match="takes batches through its preprocessor"):
+        policy.select_action(uint8)
 
 
 def test_save_and_load_round_trip_and_a_mismatched_checkpoint_is_named(labelled_vines, tmp_path):
@@ -194,7 +199,7 @@ def test_select_action_plans_a_feasible_push_and_keeps_the_revealed_space(labell
     labelled = LeRobotDataset("local/vines_all", root=labelled_vines)
     policy = SRPNetPolicy(dataset_config(labelled_vines, cem_samples=40, revisit_discount=0.5))
     assert policy.chooser.revisit.factor == 0.5
-    frames = [{k: v[None] for k, v in labelled[i].items() if isinstance(v, torch.Tensor)} for i in range(2)]
+    frames = preprocessed_frames(policy.config, labelled, range(2))
     push = policy.select_action(frames[0])
     assert push.shape == (1, 5) and VINES.action_space.is_feasible(Push.from_array(push[0].numpy()))
     start = policy.revealed_space.revealed.copy()
@@ -204,7 +209,7 @@ def test_select_action_plans_a_feasible_push_and_keeps_the_revealed_space(labell
     assert len(policy.chooser.earlier_starts) == 2  # the pushes the revisit discount keeps away from
     policy.reset()
     assert policy.revealed_space.revealed is None and not policy.chooser.earlier_starts
-    batch = {k: torch.cat([frames[0][k], frames[1][k]]) for k in frames[0]}
+    batch = {k: torch.cat([frames[0][k], frames[1][k]]) for k in frames[0] if isinstance(frames[0][k], torch.Tensor)}
     with pytest.raises(ValueError, match="one trial at a time"):
         policy.select_action(batch)
 

@@ -20,6 +20,7 @@ def test_lerobot_eval_runs_trials_and_sums_the_revealed_area(tmp_path, method, c
         "--env.episode_length=2",
         f"--policy.path={project_checkpoint('vines')}",
         "--policy.cem_samples=30",
+        "--policy.depth_unit=m",  # the env gives metres, as the robots do
         f"--policy.method={method}",
         "--policy.device=cpu",
         "--eval.n_episodes=2",
@@ -43,7 +44,7 @@ def test_the_env_rewards_new_space_and_refuses_a_nan_push():
     try:
         obs, info = env.reset(seed=3)
         assert obs["pixels"]["map_rgb"].shape == (*VINES.workspace_map.shape, 3)
-        assert obs["map_depth"].max() > 100  # mm, as LeRobot decodes depth from datasets
+        assert 0.3 < obs["map_depth"].max() < 2  # metres, as the robots give it
         assert info["revealed_fraction"] == 0 and not info["is_success"]
         _, reward, _, truncated, info = env.step(np.array([0.0, 0.1, 0.012, 0.0, 0.15]))
         assert reward > 0 and info["revealed_cm2"] == pytest.approx(reward) and not truncated

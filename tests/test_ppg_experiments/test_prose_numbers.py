@@ -59,3 +59,45 @@ def test_every_figure_with_a_ci_quoted_in_prose_comes_from_a_committed_run(readm
     assert quoted, f"no paired differences quoted in {readme}?"
     unknown = sorted(quoted - derivable_differences())
     assert not unknown, f"{readme} quotes figures no committed run gives: {unknown}"
+
+
+PRETRAINED_README = PRETRAINED_DIR / "README.md"
+
+
+def table_rows(text: str, first_cell: re.Pattern) -> list[list[str]]:
+    """The cells of the markdown table rows whose first cell matches ``first_cell``."""
+    rows = [
+        [c.strip() for c in line.strip().strip("|").split("|")] for line in text.splitlines() if line.startswith("|")
+    ]
+    return [row for row in rows if first_cell.fullmatch(row[0])]
+
+
+def test_the_checkpoint_table_quotes_each_checkpoints_ap_json_and_weights():
+    rows = table_rows(PRETRAINED_README.read_text(), re.compile(r"`(\w+)`"))
+    assert {row[0].strip("`") for row in rows} == {"vines", "vines_no_image", "dracaena", "dracaena_no_image"}
+    for folder, *_, step, val_ap, test_ap, threshold, size in rows:
+        checkpoint = PRETRAINED_DIR / folder.strip("`")
+        ap = json.loads((checkpoint / "ap.json").read_text())
+        config = json.loads((checkpoint / "config.json").read_text())
+        quoted = (int(step), val_ap, test_ap, float(threshold), size)
+        size_mb = (checkpoint / "model.safetensors").stat().st_size / 1e6
+        expected = (ap["best_step"], f"{100 * ap['val_ap']:.1f} %", f"{100 * ap['test_ap']:.1f} %")
+        assert quoted[:3] == expected, folder
+        assert quoted[3] == round(ap["val_f1_threshold"], 3) == round(config["reveal_threshold"], 3), folder
+        assert quoted[4] == f"{size_mb:.1f} MB", folder
+
+
+def test_the_test_ap_table_and_the_val_curves_quote_the_committed_table1_runs():
+    text = PRETRAINED_README.read_text()
+    runs = {path.stem: json.loads(path.read_text()) for path in (PRETRAINED_DIR / "table1").glob("*_seed0*.json")}
+    columns = ["vines_all_cpu_seed0", "vines_all_cpu_200px_seed0_full", "vines_5cm_cpu_seed0", "dracaena_cpu_seed0"]
+    variants = {"SRPNet (full)": "full", "No action": "no_action", "No RGB, no height map": "no_image"}
+    rows = table_rows(text, re.compile("|".join(re.escape(v) for v in variants)))
+    assert len(rows) == 3
+    for label, *cells in rows:
+        for column, cell in zip(columns, cells[: len(columns)], strict=True):
+            result = runs[column]["results"].get(variants[label])
+            assert cell.strip("*") == ("-" if result is None else f"{100 * result['test_ap']:.1f}"), (label, column)
+    for name, column in (("vines_all cpu", "vines_all_cpu_seed0"), ("cpu_200px", "vines_all_cpu_200px_seed0_full")):
+        curve = ", ".join(f"{100 * h['val_ap']:.1f}" for h in runs[column]["results"]["full"]["history"])
+        assert re.sub(r"\s+", " ", f"{name} {curve}") in re.sub(r"\s+", " ", text), name

@@ -2,7 +2,9 @@
 area it newly revealed (cm^2, by the plant's label rule, inside the region of interest), and an episode
 is a trial of ``episode_length`` pushes on a fresh plant (the seed that ``lerobot-eval`` passes).
 
-    lerobot-eval --env.type=ppg_sim --env.sim.plant=vines --policy.path=... --eval.n_episodes=10 --eval.batch_size=1
+    lerobot-eval --env.type=ppg_sim --env.sim.plant=vines --policy.path=... --policy.depth_unit=m \
+        --eval.n_episodes=10 --eval.batch_size=1
+Map depth is in metres, as the robots give it (``--policy.depth_unit=m``; datasets decode to mm).
 ``lerobot-eval``'s summed reward is then the cumulative revealed area of the paper's 10-step trials.
 A trial succeeds (``is_success``, lerobot-eval's ``pc_success``) once it has revealed ``success_fraction``
 of the space hidden at its start, in the region of interest or the target (default: the plant's, vines
@@ -27,8 +29,6 @@ from ppg_lerobot.labels import check_rule
 from ppg_lerobot.plants import plant_setup
 from ppg_lerobot.sim import PlantSim, SimConfig
 from ppg_lerobot.trials import RevealedArea
-
-DEPTH_UNIT_MM = 1000.0  # map depth reaches the policy in mm, as LeRobot decodes it from datasets
 
 
 class PPGRevealEnv(gym.Env):
@@ -101,7 +101,7 @@ class PPGRevealEnv(gym.Env):
         seen = self.sim.observe(with_exact_maps=True)
         self.last_rgb = seen.maps.rgb
         state = SceneState(seen.tool_position, *self.scene_codes, self.sim.seed, self.pushes)
-        depth = self.setup.workspace_map.height_to_depth(seen.maps.height, seen.maps.valid) * DEPTH_UNIT_MM
+        depth = self.setup.workspace_map.height_to_depth(seen.maps.height, seen.maps.valid)  # metres, as the robots
         return {
             "pixels": {MAP_RGB: seen.maps.rgb},
             MAP_DEPTH: depth[..., None].astype(np.float32),
