@@ -276,6 +276,22 @@ def finished_trials(out: Path, cfg: BenchmarkConfig) -> list[dict]:
     return records
 
 
+def spread_plants(jobs: list[Job], workers: int) -> list[Job]:
+    """The jobs in an order where the trials that run at once are on different plants: each plant is built
+    and settled once (a worker meeting it again restores it, or loads it from the settled-scene cache),
+    not by every worker at the same moment."""
+    by_plant: dict[tuple, list[Job]] = {}
+    for job in jobs:
+        by_plant.setdefault((job.experiment, job.setting.name, job.seed), []).append(job)
+    plants = list(by_plant.values())
+    ordered = []
+    for start in range(0, len(plants), max(1, workers)):
+        block = plants[start : start + workers]
+        for i in range(max(len(p) for p in block)):
+            ordered.extend(p[i] for p in block if i < len(p))
+    return ordered
+
+
 def run_benchmark(cfg: BenchmarkConfig) -> dict:
     jobs = jobs_of(cfg)
     out = Path(cfg.output_dir)
@@ -291,6 +307,7 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
         logger.info(
             "Resuming %s: %d of %d trials finished before, %d to run", out, len(jobs) - len(todo), len(jobs), len(todo)
         )
+    todo = spread_plants(todo, cfg.workers)
     context = multiprocessing.get_context("spawn")  # MuJoCo's EGL renderer does not survive fork
     log = out / TRIALS_FILE  # every finished trial at once, so an interrupted run keeps them
     with context.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg,)) as pool, log.open("a") as sink:

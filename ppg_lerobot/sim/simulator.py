@@ -29,6 +29,7 @@ from ..geometry import (
     make_workspace_maps,
 )
 from ..plants import get_plant, plant_setup
+from . import scene_cache
 from .config import SimConfig, check_sim_config
 from .rendering import headless_renderer
 from .scene import (
@@ -140,8 +141,14 @@ class PlantSim:
 
     def _build(self, seed: int) -> None:
         self.close()
-        scene = self.scene = build_scene(self.config, seed)
-        self.model = mujoco.MjModel.from_xml_string(scene.xml)
+        key = scene_cache.scene_key(self.config, seed)
+        cached = scene_cache.load(key)
+        if cached is None:
+            self.scene = build_scene(self.config, seed)
+            self.model = mujoco.MjModel.from_xml_string(self.scene.xml)
+        else:
+            self.scene, self.model, self._settled = cached
+        scene = self.scene
         self.data = mujoco.MjData(self.model)
         self.seed = seed
         self._base_damping = self.model.dof_damping.copy()
@@ -151,9 +158,12 @@ class PlantSim:
         self._plant_mocap = self.model.body(PLANT_BASE_BODY).mocapid[0] if scene.wobble is not None else None
         self._camera_id = self.model.camera(scene.camera_name).id
         self._geom_classes = self._classify_geoms()
-        self._set_sleep_lengths()
-        self._presettle()
-        self._settled = copy.copy(self.data)
+        if cached is None:
+            self._set_sleep_lengths()
+            self._presettle()
+            self._settled = copy.copy(self.data)
+            scene_cache.store(key, scene, self.model, self._settled)
+        mujoco.mj_copyData(self.data, self.model, self._settled)
         self._renderer = headless_renderer(self.model, self.config.camera_height, self.config.camera_width)
         mujoco.mj_forward(self.model, self.data)
         self.camera = self._camera_model()

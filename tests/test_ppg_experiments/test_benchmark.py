@@ -274,3 +274,18 @@ def test_a_killed_benchmark_resumes_where_it_stopped_and_ends_as_an_uninterrupte
     print(f"resumed run: {6 - finished} trials in {seconds:.1f} s")
     changed = run_command("ppg-benchmark", f"--output_dir={out}", *TINY_BENCHMARK[:-1], "--steps=3", "--workers=1")
     assert changed.returncode == 2 and "differs in ['steps']" in changed.stderr
+
+
+def test_trials_running_at_once_are_on_different_plants_and_none_is_dropped():
+    from ppg_experiments.benchmark import BenchmarkConfig, jobs_of, spread_plants
+
+    cfg = BenchmarkConfig(settings=["vines/base"], methods=["tiling", "spaghetti", "srpnet"], trials=4)
+    cfg.single_step_trials = cfg.targeted_trials = 0
+    jobs = jobs_of(cfg)
+    ordered = spread_plants(jobs, workers=2)
+    assert sorted(map(repr, ordered)) == sorted(map(repr, jobs))
+    seeds = [job.seed for job in ordered]
+    assert seeds[:2] == [cfg.seed, cfg.seed + 1]  # the first two workers build two plants, not one twice
+    assert all(a != b for a, b in zip(seeds[::2], seeds[1::2], strict=True))  # two plants at a time
+    for seed in set(seeds):  # each plant's methods in their order
+        assert [j.method for j in ordered if j.seed == seed] == [j.method for j in jobs if j.seed == seed]

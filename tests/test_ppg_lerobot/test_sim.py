@@ -1,7 +1,9 @@
 import json
 import math
+import os
 import subprocess
 import sys
+import zlib
 from dataclasses import replace
 
 import numpy as np
@@ -30,9 +32,13 @@ print(digest.hexdigest())
 """
 
 
-def fingerprint(config: dict) -> str:
+def fingerprint(config: dict, **env: str) -> str:
     out = subprocess.run(
-        [sys.executable, "-c", FINGERPRINT, json.dumps(config)], capture_output=True, text=True, check=True
+        [sys.executable, "-c", FINGERPRINT, json.dumps(config)],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, **env},
     )
     return out.stdout.strip().splitlines()[-1]
 
@@ -43,6 +49,38 @@ def test_same_seed_and_pushes_give_bit_identical_images_across_processes():
     first, second = fingerprint(config), fingerprint(config)
     assert first == second
     assert fingerprint({**config, "seed": 6}) != first
+
+
+@pytest.mark.slow
+def test_a_scene_from_the_cache_pushes_and_renders_bitwise_like_a_fresh_build(tmp_path):
+    config = {"plant": "vines", "size": 8, "camera_width": 96, "camera_height": 96, "seed": 5}
+    cache = tmp_path / "scenes"
+    built = fingerprint(config, PPG_SCENE_CACHE=str(cache))  # builds, settles and stores the scene
+    [entry] = cache.glob("*.pkl.z")
+    stored = entry.read_bytes()
+    assert fingerprint(config, PPG_SCENE_CACHE=str(cache)) == built  # loaded, not rebuilt
+    assert entry.read_bytes() == stored  # a load stores nothing
+    assert fingerprint(config, PPG_SCENE_CACHE="off") == built and list(cache.glob("*.pkl.z")) == [entry]
+    entry.write_bytes(stored[: len(stored) // 2])  # a truncated file: rebuilt and replaced
+    assert fingerprint(config, PPG_SCENE_CACHE=str(cache)) == built
+    assert len(zlib.decompress(entry.read_bytes())) == len(zlib.decompress(stored))  # whole again
+
+
+def test_the_scene_cache_key_covers_what_a_settled_scene_depends_on():
+    from ppg_lerobot.sim import SimConfig
+    from ppg_lerobot.sim.scene_cache import scene_key
+
+    base = SimConfig(plant="vines", size=6)
+    key = scene_key(base, 5)
+    assert scene_key(replace(base, camera_width=64, sensor=SensorConfig(enabled=False)), 5) == key  # no physics
+    others = [
+        scene_key(base, 6),
+        scene_key(replace(base, size=7), 5),
+        scene_key(replace(base, variant="sparse"), 5),
+        scene_key(replace(base, sleep=False), 5),
+        scene_key(SimConfig(plant="dracaena", size=6), 5),
+    ]
+    assert key not in others and len(set(others)) == len(others)
 
 
 def test_observation_is_consistent_with_ground_truth(vines_sim):
