@@ -1,4 +1,5 @@
-"""Rigid alignment of the plant before and after a push (open3d: FPFH + RANSAC, then point-to-point ICP).
+"""Rigid alignment of the plant before and after a push (open3d): point-to-point ICP from the identity,
+coarse to fine, and the global search (FPFH + RANSAC, then ICP) only where that local fit is poor.
 
 The Dracaena wobbles as a whole when pushed (paper Sec. S2.3): without discounting that motion, every
 leaf edge would look like revealed space. The clouds are the plant's points of the workspace height maps
@@ -22,7 +23,17 @@ class RegistrationParams:
     feature_radius: float = 0.05
     ransac_distance: float = 0.015
     icp_distance: float = 0.01
+    coarse_icp_distance: float = 0.03  # m: the first, coarse ICP pass from the identity
     seed: int = 0  # RANSAC is random; a fixed seed makes labels reproducible
+    # The local fit from the identity is kept when it fits this share of the points and moves the plant
+    # less than a push can (the simulated Dracaena: at most 2.3 deg and 8.5 mm a push); otherwise the
+    # global search runs. ``local_first=False`` always runs it (the labels of earlier versions). On
+    # scene seeds 2100-2109 (60 pushes, sensor model on) every local fit was within 5 mm and 1 deg of the
+    # true wobble, at fitness 0.54 to 1; a pushed leaf lowers the fitness, not the fit.
+    local_first: bool = True
+    min_local_fitness: float = 0.5
+    max_rotation_deg: float = 5.0
+    max_shift_m: float = 0.03
 
 
 DEFAULT_REGISTRATION = RegistrationParams()
@@ -33,6 +44,7 @@ class Registration:
     transform: np.ndarray  # 4x4, maps the before cloud onto the after cloud (workspace frame)
     fitness: float  # fraction of before points with an after point within icp_distance
     rmse: float
+    search: str = "global"  # "local": ICP from the identity sufficed; "global": FPFH + RANSAC ran
 
 
 def plant_points(maps: MapImages, wmap: WorkspaceMap, min_height: float) -> np.ndarray:
@@ -61,19 +73,23 @@ def _features(cloud, params: RegistrationParams):
 
 
 def register(before: np.ndarray, after: np.ndarray, params: RegistrationParams = DEFAULT_REGISTRATION) -> Registration:
-    """Align two plant clouds: global FPFH + RANSAC, refined by point-to-point ICP.
-
-    ICP is also started from the identity, and the better of the two refinements kept: the wobble is
-    small, so the identity is a good start whenever RANSAC's global guess is poor.
-    """
+    """Align two plant clouds. The wobble is small, so ICP from the identity (coarse, then fine) usually
+    finds it; where that fit is poor or implausible, the global search (FPFH + RANSAC) runs and ICP
+    refines its guess and the identity, keeping the better."""
     import open3d as o3d
 
-    reg = o3d.pipelines.registration
     if len(before) < 30 or len(after) < 30:
         raise ValueError(f"Too few plant points to align ({len(before)} before, {len(after)} after)")
-    o3d.utility.random.seed(params.seed)
     src, dst = _cloud(before), _cloud(after)
     src_coarse, dst_coarse = src.voxel_down_sample(params.voxel), dst.voxel_down_sample(params.voxel)
+    src_fine, dst_fine = src.voxel_down_sample(params.fine_voxel), dst.voxel_down_sample(params.fine_voxel)
+    if params.local_first:
+        coarse = _icp(src_coarse, dst_coarse, np.eye(4), params.coarse_icp_distance)
+        local = _icp(src_fine, dst_fine, np.asarray(coarse.transformation), params.icp_distance)
+        if local.fitness >= params.min_local_fitness and _plausible(np.asarray(local.transformation), params):
+            return _result(local, "local")
+    reg = o3d.pipelines.registration
+    o3d.utility.random.seed(params.seed)
     ransac = reg.registration_ransac_based_on_feature_matching(
         src_coarse,
         dst_coarse,
@@ -86,16 +102,25 @@ def register(before: np.ndarray, after: np.ndarray, params: RegistrationParams =
         [reg.CorrespondenceCheckerBasedOnDistance(params.ransac_distance)],
         reg.RANSACConvergenceCriteria(100_000, 0.999),
     )
-    src_fine, dst_fine = src.voxel_down_sample(params.fine_voxel), dst.voxel_down_sample(params.fine_voxel)
+    refined = [_icp(src_fine, dst_fine, start, params.icp_distance) for start in (ransac.transformation, np.eye(4))]
+    return _result(max(refined, key=lambda icp: (icp.fitness, -icp.inlier_rmse)), "global")
+
+
+def _icp(src, dst, start: np.ndarray, distance: float):
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
     criteria = reg.ICPConvergenceCriteria(relative_fitness=1e-7, relative_rmse=1e-7, max_iteration=60)
-    best = None
-    for start in (ransac.transformation, np.eye(4)):
-        icp = reg.registration_icp(
-            src_fine, dst_fine, params.icp_distance, start, reg.TransformationEstimationPointToPoint(), criteria
-        )
-        if best is None or (icp.fitness, -icp.inlier_rmse) > (best.fitness, -best.inlier_rmse):
-            best = icp
-    return Registration(np.asarray(best.transformation).copy(), float(best.fitness), float(best.inlier_rmse))
+    return reg.registration_icp(src, dst, distance, start, reg.TransformationEstimationPointToPoint(), criteria)
+
+
+def _plausible(transform: np.ndarray, params: RegistrationParams) -> bool:
+    angle = np.degrees(np.arccos(np.clip((np.trace(transform[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+    return angle <= params.max_rotation_deg and np.linalg.norm(transform[:3, 3]) <= params.max_shift_m
+
+
+def _result(icp, search: str) -> Registration:
+    return Registration(np.asarray(icp.transformation).copy(), float(icp.fitness), float(icp.inlier_rmse), search)
 
 
 def rigid_error(estimate: np.ndarray, truth: np.ndarray, at: np.ndarray) -> tuple[float, float]:

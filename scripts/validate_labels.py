@@ -58,6 +58,8 @@ def main(argv: list[str] | None = None) -> dict:
         "dracaena_rotation_error_deg_median": float(np.median([c.rotation_error_deg for c in dracaena])),
         "dracaena_rotation_error_deg_max": float(np.max([c.rotation_error_deg for c in dracaena])),
         "dracaena_pushes": len(dracaena),
+        "dracaena_label_s_median": float(np.median([c.label_s for c in dracaena])),
+        "dracaena_label_s_max": float(np.max([c.label_s for c in dracaena])),
     }
     args.output.mkdir(parents=True, exist_ok=True)
     records = {
@@ -73,7 +75,8 @@ def main(argv: list[str] | None = None) -> dict:
         f"dracaena alignment vs known wobble: {summary['dracaena_within_5mm_1deg']:.0%} of {len(dracaena)} pushes "
         f"within 5 mm and 1 deg (median {summary['dracaena_translation_error_mm_median']:.2f} mm, "
         f"{summary['dracaena_rotation_error_deg_median']:.2f} deg; max {summary['dracaena_translation_error_mm_max']:.2f} mm, "
-        f"{summary['dracaena_rotation_error_deg_max']:.2f} deg)"
+        f"{summary['dracaena_rotation_error_deg_max']:.2f} deg); labelling a push took "
+        f"{summary['dracaena_label_s_median']:.2f} s (median; max {summary['dracaena_label_s_max']:.2f} s)"
     )
     return summary
 

@@ -46,3 +46,27 @@ def test_unknown_rule_and_mismatched_maps_are_named():
         reveal("vines_1cm", a, a, None)
     with pytest.raises(ValueError, match="Map shapes differ"):
         revealed_board(a, maps(np.zeros((3, 2, 3), np.uint8)))
+
+
+@pytest.mark.parametrize(
+    ("yaw_deg", "shift_m", "search"),
+    [(1.5, (0.005, -0.004), "local"), (25.0, (0.01, 0.0), "global")],  # a push's wobble; beyond any
+)
+def test_the_plant_alignment_recovers_a_rigid_motion_locally_or_globally(dracaena_sim, yaw_deg, shift_m, search):
+    from dataclasses import replace
+
+    from ppg_lerobot.registration import DEFAULT_REGISTRATION, plant_points, register, rigid_error
+    from ppg_lerobot.sim.scene import rotation_zyx
+
+    before = plant_points(dracaena_sim.observe().maps, dracaena_sim.setup.workspace_map, 0.03)
+    truth = np.eye(4)
+    truth[:3, :3] = rotation_zyx(np.radians(yaw_deg), 0.0, 0.0)
+    truth[:3, 3] = [*shift_m, 0.0]
+    after = before @ truth[:3, :3].T + truth[:3, 3]
+    found = register(before, after)
+    assert found.search == search
+    t_err, r_err = rigid_error(found.transform, truth, np.array([0.0, 0.0, 0.3]))
+    assert t_err < 1e-3 and r_err < 0.1
+    always_global = register(before, after, replace(DEFAULT_REGISTRATION, local_first=False))
+    assert always_global.search == "global"
+    assert np.allclose(always_global.transform, truth, atol=2e-3)
