@@ -47,6 +47,7 @@ from ppg_lerobot.labels import Label, LabelRule, check_rule
 from ppg_lerobot.plants import PlantSetup
 
 from .hub import publish
+from .label_workers import check_workers, label_trials
 from .reading import LABELS_FILE, DatasetReadError, open_dataset
 from .schema import InteractionLog, SchemaError, check_interaction_log, plant_of
 from .splits import SPLITS, split_episodes
@@ -80,6 +81,10 @@ class LabelConfig:
     push_to_hub: bool = False
     private: bool = False
     tags: list[str] = field(default_factory=list)
+    # Processes that decode and label trials while this one writes them (0: all in this process). The
+    # labels are the same either way. On 2 cores they were slower: 52 Dracaena pushes at 2.05 pushes/s in
+    # this process, 1.56 with one worker, 1.47 with two (AMD EPYC); worth it where cores are spare.
+    workers: int = 0
 
 
 @dataclass
@@ -275,6 +280,7 @@ def _check_paths(cfg: LabelConfig) -> tuple[Path, Path]:
     source_root, target_root = Path(cfg.source_root), Path(cfg.target_root)
     if target_root.resolve() == source_root.resolve():
         raise ValueError("The target must differ from the source: the source is never modified")
+    check_workers(cfg.workers)  # a negative count fails here, before anything is read
     if cfg.map_storage not in MAP_STORAGES:
         raise ValueError(f"--map_storage must be one of {MAP_STORAGES}, got {cfg.map_storage!r}")
     if target_root.exists() and not cfg.overwrite:
@@ -299,7 +305,7 @@ def label_dataset(cfg: LabelConfig) -> dict:
     partial = target_root.parent / f".{target_root.name}.partial"
     shutil.rmtree(partial, ignore_errors=True)
     partial.parent.mkdir(parents=True, exist_ok=True)
-    origin, stats = _write_labelled(job, repo_id, partial, groups, labelled_trials)
+    origin, stats = _write_labelled(cfg, job, repo_id, partial, groups, labelled_trials)
     summary = _summary(cfg, repo_id, job, groups, origin, stats, skipped, incomplete)
     (partial / LABELS_FILE).write_text(json.dumps(summary, indent=2))
     write_checksums(partial)
@@ -312,7 +318,9 @@ def label_dataset(cfg: LabelConfig) -> dict:
     return summary
 
 
-def _write_labelled(job: LabelJob, repo_id: str, partial: Path, groups, labelled_trials: list[RecordedTrial]):
+def _write_labelled(
+    cfg: LabelConfig, job: LabelJob, repo_id: str, partial: Path, groups, labelled_trials: list[RecordedTrial]
+):
     """Write the labelled episodes, split by split, into ``partial``; removed again on any failure."""
     from lerobot.configs.video import DepthEncoderConfig
     from lerobot.datasets import LeRobotDataset
@@ -332,12 +340,19 @@ def _write_labelled(job: LabelJob, repo_id: str, partial: Path, groups, labelled
             depth_encoder=DepthEncoderConfig(extra_options={"x265-params": DEPTH_X265_PARAMS}),
         )
         total = sum(len(t.pushes) for t in labelled_trials)
-        with tqdm(total=total, desc=f"labelling ({job.rule_name})", unit="push") as progress:
+        order = [labelled_trials[k] for name in SPLITS for group in groups[name] for k in group]
+        labelled = label_trials(cfg, job, order)  # in this order, from the workers
+        workers = check_workers(cfg.workers)
+        desc = f"labelling ({job.rule_name}" + (f", {workers} workers)" if workers else ")")
+        with tqdm(total=total, desc=desc, unit="push") as progress, contextlib.closing(labelled):
             for name in SPLITS:
                 ranges[name] = [len(origin), len(origin)]
                 for group in groups[name]:
-                    for k in group:
-                        _label_trial(job, out, labelled_trials[k], stats, progress)
+                    for _ in group:
+                        for frame, push_stats in next(labelled):
+                            out.add_frame(frame)
+                            stats.append(push_stats)
+                            progress.update()
                     out.save_episode()
                     origin.append([job.origin(k, labelled_trials[k]) for k in group])
                 ranges[name][1] = len(origin)
@@ -355,9 +370,9 @@ def _write_labelled(job: LabelJob, repo_id: str, partial: Path, groups, labelled
     return origin, stats
 
 
-def _label_trial(job: LabelJob, out, trial: RecordedTrial, stats: list[PushStats], progress) -> None:
-    previous = None
-    setup = job.setup
+def trial_frames(job: LabelJob, trial: RecordedTrial) -> list[tuple[dict, PushStats]]:
+    """The labelled frame of every push of ``trial`` and its statistics (in a worker, or in-process)."""
+    previous, frames, setup = None, [], job.setup
     for i in trial.pushes:
         where = f"{job.root} frame {i}"
         before_item = previous[1] if previous is not None and previous[0] == i else _read(job.source, i, where)
@@ -365,11 +380,11 @@ def _label_trial(job: LabelJob, out, trial: RecordedTrial, stats: list[PushStats
         before = frame_maps(before_item, setup, where)
         after = frame_maps(after_item, setup, f"{job.root} frame {i + 1}")
         label = job.rule.reveal(before, after, setup.workspace_map)
-        out.add_frame(_output_frame(before_item, job.features, label))
         push = job.log.push(before_item[ACTION_KEY].numpy())
-        stats.append(PushStats(math.degrees(push.theta), setup.area_cm2(label.revealed), int(label.revealed.sum())))
+        stats = PushStats(math.degrees(push.theta), setup.area_cm2(label.revealed), int(label.revealed.sum()))
+        frames.append((_output_frame(before_item, job.features, label), stats))
         previous = (i + 1, after_item)
-        progress.update()
+    return frames
 
 
 def _read(source, index: int, where: str) -> dict:
