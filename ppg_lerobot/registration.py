@@ -19,17 +19,21 @@ from .geometry import MapImages, WorkspaceMap
 class RegistrationParams:
     min_plant_height: float = 0.03  # m above the ground: lower points are ground
     voxel: float = 0.01  # m, for features and RANSAC
-    fine_voxel: float = 0.004  # m, for ICP
+    fine_voxel: float = 0.006  # m, for the fine ICP (0.004 before: 2.2x the time, the same errors)
     feature_radius: float = 0.05
     ransac_distance: float = 0.015
     icp_distance: float = 0.01
     coarse_icp_distance: float = 0.03  # m: the first, coarse ICP pass from the identity
+    icp_iterations: int = 30  # at most, each pass; it stops earlier once fitness and RMSE change by less
+    icp_relative_change: float = 1e-6  # than this
     seed: int = 0  # RANSAC is random; a fixed seed makes labels reproducible
     # The local fit from the identity is kept when it fits this share of the points and moves the plant
     # less than a push can (the simulated Dracaena: at most 2.3 deg and 8.5 mm a push); otherwise the
     # global search runs. ``local_first=False`` always runs it (the labels of earlier versions). On
     # scene seeds 2100-2109 (60 pushes, sensor model on) every local fit was within 5 mm and 1 deg of the
-    # true wobble, at fitness 0.54 to 1; a pushed leaf lowers the fitness, not the fit.
+    # true wobble, at fitness 0.54 to 1; a pushed leaf lowers the fitness, not the fit. The fine voxel and
+    # the ICP's stopping were set on the same seeds: 0.09 s a push against 0.20, median error 0.69 mm
+    # either way (AMD EPYC, 2 cores, beside another job).
     local_first: bool = True
     min_local_fitness: float = 0.5
     max_rotation_deg: float = 5.0
@@ -84,8 +88,8 @@ def register(before: np.ndarray, after: np.ndarray, params: RegistrationParams =
     src_coarse, dst_coarse = src.voxel_down_sample(params.voxel), dst.voxel_down_sample(params.voxel)
     src_fine, dst_fine = src.voxel_down_sample(params.fine_voxel), dst.voxel_down_sample(params.fine_voxel)
     if params.local_first:
-        coarse = _icp(src_coarse, dst_coarse, np.eye(4), params.coarse_icp_distance)
-        local = _icp(src_fine, dst_fine, np.asarray(coarse.transformation), params.icp_distance)
+        coarse = _icp(src_coarse, dst_coarse, np.eye(4), params.coarse_icp_distance, params)
+        local = _icp(src_fine, dst_fine, np.asarray(coarse.transformation), params.icp_distance, params)
         if local.fitness >= params.min_local_fitness and _plausible(np.asarray(local.transformation), params):
             return _result(local, "local")
     reg = o3d.pipelines.registration
@@ -102,15 +106,17 @@ def register(before: np.ndarray, after: np.ndarray, params: RegistrationParams =
         [reg.CorrespondenceCheckerBasedOnDistance(params.ransac_distance)],
         reg.RANSACConvergenceCriteria(100_000, 0.999),
     )
-    refined = [_icp(src_fine, dst_fine, start, params.icp_distance) for start in (ransac.transformation, np.eye(4))]
+    starts = (ransac.transformation, np.eye(4))
+    refined = [_icp(src_fine, dst_fine, start, params.icp_distance, params) for start in starts]
     return _result(max(refined, key=lambda icp: (icp.fitness, -icp.inlier_rmse)), "global")
 
 
-def _icp(src, dst, start: np.ndarray, distance: float):
+def _icp(src, dst, start: np.ndarray, distance: float, params: RegistrationParams):
     import open3d as o3d
 
     reg = o3d.pipelines.registration
-    criteria = reg.ICPConvergenceCriteria(relative_fitness=1e-7, relative_rmse=1e-7, max_iteration=60)
+    change, iterations = params.icp_relative_change, params.icp_iterations
+    criteria = reg.ICPConvergenceCriteria(relative_fitness=change, relative_rmse=change, max_iteration=iterations)
     return reg.registration_icp(src, dst, distance, start, reg.TransformationEstimationPointToPoint(), criteria)
 
 

@@ -4,20 +4,28 @@
     python scripts/speed_labels.py --pairs 40 [--dataset-root data/ppg_vines --dataset-repo-id me/ppg_vines]
 
 Rule timings exclude simulating and decoding: they time ``ppg_lerobot.labels.reveal`` on maps already in
-memory. The optional dataset run times ``ppg-label`` end to end (decoding, labelling, encoding, writing).
+memory. The optional dataset run times ``ppg-label`` end to end (decoding, labelling, encoding, writing). The
+Dracaena's alignment alone is timed as today and as earlier versions made it, on the same clouds.
 """
 
 import argparse
 import shutil
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from ppg_lerobot.actions import sample_grid_pushes
 from ppg_lerobot.labels import reveal
+from ppg_lerobot.registration import DEFAULT_REGISTRATION, plant_points, register
 from ppg_lerobot.sim import PlantSim, SimConfig
+
+# The alignment of earlier versions: FPFH + RANSAC on every push, ICP at 4 mm voxels, 60 iterations
+EARLIER = replace(
+    DEFAULT_REGISTRATION, local_first=False, fine_voxel=0.004, icp_iterations=60, icp_relative_change=1e-7
+)
 
 
 def push_pairs(plant: str, n: int, seed: int):
@@ -55,7 +63,17 @@ def main(argv: list[str] | None = None) -> None:
         print(f"| {rule} | {len(vine_pairs)} | {s:.4f} | {1 / s:.0f} | >= 20 pushes/s |")
     dracaena, dracaena_pairs = push_pairs("dracaena", args.pairs, args.seed)
     s = time_rule("dracaena", dracaena, dracaena_pairs)
-    print(f"| dracaena (FPFH + RANSAC + ICP) | {len(dracaena_pairs)} | {s:.3f} | {1 / s:.1f} | <= 0.5 s/push |")
+    print(f"| dracaena | {len(dracaena_pairs)} | {s:.3f} | {1 / s:.1f} | >= 8 pushes/s |")
+    clouds = [
+        [plant_points(maps, dracaena.workspace_map, DEFAULT_REGISTRATION.min_plant_height) for maps in pair]
+        for pair in dracaena_pairs
+    ]
+    print("\n| Dracaena alignment alone | seconds per push | global searches |\n|---|---|---|")
+    for label, params in (("local first (today)", DEFAULT_REGISTRATION), ("global every push (before)", EARLIER)):
+        t0 = time.perf_counter()
+        searches = [register(before, after, params).search for before, after in clouds]
+        elapsed = (time.perf_counter() - t0) / len(clouds)
+        print(f"| {label} | {elapsed:.3f} | {searches.count('global')} of {len(clouds)} |")
 
     if args.dataset_root is not None:
         from ppg_datasets.label import LabelConfig, label_dataset

@@ -12,7 +12,7 @@ from ppg_datasets.label import DatasetReadError, LabelConfig, label_dataset
 from ppg_datasets.schema import SchemaError
 from ppg_datasets.splits import split_episodes
 
-from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED
+from ppg_lerobot.features import MAP_DEPTH_KEY, MAP_RGB_KEY, REVEALED
 from ppg_lerobot.label_storage import frame_labels
 
 MM = 1e-3  # LeRobot decodes depth images (the height drop among them) in millimetres by default
@@ -346,14 +346,15 @@ def test_damage_that_still_decodes_is_refused_before_scoring_or_training(labelle
     assert not verify_checksums(copy)
 
 
-def test_labels_made_in_worker_processes_are_those_made_in_one(recorded_dracaena, tmp_path):
-    one = label_dataset(LabelConfig("local/d", str(recorded_dracaena), str(tmp_path / "one"), workers=0))
-    two = label_dataset(LabelConfig("local/d", str(recorded_dracaena), str(tmp_path / "two"), workers=2))
+def test_labels_made_in_worker_processes_are_those_made_in_one(recorded_vines, tmp_path):
+    one = label_dataset(LabelConfig("local/v", str(recorded_vines), str(tmp_path / "one"), workers=0))
+    two = label_dataset(LabelConfig("local/v", str(recorded_vines), str(tmp_path / "two"), workers=2))
+    assert len(one["split_trials"]["train"]) + len(one["split_trials"]["val"]) + len(one["split_trials"]["test"]) > 2
     assert one["episodes"] == two["episodes"] and one["statistics"] == two["statistics"]
     a, b = LeRobotDataset("x", root=tmp_path / "one"), LeRobotDataset("x", root=tmp_path / "two")
     assert len(a) == len(b) == one["pushes"]
     for i in range(len(a)):
-        for key in (REVEALED, HEIGHT_DROP, MAP_DEPTH_KEY, "action"):
+        for key in (REVEALED, MAP_RGB_KEY, MAP_DEPTH_KEY, "action"):
             assert torch.equal(a[i][key], b[i][key]), (i, key)
     with pytest.raises(ValueError, match="--workers must be 0"):
-        label_dataset(LabelConfig("local/d", str(recorded_dracaena), str(tmp_path / "z"), workers=-1))
+        label_dataset(LabelConfig("local/v", str(recorded_vines), str(tmp_path / "z"), workers=-1))
