@@ -121,8 +121,12 @@ def _icp(src, dst, start: np.ndarray, distance: float, params: RegistrationParam
 
 
 def _plausible(transform: np.ndarray, params: RegistrationParams) -> bool:
-    angle = np.degrees(np.arccos(np.clip((np.trace(transform[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
-    return angle <= params.max_rotation_deg and np.linalg.norm(transform[:3, 3]) <= params.max_shift_m
+    turned = rotation_angle_deg(transform[:3, :3])
+    return turned <= params.max_rotation_deg and np.linalg.norm(transform[:3, 3]) <= params.max_shift_m
+
+
+def rotation_angle_deg(rotation: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0))))
 
 
 def _result(icp, search: str) -> Registration:
@@ -131,7 +135,6 @@ def _result(icp, search: str) -> Registration:
 
 def rigid_error(estimate: np.ndarray, truth: np.ndarray, at: np.ndarray) -> tuple[float, float]:
     """(translation error at point ``at`` in m, rotation error in degrees) between two transforms."""
-    rotation = estimate[:3, :3] @ truth[:3, :3].T
-    angle = np.degrees(np.arccos(np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0)))
+    angle = rotation_angle_deg(estimate[:3, :3] @ truth[:3, :3].T)
     moved = lambda t: t[:3, :3] @ at + t[:3, 3]  # noqa: E731
     return float(np.linalg.norm(moved(estimate) - moved(truth))), float(angle)
