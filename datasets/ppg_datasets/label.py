@@ -342,8 +342,7 @@ def _write_labelled(
         total = sum(len(t.pushes) for t in labelled_trials)
         order = [labelled_trials[k] for name in SPLITS for group in groups[name] for k in group]
         labelled = label_trials(cfg, job, order, trial_frames, LabelJob.open)  # in this order
-        workers = check_workers(cfg.workers)
-        desc = f"labelling ({job.rule_name}" + (f", {workers} workers)" if workers else ")")
+        desc = f"labelling ({job.rule_name}" + (f", {cfg.workers} workers)" if cfg.workers else ")")
         with tqdm(total=total, desc=desc, unit="push") as progress, contextlib.closing(labelled):
             for name in SPLITS:
                 ranges[name] = [len(origin), len(origin)]

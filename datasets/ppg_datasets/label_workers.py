@@ -21,10 +21,9 @@ def check_workers(workers: int) -> int:
 def label_trials(cfg, job, trials: list, trial_frames: Callable, open_job: Callable) -> Iterator[list]:
     """``trial_frames(job, trial)`` of each trial, in the order given: here, or in ``cfg.workers``
     processes that each open their own job with ``open_job(cfg)``."""
-    workers = check_workers(cfg.workers)
-    if workers == 0 or len(trials) <= 1:
+    if check_workers(cfg.workers) == 0 or len(trials) <= 1:
         return (trial_frames(job, trial) for trial in trials)
-    return _in_workers(cfg, trials, min(workers, len(trials)), trial_frames, open_job)
+    return _in_workers(cfg, trials, min(cfg.workers, len(trials)), trial_frames, open_job)
 
 
 def _in_workers(cfg, trials: list, workers: int, trial_frames: Callable, open_job: Callable) -> Iterator[list]:

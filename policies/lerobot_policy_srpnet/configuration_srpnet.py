@@ -22,6 +22,13 @@ from ppg_lerobot.scorers import check_scoring
 from ppg_lerobot.search import PLANNERS, CEMSettings
 
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
+
+
+def check_depth_unit(unit: str) -> None:
+    if unit not in DEPTH_UNITS:
+        raise ValueError(f"depth_unit must be one of {sorted(DEPTH_UNITS)}, got {unit!r}")
+
+
 PAPER_REVEAL_THRESHOLD = 0.5
 
 
@@ -139,8 +146,7 @@ class SRPNetConfig(PreTrainedConfig):
         if self.plant is not None:
             get_plant(self.plant)  # an unknown plant fails here, naming the known ones
         check_precision(self.precision)
-        if self.depth_unit not in DEPTH_UNITS:
-            raise ValueError(f"depth_unit must be one of {sorted(DEPTH_UNITS)}, got {self.depth_unit!r}")
+        check_depth_unit(self.depth_unit)
         if self.crop_size <= 0 or self.network_size <= 0 or self.crop_size % self.network_size:
             raise ValueError(
                 f"crop_size ({self.crop_size}) must be a positive multiple of network_size ({self.network_size})"

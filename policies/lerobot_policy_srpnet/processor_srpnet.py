@@ -24,7 +24,7 @@ from lerobot.processor.factory import load_pretrained_policy_processors
 from ppg_lerobot.features import HEIGHT_DROP, MAP_DEPTH_KEY, MAP_RGB_KEY
 from ppg_lerobot.geometry import NO_DEPTH_BELOW_M
 
-from .configuration_srpnet import DEPTH_UNITS, SRPNetConfig
+from .configuration_srpnet import DEPTH_UNITS, SRPNetConfig, check_depth_unit
 
 MAP_INPUTS_STEP = "srpnet_map_inputs"
 FARTHEST_PLAUSIBLE_DEPTH_M = 20.0  # a tabletop RGB-D camera; millimetres read as metres land far beyond
@@ -58,8 +58,7 @@ class SRPNetMapInputsStep(ObservationProcessorStep):
     depth_unit: str = "mm"
 
     def __post_init__(self):
-        if self.depth_unit not in DEPTH_UNITS:
-            raise ValueError(f"depth_unit must be one of {sorted(DEPTH_UNITS)}, got {self.depth_unit!r}")
+        check_depth_unit(self.depth_unit)
 
     def observation(self, observation: dict) -> dict:
         observation = dict(observation)

@@ -284,9 +284,9 @@ def spread_plants(jobs: list[Job], workers: int) -> list[Job]:
     for job in jobs:
         by_plant.setdefault((job.experiment, job.setting.name, job.seed), []).append(job)
     plants = list(by_plant.values())
-    ordered = []
-    for start in range(0, len(plants), max(1, workers)):
-        block = plants[start : start + workers]
+    ordered, at_once = [], max(1, workers)
+    for start in range(0, len(plants), at_once):
+        block = plants[start : start + at_once]
         for i in range(max(len(p) for p in block)):
             ordered.extend(p[i] for p in block if i < len(p))
     return ordered

@@ -163,7 +163,8 @@ class PlantSim:
             self._presettle()
             self._settled = copy.copy(self.data)
             scene_cache.store(key, scene, self.model, self._settled)
-        mujoco.mj_copyData(self.data, self.model, self._settled)
+        else:
+            mujoco.mj_copyData(self.data, self.model, self._settled)
         self._renderer = headless_renderer(self.model, self.config.camera_height, self.config.camera_width)
         mujoco.mj_forward(self.model, self.data)
         self.camera = self._camera_model()
