@@ -28,6 +28,10 @@ USER_ERRORS = {  # command line -> what the message must name
         ["ppg-benchmark", "--revisit_discount=0", "--output_dir=/tmp/x"],
         "The revisit discount factor must lie in (0, 1] (1: none), got 0",
     ),
+    "unknown dataset plan": (
+        ["ppg-regenerate-datasets", "--plan=huge", "--root=/tmp/x"],
+        "Unknown plan 'huge': give one of ['paper', 'tiny']",
+    ),
     "missing checkpoint": (
         ["ppg-publish-policy", "--policy_path=/nonexistent/run", "--repo_id=me/srpnet"],
         "Cannot load an SRPNet policy from /nonexistent/run",

@@ -20,6 +20,7 @@ COMMANDS = [
     ("ppg-check-dataset",),
     ("ppg-repair-recording",),
     ("ppg-publish-dataset",),
+    ("ppg-regenerate-datasets",),
     ("ppg-srpnet-ap",),
     ("ppg-srpnet-ablation",),
     ("ppg-publish-policy",),

@@ -92,6 +92,7 @@ class PushStats:
     theta_deg: float
     revealed_cm2: float
     revealed_px: int
+    valid_px: int
 
 
 def _hwc(tensor) -> np.ndarray:
@@ -380,7 +381,9 @@ def trial_frames(job: LabelJob, trial: RecordedTrial) -> list[tuple[dict, PushSt
         after = frame_maps(after_item, setup, f"{job.root} frame {i + 1}")
         label = job.rule.reveal(before, after, setup.workspace_map)
         push = job.log.push(before_item[ACTION_KEY].numpy())
-        stats = PushStats(math.degrees(push.theta), setup.area_cm2(label.revealed), int(label.revealed.sum()))
+        stats = PushStats(
+            math.degrees(push.theta), setup.area_cm2(label.revealed), int(label.revealed.sum()), int(label.valid.sum())
+        )
         frames.append((_output_frame(before_item, job.features, label), stats))
         previous = (i + 1, after_item)
     return frames
@@ -403,6 +406,7 @@ def _summary(cfg, repo_id, job: LabelJob, split, origin, stats: list[PushStats],
             "mean_revealed_cm2": round(float(np.mean(areas)), 2) if areas else None,
         }
     areas = [s.revealed_cm2 for s in stats]
+    rates = [s.revealed_px / s.valid_px for s in stats if s.valid_px]
     return {
         "source_repo_id": cfg.source_repo_id,
         "repo_id": repo_id,
@@ -417,6 +421,10 @@ def _summary(cfg, repo_id, job: LabelJob, split, origin, stats: list[PushStats],
         "statistics": {
             "mean_revealed_cm2": round(float(np.mean(areas)), 2) if areas else None,
             "mean_revealed_px": round(float(np.mean([s.revealed_px for s in stats])), 1) if stats else None,
+            # spreads over pushes, so that a regeneration's means can be compared within their noise
+            "sd_revealed_cm2": round(float(np.std(areas, ddof=1)), 3) if len(areas) > 1 else None,
+            "positive_rate": round(float(np.mean(rates)), 5) if rates else None,  # revealed of valid pixels
+            "sd_positive_rate": round(float(np.std(rates, ddof=1)), 5) if len(rates) > 1 else None,
             "pushes_revealing_nothing": int(sum(1 for s in stats if s.revealed_px == 0)),
             "by_angle_deg": by_angle,
         },

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
@@ -12,6 +13,10 @@ from ppg_lerobot.plants import plant_setup
 
 from .config_random_push import RandomPushTeleopConfig
 from .devices import NothingToCalibrate
+
+logger = logging.getLogger(__name__)
+# What a driver of lerobot-record waits for before it presses q (ppg_datasets.recording_driver).
+ALL_TRIALS_DONE = "ppg_random_push: all {trials} trials done"
 
 
 class RandomPushTeleop(NothingToCalibrate, Teleoperator):
@@ -55,10 +60,18 @@ class RandomPushTeleop(NothingToCalibrate, Teleoperator):
         finished = self.config.trials is not None and self._trials_done >= self.config.trials
         if finished or self._pushes_in_trial == self.config.pushes_per_trial:
             self._pushes_in_trial = 0
-            self._trials_done += not finished
+            if not finished:
+                self._trials_done += 1
+                self._log_trial_done()
             return Push.end_of_trial().to_action()
         self._pushes_in_trial += 1
         return sample_grid_pushes(self.space, self._rng, 1, self.angles)[0].to_action()
+
+    def _log_trial_done(self) -> None:
+        if self._trials_done == self.config.trials:
+            logger.info(ALL_TRIALS_DONE.format(trials=self.config.trials) + ": press q to stop the recording")
+        else:
+            logger.info("ppg_random_push: trial %d of %s done", self._trials_done, self.config.trials or "unlimited")
 
     def send_feedback(self, feedback: dict) -> None:
         pass

@@ -1,0 +1,350 @@
+"""``ppg-regenerate-datasets``: the paper-size datasets from nothing, in one command, checked against the
+committed manifest.
+
+    ppg-regenerate-datasets                      # both plants, every label rule, all cores
+    ppg-regenerate-datasets --plants='[dracaena]' --workers=1
+
+Each plant is recorded in chunks of trials by the stock ``lerobot-record`` (``ppg_sim`` robot, sensor
+model on, ``ppg_random_push`` teleoperator; one episode per trial, see ``recording_driver``), merged by
+``lerobot-edit-dataset`` and labelled by ``ppg-label`` with each of the plant's rules. The jobs run
+``--workers`` at a time. Everything goes where LeRobot looks by default, ``$HF_LEROBOT_HOME/ppg_lerobot/``
+(``~/.cache/huggingface/lerobot``), as the repo ids ``ppg_lerobot/<name>``.
+
+A dataset already there is verified (its checksums, its counts) and kept; a damaged, partial or stale one
+is rebuilt, and so is everything made from it. Then every dataset is compared with
+``datasets/manifests/<plan>.json`` (``manifest``): counts exactly, files bitwise or, from another CPU,
+label statistics within tolerance. ``--write_manifest=true`` records this run's datasets there instead.
+"""
+
+import logging
+import os
+import shutil
+import subprocess
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import draccus
+
+from ppg_lerobot.cli import user_errors_exit_cleanly
+from ppg_lerobot.integrity import DamagedDatasetError, verify_checksums, write_checksums
+
+from .label import DEPTH_X265_PARAMS
+from .manifest import (
+    Finding,
+    compare,
+    file_checksums,
+    labelled_facts,
+    load_manifest,
+    machine_description,
+    recording_facts,
+    save_manifest,
+    summary_lines,
+)
+from .reading import DatasetReadError
+from .recording_driver import record_trials
+
+logger = logging.getLogger(__name__)
+REPO_OWNER = "ppg_lerobot"
+MANIFESTS = Path(__file__).resolve().parents[1] / "manifests"
+
+
+@dataclass(frozen=True)
+class PlantPlan:
+    """One plant's datasets: chunks of ``trials`` trials on plant seeds ``seed``, ``seed + 1``, ..."""
+
+    plant: str
+    rules: tuple[str, ...]
+    chunk_seeds: tuple[int, ...]
+    trials: int
+    pushes_per_trial: int = 10
+    size: int | None = None  # the plant's size override (vines, leaves): only for small test plans
+    camera_px: int = 480
+
+    def labelled_name(self, plan: str, rule: str) -> str:
+        return f"{self.plant}_{plan}_{rule}"
+
+
+# The plans by name: "paper" is the paper's scale (vines >= 3,529 pushes, Dracaena >= 2,175, all seeds
+# below 10000: the benchmark's start at 90000); "tiny" is for tests.
+PLANS: dict[str, tuple[PlantPlan, ...]] = {
+    "paper": (
+        PlantPlan("vines", ("vines_all", "vines_5cm"), (1000, 2000, 3000, 4000), trials=90),
+        PlantPlan("dracaena", ("dracaena",), (6000, 7000, 8000, 9000), trials=55),
+    ),
+    "tiny": (
+        PlantPlan("vines", ("vines_all",), (1000, 2000), trials=2, pushes_per_trial=2, size=4, camera_px=64),
+        PlantPlan("dracaena", ("dracaena",), (6000,), trials=2, pushes_per_trial=2, size=6, camera_px=64),
+    ),
+}
+
+
+@dataclass
+class RegenerateConfig:
+    plan: str = "paper"  # paper (vines >= 3,529 pushes, Dracaena >= 2,175) or tiny (for tests)
+    plants: list[str] | None = None  # default: every plant of the plan
+    workers: int = 0  # jobs at a time; 0: one per core
+    root: str | None = None  # default: $HF_LEROBOT_HOME/ppg_lerobot
+    manifest: str | None = None  # default: datasets/manifests/<plan>.json
+    write_manifest: bool = False  # record this run's datasets in the manifest instead of checking them
+    bin_dir: str | None = None  # where lerobot-record and ppg-label are; default: beside this Python
+
+
+@dataclass
+class Job:
+    """One dataset to make: ``run`` builds it at ``root``, after the jobs in ``needs``."""
+
+    name: str
+    kind: str  # recording | merge | labelled
+    root: Path
+    plant: PlantPlan
+    needs: list[str] = field(default_factory=list)
+    seed: int | None = None  # a chunk's first plant seed
+    rule: str | None = None
+
+    @property
+    def repo_id(self) -> str:
+        return f"{REPO_OWNER}/{self.name}"
+
+
+def plan_jobs(plan: str, plants: list[str] | None, root: Path) -> list[Job]:
+    """Every dataset of ``plan`` as a job, recordings first."""
+    if plan not in PLANS:
+        raise ValueError(f"Unknown plan {plan!r}: give one of {sorted(PLANS)}")
+    known = [p.plant for p in PLANS[plan]]
+    unknown = sorted(set(plants or []) - set(known))
+    if unknown:
+        raise ValueError(f"The {plan} plan has no plant {unknown}: give some of {known}")
+    jobs: list[Job] = []
+    for p in PLANS[plan]:
+        if plants is not None and p.plant not in plants:
+            continue
+        chunks = [
+            Job(f"{p.plant}_{plan}_{seed}", "recording", root / f"{p.plant}_{plan}_{seed}", p, seed=seed)
+            for seed in p.chunk_seeds
+        ]
+        merged = Job(f"{p.plant}_{plan}", "merge", root / f"{p.plant}_{plan}", p, needs=[c.name for c in chunks])
+        labelled = [
+            Job(p.labelled_name(plan, r), "labelled", root / p.labelled_name(plan, r), p, needs=[merged.name], rule=r)
+            for r in p.rules
+        ]
+        jobs += [*chunks, merged, *labelled]
+    return jobs
+
+
+class Regeneration:
+    """The jobs of one run, their commands, and the check of what is already there."""
+
+    def __init__(self, cfg: RegenerateConfig, root: Path, bin_dir: Path):
+        self.cfg, self.root, self.bin = cfg, root, bin_dir
+        self.jobs = {job.name: job for job in plan_jobs(cfg.plan, cfg.plants, root)}
+        self.rebuilt: set[str] = set()
+        self.logs = root / "logs"
+        self._facts: dict[str, dict] = {}
+
+    # --- is it there already?
+    def is_sound(self, job: Job) -> str | None:
+        """Why ``job``'s dataset must be made again, or None when it is there and verified."""
+        if any(need in self.rebuilt for need in job.needs):
+            return "made from a dataset rebuilt in this run"
+        if not (job.root / "meta" / "info.json").is_file():
+            return "not there"
+        try:
+            if not verify_checksums(job.root):
+                return "unfinished (no checksums)"
+            facts = self.facts(job)
+        except (DamagedDatasetError, DatasetReadError, OSError, ValueError, KeyError) as err:
+            return f"damaged: {err}"
+        expected = self.expected_counts(job)
+        wrong = {k: (facts.get(k), v) for k, v in expected.items() if facts.get(k) != v}
+        return f"incomplete: {wrong} (found, asked)" if wrong else None
+
+    def expected_counts(self, job: Job) -> dict:
+        p = job.plant
+        if job.kind == "recording":
+            return {"trials": p.trials, "trials_ended": p.trials, "pushes": p.trials * p.pushes_per_trial}
+        chunks = len(p.chunk_seeds)
+        return {"trials": p.trials * chunks, "pushes": p.trials * p.pushes_per_trial * chunks}
+
+    def facts(self, job: Job) -> dict:
+        """What the manifest holds of ``job``'s dataset, read once its checksums are verified or written."""
+        if job.name not in self._facts:
+            facts = labelled_facts(job.root) if job.kind == "labelled" else recording_facts(job.repo_id, job.root)
+            self._facts[job.name] = {**facts, "files": file_checksums(job.root)}
+        return self._facts[job.name]
+
+    # --- making it
+    def command(self, job: Job) -> list[str]:
+        p = job.plant
+        if job.kind == "recording":
+            return [
+                str(self.bin / "lerobot-record"),
+                "--robot.type=ppg_sim",
+                f"--robot.sim.plant={p.plant}",
+                f"--robot.sim.seed={job.seed}",
+                *([f"--robot.sim.size={p.size}"] if p.size else []),
+                f"--robot.sim.camera_width={p.camera_px}",
+                f"--robot.sim.camera_height={p.camera_px}",
+                "--robot.sim.sensor.enabled=true",
+                "--robot.publish_camera=false",
+                "--robot.stop_on_sigterm=true",
+                "--teleop.type=ppg_random_push",
+                f"--teleop.plant={p.plant}",
+                f"--teleop.seed={job.seed}",
+                f"--teleop.pushes_per_trial={p.pushes_per_trial}",
+                f"--teleop.trials={p.trials}",
+                f"--dataset.repo_id={job.repo_id}",
+                f"--dataset.root={job.root}",
+                # One episode per trial, ended by the driver; the time is only a ceiling (30 s a push).
+                f"--dataset.num_episodes={p.trials}",
+                "--dataset.fps=10",
+                f"--dataset.episode_time_s={30 * (p.pushes_per_trial + 1)}",
+                "--dataset.reset_time_s=0",
+                "--dataset.single_task=reveal the space behind the leaves",
+                "--dataset.push_to_hub=false",
+                "--play_sounds=false",
+                f'--dataset.depth_encoder.extra_options={{"x265-params": "{DEPTH_X265_PARAMS}"}}',
+            ]
+        if job.kind == "merge":
+            chunks = [self.jobs[n] for n in job.needs]
+            return [
+                str(self.bin / "lerobot-edit-dataset"),
+                f"--new_repo_id={job.repo_id}",
+                f"--new_root={job.root}",
+                "--operation.type=merge",
+                f"--operation.repo_ids=[{', '.join(c.repo_id for c in chunks)}]",
+                f"--operation.roots=[{', '.join(str(c.root) for c in chunks)}]",
+            ]
+        source = self.jobs[job.needs[0]]
+        return [
+            str(self.bin / "ppg-label"),
+            f"--source_repo_id={source.repo_id}",
+            f"--source_root={source.root}",
+            f"--target_root={job.root}",
+            f"--target_repo_id={job.repo_id}",
+            f"--rule={job.rule}",
+            "--overwrite=true",
+        ]
+
+    def make(self, job: Job) -> float:
+        """Build ``job``'s dataset from scratch (in a worker thread); returns the minutes it took."""
+        start = time.perf_counter()
+        self._facts.pop(job.name, None)
+        shutil.rmtree(job.root, ignore_errors=True)
+        log_path = self.logs / f"{job.name}.log"
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        if job.kind == "recording":
+            done = record_trials(
+                self.command(job),
+                job.plant.trials,
+                log_path,
+                lambda k, n: logger.info("  %s: trial %d of %d", job.name, k, n),
+            )
+            if done != job.plant.trials:
+                raise RuntimeError(
+                    f"{job.name}: the teleoperator finished {done} of {job.plant.trials} trials; see {log_path}"
+                )
+        else:
+            with log_path.open("w") as log:
+                result = subprocess.run(self.command(job), stdout=log, stderr=subprocess.STDOUT)
+            if result.returncode != 0:
+                tail = "\n".join(log_path.read_text(errors="replace").splitlines()[-15:])
+                raise RuntimeError(
+                    f"{job.name}: {Path(self.command(job)[0]).name} failed; the end of {log_path}:\n{tail}"
+                )
+        if job.kind != "labelled":  # ppg-label writes its own
+            write_checksums(job.root)
+        return (time.perf_counter() - start) / 60
+
+    def report(self, job: Job, minutes: float) -> str:
+        """A line on what ``job`` made (in the main thread: opening datasets in threads trips tqdm)."""
+        facts = self.facts(job)
+        asked = f" of {job.plant.trials} asked" if job.kind == "recording" else ""
+        return f"made {job.name}: {facts['trials']} trials{asked}, {facts['pushes']} pushes, {minutes:.1f} min"
+
+    # --- the whole run
+    def run(self) -> dict[str, dict]:
+        """Verify or make every job, ``cfg.workers`` at a time; returns each dataset's facts."""
+        pending = dict(self.jobs)
+        finished: set[str] = set()
+        workers = self.cfg.workers or os.cpu_count() or 1
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            running: dict[Future, Job] = {}
+            while pending or running:
+                for name, job in list(pending.items()):
+                    if all(n in finished for n in job.needs):
+                        del pending[name]
+                        why = self.is_sound(job)
+                        if why is None:
+                            logger.info("%s: there and verified, kept (%s)", name, job.root)
+                            finished.add(name)
+                            continue
+                        logger.info("%s: %s; making it", name, why)
+                        self.rebuilt.add(name)
+                        running[pool.submit(self.make, job)] = job
+                if not running:
+                    continue
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    job = running.pop(future)
+                    logger.info(self.report(job, future.result()))  # a failure stops the run here
+                    finished.add(job.name)
+        return {name: self.facts(job) for name, job in self.jobs.items()}
+
+
+def check_against_manifest(facts: dict[str, dict], manifest: dict) -> list[Finding]:
+    findings = []
+    for name, found in facts.items():
+        expected = manifest["datasets"].get(name)
+        if expected is None:
+            findings.append(Finding(name, "manifest entry", "missing", "record it with --write_manifest=true"))
+            continue
+        findings += compare(name, expected, found)
+    return findings
+
+
+def _default_root() -> Path:
+    from lerobot.utils.constants import HF_LEROBOT_HOME
+
+    return Path(HF_LEROBOT_HOME) / REPO_OWNER
+
+
+@user_errors_exit_cleanly
+@draccus.wrap()
+def main(cfg: RegenerateConfig) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
+    if cfg.workers < 0:
+        raise ValueError(f"--workers must be 0 (one per core) or more, got {cfg.workers}")
+    root = Path(cfg.root) if cfg.root else _default_root()
+    manifest_path = Path(cfg.manifest) if cfg.manifest else MANIFESTS / f"{cfg.plan}.json"
+    manifest = load_manifest(manifest_path)
+    regeneration = Regeneration(cfg, root, Path(cfg.bin_dir) if cfg.bin_dir else Path(sys.executable).parent)
+    start = time.perf_counter()
+    facts = regeneration.run()
+    logger.info(
+        "All %d datasets of the %s plan in %s (%.1f min)",
+        len(facts),
+        cfg.plan,
+        root,
+        (time.perf_counter() - start) / 60,
+    )
+    if cfg.write_manifest:
+        manifest["datasets"].update(facts)
+        manifest["made_on"] = machine_description()
+        save_manifest(manifest_path, manifest)
+        logger.info("Wrote %d datasets into %s", len(facts), manifest_path)
+        return
+    findings = check_against_manifest(facts, manifest)
+    made_on = manifest.get("made_on", {})
+    logger.info("Against %s (made on %s, %s):", manifest_path, made_on.get("cpu", "?"), made_on.get("cpu_flags", "?"))
+    for line in summary_lines(findings):
+        logger.info("  %s", line)
+    bad = [f for f in findings if not f.ok]
+    if bad:
+        raise SystemExit(f"{len(bad)} of {len(findings)} checks against {manifest_path} failed: {bad[0]}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,79 @@
+"""ppg-regenerate-datasets on its tiny plan: the stock lerobot-record ends an episode per trial, a second run
+verifies and keeps everything, and a damaged chunk is rebuilt with what was made from it, identical to the
+manifest of the first run."""
+
+import json
+
+import pytest
+from conftest import run_command
+from ppg_datasets.manifest import Z_TOLERANCE, compare, summary_lines
+
+
+def regenerate(home, manifest, *flags):
+    result = run_command(
+        "ppg-regenerate-datasets",
+        "--plan=tiny",
+        "--plants=[vines]",
+        f"--manifest={manifest}",
+        *flags,
+        HF_LEROBOT_HOME=str(home),
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    return result.stderr
+
+
+@pytest.mark.slow
+def test_a_regeneration_records_every_trial_then_keeps_verified_datasets_and_rebuilds_a_damaged_one(tmp_path):
+    home, manifest = tmp_path / "lerobot_home", tmp_path / "tiny.json"
+    regenerate(home, manifest, "--write_manifest=true")
+    datasets = json.loads(manifest.read_text())["datasets"]
+    assert set(datasets) == {"vines_tiny_1000", "vines_tiny_2000", "vines_tiny", "vines_tiny_vines_all"}
+    for chunk in ("vines_tiny_1000", "vines_tiny_2000"):  # 2 trials of 2 pushes, one episode each
+        facts = datasets[chunk]
+        assert (facts["episodes"], facts["trials"], facts["trials_ended"], facts["pushes"]) == (2, 2, 2, 4)
+        assert facts["frames"] == 6  # no idle frames: each trial's pushes and its end-of-trial frame
+    assert datasets["vines_tiny"]["pushes"] == datasets["vines_tiny_vines_all"]["pushes"] == 8
+    root = home / "ppg_lerobot"
+    assert (root / "vines_tiny_vines_all" / "meta" / "info.json").is_file()  # where LeRobot looks by default
+
+    second = regenerate(home, manifest)
+    assert second.count("there and verified, kept") == 4 and "making it" not in second
+    assert "counts differ" not in second and "4 counts equal; mean_revealed_cm2 equal" in second
+
+    damaged = root / "vines_tiny_2000" / "data" / "chunk-000" / "file-000.parquet"
+    data = bytearray(damaged.read_bytes())
+    data[len(data) // 2] ^= 1
+    damaged.write_bytes(data)
+    third = regenerate(home, manifest)
+    assert "vines_tiny_2000: damaged" in third and "vines_tiny_1000: there and verified, kept" in third
+    assert "vines_tiny: made from a dataset rebuilt in this run" in third
+    for name in datasets:  # the same seeds on the same machine: the same data
+        assert f"{name}: " in third and "not identical" not in third, third[-2000:]
+
+
+def test_a_regeneration_fails_on_counts_or_statistics_off_the_manifest_and_passes_noise():
+    files = {"data/chunk-000/file-000.parquet": "parquet:ab"}
+    expected = {
+        "pushes": 400,
+        "trials": 40,
+        "statistics": {
+            "mean_revealed_cm2": 20.0,
+            "sd_revealed_cm2": 30.0,
+            "positive_rate": 0.01,
+            "sd_positive_rate": 0.02,
+        },
+        "files": files,
+    }
+    allowed = Z_TOLERANCE * (2 * 30.0**2 / 400) ** 0.5  # 6.4 cm2 between two means of 400 pushes
+    near = {
+        **expected,
+        "statistics": {**expected["statistics"], "mean_revealed_cm2": 20.0 + 0.9 * allowed},
+        "files": {},
+    }
+    findings = {f.what: f for f in compare("d", expected, near)}
+    assert findings["mean_revealed_cm2"].verdict == "within tolerance" and findings["positive_rate"].verdict == "equal"
+    assert findings["files"].verdict == "not identical" and all(f.ok for f in findings.values())
+    far = {**near, "statistics": {**near["statistics"], "mean_revealed_cm2": 20.0 + 1.1 * allowed}, "trials": 39}
+    bad = [f for f in compare("d", expected, far) if not f.ok]
+    assert [f.what for f in bad] == ["trials", "mean_revealed_cm2"]
+    assert summary_lines(bad)[0].startswith("d: counts differ: trials 39 against 40; mean_revealed_cm2 differs")
