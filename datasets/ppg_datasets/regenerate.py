@@ -305,6 +305,11 @@ def check_against_manifest(facts: dict[str, dict], manifest: dict) -> list[Findi
     return findings
 
 
+def here() -> str:
+    machine = machine_description()
+    return f"{machine['cpu']} {machine['cpu_flags']}"
+
+
 def _default_root() -> Path:
     from lerobot.utils.constants import HF_LEROBOT_HOME
 
@@ -331,14 +336,14 @@ def main(cfg: RegenerateConfig) -> None:
         (time.perf_counter() - start) / 60,
     )
     if cfg.write_manifest:
-        manifest["datasets"].update(facts)
-        manifest["made_on"] = machine_description()
+        machine = machine_description()
+        manifest["datasets"].update({name: {**found, "made_on": machine} for name, found in facts.items()})
         save_manifest(manifest_path, manifest)
         logger.info("Wrote %d datasets into %s", len(facts), manifest_path)
         return
     findings = check_against_manifest(facts, manifest)
-    made_on = manifest.get("made_on", {})
-    logger.info("Against %s (made on %s, %s):", manifest_path, made_on.get("cpu", "?"), made_on.get("cpu_flags", "?"))
+    makers = {f"{m['cpu']} {m['cpu_flags']}" for e in manifest["datasets"].values() if (m := e.get("made_on"))}
+    logger.info("Against %s (made on %s; this machine: %s):", manifest_path, ", ".join(sorted(makers)) or "?", here())
     for line in summary_lines(findings):
         logger.info("  %s", line)
     bad = [f for f in findings if not f.ok]

@@ -1,5 +1,5 @@
-"""ppg-regenerate-datasets on its tiny plan: the stock lerobot-record ends an episode per trial, a second run
-verifies and keeps everything, and a damaged chunk is rebuilt with what was made from it, identical to the
+"""ppg-regenerate-datasets on its tiny plan: the stock lerobot-record ends an episode per trial; a second run
+verifies and keeps what is sound and rebuilds a damaged dataset with what was made from it, identical to the
 manifest of the first run."""
 
 import json
@@ -23,7 +23,7 @@ def regenerate(home, manifest, *flags):
 
 
 @pytest.mark.slow
-def test_a_regeneration_records_every_trial_then_keeps_verified_datasets_and_rebuilds_a_damaged_one(tmp_path):
+def test_a_regeneration_records_every_trial_then_keeps_sound_datasets_and_rebuilds_a_damaged_one(tmp_path):
     home, manifest = tmp_path / "lerobot_home", tmp_path / "tiny.json"
     regenerate(home, manifest, "--write_manifest=true")
     datasets = json.loads(manifest.read_text())["datasets"]
@@ -36,19 +36,17 @@ def test_a_regeneration_records_every_trial_then_keeps_verified_datasets_and_reb
     root = home / "ppg_lerobot"
     assert (root / "vines_tiny_vines_all" / "meta" / "info.json").is_file()  # where LeRobot looks by default
 
-    second = regenerate(home, manifest)
-    assert second.count("there and verified, kept") == 4 and "making it" not in second
-    assert "counts differ" not in second and "4 counts equal; mean_revealed_cm2 equal" in second
-
-    damaged = root / "vines_tiny_2000" / "data" / "chunk-000" / "file-000.parquet"
+    damaged = root / "vines_tiny" / "data" / "chunk-000" / "file-000.parquet"  # the merge of the chunks
     data = bytearray(damaged.read_bytes())
     data[len(data) // 2] ^= 1
     damaged.write_bytes(data)
-    third = regenerate(home, manifest)
-    assert "vines_tiny_2000: damaged" in third and "vines_tiny_1000: there and verified, kept" in third
-    assert "vines_tiny: made from a dataset rebuilt in this run" in third
-    for name in datasets:  # the same seeds on the same machine: the same data
-        assert f"{name}: " in third and "not identical" not in third, third[-2000:]
+    second = regenerate(home, manifest)
+    for chunk in ("vines_tiny_1000", "vines_tiny_2000"):
+        assert f"{chunk}: there and verified, kept" in second
+    assert "vines_tiny: damaged" in second  # and what was made from it, though it verifies:
+    assert "vines_tiny_vines_all: made from a dataset rebuilt in this run; making it" in second
+    assert "counts differ" not in second and "4 counts equal; mean_revealed_cm2 equal" in second
+    assert second.count("files identical") == 4, second[-2000:]  # the same seeds here: the same data
 
 
 def test_a_regeneration_fails_on_counts_or_statistics_off_the_manifest_and_passes_noise():
