@@ -54,6 +54,7 @@ from .splits import SPLITS, split_episodes
 
 logger = logging.getLogger(__name__)
 MAP_STORAGES = ("image", "video")
+IMAGE_WRITER_THREADS = 2
 MM_PER_M = 1000.0
 # x265 with closed GOPs: LeRobot 0.6.1 concatenates episode videos by stream copy, and the default open
 # GOPs then cannot be decoded at the first frames of later episodes.
@@ -198,8 +199,8 @@ def warn_incomplete(incomplete: list[dict], root: Path) -> None:
     for trial in incomplete:
         logger.warning(
             "WARNING: the trial on scene seed %g (frames %d-%d of %s) has %d pushes and no end-of-trial frame: "
-            "the recording stopped before it finished. Its pushes are labelled; record longer next time "
-            "(README: one episode per trial, episode_time_s >= 1.6 * (pushes_per_trial + 1) / fps)",
+            "the recording stopped before it finished. Its pushes are labelled. Next time end episodes by trials "
+            "(README: press n when ppg_random_push logs a trial done, or record with ppg-regenerate-datasets)",
             trial["scene_seed"],
             trial["source_frames"][0],
             trial["source_frames"][1] - 1,
@@ -339,6 +340,8 @@ def _write_labelled(
             robot_type=job.source.meta.robot_type,
             use_videos=True,
             depth_encoder=DepthEncoderConfig(extra_options={"x265-params": DEPTH_X265_PARAMS}),
+            # PNG-encode the frames' images in threads (zlib lets go of the GIL) while this one decodes
+            image_writer_threads=IMAGE_WRITER_THREADS,
         )
         total = sum(len(t.pushes) for t in labelled_trials)
         order = [labelled_trials[k] for name in SPLITS for group in groups[name] for k in group]
