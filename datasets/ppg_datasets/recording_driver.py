@@ -42,19 +42,29 @@ def record_trials(
     trials: int,
     log_path: Path,
     on_trial: Callable[[int, int], None] | None = None,
+    on_start: Callable[[subprocess.Popen], None] | None = None,
 ) -> int:
     """Run ``command`` (a lerobot-record with ``--teleop.type=ppg_random_push --teleop.trials=<trials>``)
     and end each episode after its trial; returns the trials the teleoperator reported done. Its output
-    goes to ``log_path``; ``on_trial(done, trials)`` follows the progress. Raises RecordingFailed with the
+    goes to ``log_path``; ``on_trial(done, trials)`` follows the progress, ``on_start(process)`` is told
+    of the process (to stop it from elsewhere). Raises RecordingFailed with the
     log's end if lerobot-record fails, and stops it (SIGTERM) if this process is interrupted."""
     keys, terminal = pty.openpty()  # lerobot-record reads its controls from a terminal on stdin
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}  # not pynput
     done = 0
     with log_path.open("w") as log:
         process = subprocess.Popen(
-            list(command), stdin=terminal, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True
+            list(command),
+            stdin=terminal,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            env=env,
+            text=True,
+            start_new_session=True,  # its own process group: stopped as a whole, with what it forks
         )
         os.close(terminal)
+        if on_start is not None:
+            on_start(process)
         try:
             for line in process.stdout:
                 log.write(line)

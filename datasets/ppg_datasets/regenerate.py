@@ -16,9 +16,11 @@ is rebuilt, and so is everything made from it. Then every dataset is compared wi
 label statistics within tolerance. ``--write_manifest=true`` records this run's datasets there instead.
 """
 
+import contextlib
 import logging
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -143,6 +145,8 @@ class Regeneration:
         self.rebuilt: set[str] = set()
         self.logs = root / "logs"
         self._facts: dict[str, dict] = {}
+        self._children: set[subprocess.Popen] = set()  # what the worker threads run, to stop on failure
+        self._stopping = False
 
     # --- is it there already?
     def is_sound(self, job: Job) -> str | None:
@@ -230,6 +234,8 @@ class Regeneration:
 
     def make(self, job: Job) -> float:
         """Build ``job``'s dataset from scratch (in a worker thread); returns the minutes it took."""
+        if self._stopping:
+            raise RuntimeError(f"{job.name}: not started, the run is stopping")
         start = time.perf_counter()
         self._facts.pop(job.name, None)
         shutil.rmtree(job.root, ignore_errors=True)
@@ -241,6 +247,7 @@ class Regeneration:
                 job.plant.trials,
                 log_path,
                 lambda k, n: logger.info("  %s: trial %d of %d", job.name, k, n),
+                self._children.add,
             )
             if done != job.plant.trials:
                 raise RuntimeError(
@@ -248,8 +255,12 @@ class Regeneration:
                 )
         else:
             with log_path.open("w") as log:
-                result = subprocess.run(self.command(job), stdout=log, stderr=subprocess.STDOUT)
-            if result.returncode != 0:
+                process = subprocess.Popen(
+                    self.command(job), stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+                )
+                self._children.add(process)
+                process.wait()
+            if process.returncode != 0:
                 tail = "\n".join(log_path.read_text(errors="replace").splitlines()[-15:])
                 raise RuntimeError(
                     f"{job.name}: {Path(self.command(job)[0]).name} failed; the end of {log_path}:\n{tail}"
@@ -272,26 +283,48 @@ class Regeneration:
         workers = self.cfg.workers or os.cpu_count() or 1
         with ThreadPoolExecutor(max_workers=workers) as pool:
             running: dict[Future, Job] = {}
-            while pending or running:
-                for name, job in list(pending.items()):
-                    if all(n in finished for n in job.needs):
-                        del pending[name]
-                        why = self.is_sound(job)
-                        if why is None:
-                            logger.info("%s: there and verified, kept (%s)", name, job.root)
-                            finished.add(name)
-                            continue
-                        logger.info("%s: %s; making it", name, why)
-                        self.rebuilt.add(name)
-                        running[pool.submit(self.make, job)] = job
-                if not running:
-                    continue
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
-                for future in done:
-                    job = running.pop(future)
-                    logger.info(self.report(job, future.result()))  # a failure stops the run here
-                    finished.add(job.name)
+            try:
+                self._run_jobs(pool, pending, running, finished)
+            except BaseException:  # a failed job, Ctrl-C or SIGTERM: stop the other jobs' commands too
+                self._stopping = True
+                self.stop_children()
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
         return {name: self.facts(job) for name, job in self.jobs.items()}
+
+    def stop_children(self, grace_s: float = 60.0) -> None:
+        """SIGTERM to every command still running, and to what it forked; SIGKILL after ``grace_s``.
+        What they leave has no checksums, so the next run makes it again."""
+        alive = [p for p in self._children if p.poll() is None]
+        for signum in (signal.SIGTERM, signal.SIGKILL):
+            for process in alive:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(process.pid, signum)
+            deadline = time.monotonic() + grace_s
+            while (alive := [p for p in alive if p.poll() is None]) and time.monotonic() < deadline:
+                time.sleep(0.2)
+
+    def _run_jobs(self, pool, pending: dict, running: dict, finished: set) -> None:
+        """Submit each job once what it needs is finished; wait for one to end; until all are done."""
+        while pending or running:
+            for name, job in list(pending.items()):
+                if all(n in finished for n in job.needs):
+                    del pending[name]
+                    why = self.is_sound(job)
+                    if why is None:
+                        logger.info("%s: there and verified, kept (%s)", name, job.root)
+                        finished.add(name)
+                        continue
+                    logger.info("%s: %s; making it", name, why)
+                    self.rebuilt.add(name)
+                    running[pool.submit(self.make, job)] = job
+            if not running:
+                continue
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                job = running.pop(future)
+                logger.info(self.report(job, future.result()))  # a failure stops the run here
+                finished.add(job.name)
 
 
 def check_against_manifest(facts: dict[str, dict], manifest: dict) -> list[Finding]:
@@ -303,6 +336,11 @@ def check_against_manifest(facts: dict[str, dict], manifest: dict) -> list[Findi
             continue
         findings += compare(name, expected, found)
     return findings
+
+
+def _interrupt(signum, frame):
+    signal.signal(signum, signal.SIG_IGN)  # once: a second one would cut short the stopping of the jobs
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def here() -> str:
@@ -322,12 +360,17 @@ def main(cfg: RegenerateConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
     if cfg.workers < 0:
         raise ValueError(f"--workers must be 0 (one per core) or more, got {cfg.workers}")
+    signal.signal(signal.SIGTERM, _interrupt)  # as Ctrl-C: the jobs' commands are stopped too
     root = Path(cfg.root) if cfg.root else _default_root()
     manifest_path = Path(cfg.manifest) if cfg.manifest else MANIFESTS / f"{cfg.plan}.json"
     manifest = load_manifest(manifest_path)
     regeneration = Regeneration(cfg, root, Path(cfg.bin_dir) if cfg.bin_dir else Path(sys.executable).parent)
     start = time.perf_counter()
-    facts = regeneration.run()
+    try:
+        facts = regeneration.run()
+    except KeyboardInterrupt:
+        logger.error("Stopped. The datasets finished so far are kept; run the same command again to go on.")
+        raise SystemExit(130) from None
     logger.info(
         "All %d datasets of the %s plan in %s (%.1f min)",
         len(facts),

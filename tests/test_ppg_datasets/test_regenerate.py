@@ -3,10 +3,15 @@ verifies and keeps what is sound and rebuilds a damaged dataset with what was ma
 manifest of the first run."""
 
 import json
+import os
+import signal
+import subprocess
 
 import pytest
-from conftest import run_command
+from conftest import BIN, run_command
 from ppg_datasets.manifest import Z_TOLERANCE, compare, summary_lines
+
+from ppg_lerobot.integrity import CHECKSUMS_FILE
 
 
 def regenerate(home, manifest, *flags):
@@ -75,3 +80,27 @@ def test_a_regeneration_fails_on_counts_or_statistics_off_the_manifest_and_passe
     bad = [f for f in compare("d", expected, far) if not f.ok]
     assert [f.what for f in bad] == ["trials", "mean_revealed_cm2"]
     assert summary_lines(bad)[0].startswith("d: counts differ: trials 39 against 40; mean_revealed_cm2 differs")
+
+
+@pytest.mark.slow
+def test_a_stopped_regeneration_stops_its_recordings_and_leaves_nothing_that_passes_for_finished(tmp_path):
+    home = tmp_path / "lerobot_home"
+    command = [
+        str(BIN / "ppg-regenerate-datasets"),
+        "--plan=tiny",
+        "--plants=[dracaena]",
+        f"--manifest={tmp_path / 'm.json'}",
+    ]
+    process = subprocess.Popen(
+        command, stderr=subprocess.PIPE, text=True, env={**os.environ, "HF_LEROBOT_HOME": str(home)}
+    )
+    for line in process.stderr:  # stop it mid-recording, as a job scheduler would
+        if "dracaena_tiny_6000: trial 1 of 2" in line:
+            process.send_signal(signal.SIGTERM)
+            break
+    rest = process.stderr.read()
+    assert process.wait(timeout=120) == 130 and "Stopped. The datasets finished so far are kept" in rest
+    chunk = home / "ppg_lerobot" / "dracaena_tiny_6000"
+    recordings = subprocess.run(["pgrep", "-f", f"--dataset.root={chunk}"], capture_output=True, text=True)
+    assert recordings.stdout == ""  # its lerobot-record is stopped with it
+    assert not (chunk / CHECKSUMS_FILE).exists()  # so the next run makes the chunk again
