@@ -73,7 +73,8 @@ class PlantPlan:
 # below 10000: the benchmark's start at 90000); "tiny" is for tests.
 PLANS: dict[str, tuple[PlantPlan, ...]] = {
     "paper": (
-        PlantPlan("vines", ("vines_all", "vines_5cm"), (1000, 2000, 3000, 4000), trials=90),
+        # 45 trials a chunk: about 25 min of one core, so that a stopped run loses little
+        PlantPlan("vines", ("vines_all", "vines_5cm"), (1000, 1045, 2000, 2045, 3000, 3045, 4000, 4045), trials=45),
         PlantPlan("dracaena", ("dracaena",), (6000, 7000, 8000, 9000), trials=55),
     ),
     "tiny": (
