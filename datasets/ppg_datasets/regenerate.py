@@ -12,8 +12,9 @@ model on, ``ppg_random_push`` teleoperator; one episode per trial, see ``recordi
 
 A dataset already there is verified (its checksums, its counts) and kept; a damaged, partial or stale one
 is rebuilt, and so is everything made from it. Then every dataset is compared with
-``datasets/manifests/<plan>.json`` (``manifest``): counts exactly, files bitwise or, from another CPU,
+``datasets/manifests/<plan>.json`` (``manifest``): counts exactly, files identical or, from another CPU,
 label statistics within tolerance. ``--write_manifest=true`` records this run's datasets there instead.
+Ctrl-C or SIGTERM stops every command it runs; run it again to go on.
 """
 
 import contextlib
@@ -25,7 +26,7 @@ import subprocess
 import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import draccus
@@ -33,6 +34,7 @@ import draccus
 from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.integrity import DamagedDatasetError, verify_checksums, write_checksums
 
+from .dataset_plans import REPO_OWNER, Job, plan_jobs
 from .label import DEPTH_X265_PARAMS
 from .manifest import (
     Finding,
@@ -49,39 +51,7 @@ from .reading import DatasetReadError
 from .recording_driver import record_trials
 
 logger = logging.getLogger(__name__)
-REPO_OWNER = "ppg_lerobot"
 MANIFESTS = Path(__file__).resolve().parents[1] / "manifests"
-
-
-@dataclass(frozen=True)
-class PlantPlan:
-    """One plant's datasets: chunks of ``trials`` trials on plant seeds ``seed``, ``seed + 1``, ..."""
-
-    plant: str
-    rules: tuple[str, ...]
-    chunk_seeds: tuple[int, ...]
-    trials: int
-    pushes_per_trial: int = 10
-    size: int | None = None  # the plant's size override (vines, leaves): only for small test plans
-    camera_px: int = 480
-
-    def labelled_name(self, plan: str, rule: str) -> str:
-        return f"{self.plant}_{plan}_{rule}"
-
-
-# The plans by name: "paper" is the paper's scale (vines >= 3,529 pushes, Dracaena >= 2,175, all seeds
-# below 10000: the benchmark's start at 90000); "tiny" is for tests.
-PLANS: dict[str, tuple[PlantPlan, ...]] = {
-    "paper": (
-        # 45 trials a chunk: about 25 min of one core, so that a stopped run loses little
-        PlantPlan("vines", ("vines_all", "vines_5cm"), (1000, 1045, 2000, 2045, 3000, 3045, 4000, 4045), trials=45),
-        PlantPlan("dracaena", ("dracaena",), (6000, 7000, 8000, 9000), trials=55),
-    ),
-    "tiny": (
-        PlantPlan("vines", ("vines_all",), (1000, 2000), trials=2, pushes_per_trial=2, size=4, camera_px=64),
-        PlantPlan("dracaena", ("dracaena",), (6000,), trials=2, pushes_per_trial=2, size=6, camera_px=64),
-    ),
-}
 
 
 @dataclass
@@ -93,48 +63,6 @@ class RegenerateConfig:
     manifest: str | None = None  # default: datasets/manifests/<plan>.json
     write_manifest: bool = False  # record this run's datasets in the manifest instead of checking them
     bin_dir: str | None = None  # where lerobot-record and ppg-label are; default: beside this Python
-
-
-@dataclass
-class Job:
-    """One dataset to make: ``run`` builds it at ``root``, after the jobs in ``needs``."""
-
-    name: str
-    kind: str  # recording | merge | labelled
-    root: Path
-    plant: PlantPlan
-    needs: list[str] = field(default_factory=list)
-    seed: int | None = None  # a chunk's first plant seed
-    rule: str | None = None
-
-    @property
-    def repo_id(self) -> str:
-        return f"{REPO_OWNER}/{self.name}"
-
-
-def plan_jobs(plan: str, plants: list[str] | None, root: Path) -> list[Job]:
-    """Every dataset of ``plan`` as a job, recordings first."""
-    if plan not in PLANS:
-        raise ValueError(f"Unknown plan {plan!r}: give one of {sorted(PLANS)}")
-    known = [p.plant for p in PLANS[plan]]
-    unknown = sorted(set(plants or []) - set(known))
-    if unknown:
-        raise ValueError(f"The {plan} plan has no plant {unknown}: give some of {known}")
-    jobs: list[Job] = []
-    for p in PLANS[plan]:
-        if plants is not None and p.plant not in plants:
-            continue
-        chunks = [
-            Job(f"{p.plant}_{plan}_{seed}", "recording", root / f"{p.plant}_{plan}_{seed}", p, seed=seed)
-            for seed in p.chunk_seeds
-        ]
-        merged = Job(f"{p.plant}_{plan}", "merge", root / f"{p.plant}_{plan}", p, needs=[c.name for c in chunks])
-        labelled = [
-            Job(p.labelled_name(plan, r), "labelled", root / p.labelled_name(plan, r), p, needs=[merged.name], rule=r)
-            for r in p.rules
-        ]
-        jobs += [*chunks, merged, *labelled]
-    return jobs
 
 
 class Regeneration:
