@@ -11,20 +11,19 @@ ceiling. A person recording in a terminal can do the same by hand."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import pty
-import re
 import signal
 import subprocess
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from ppg_lerobot.recording_progress import ALL_TRIALS_DONE_PATTERN, TRIAL_DONE_PATTERN
+
 logger = logging.getLogger(__name__)
 
-# What RandomPushTeleop logs (robots/lerobot_robot_ppg/random_push.py)
-TRIAL_DONE = re.compile(r"ppg_random_push: trial (\d+) of \d+ done")
-ALL_DONE = re.compile(r"ppg_random_push: all (\d+) trials done")
 NEXT_EPISODE, STOP_RECORDING = b"n", b"q"
 
 
@@ -47,12 +46,13 @@ def record_trials(
     """Run ``command`` (a lerobot-record with ``--teleop.type=ppg_random_push --teleop.trials=<trials>``)
     and end each episode after its trial; returns the trials the teleoperator reported done. Its output
     goes to ``log_path``; ``on_trial(done, trials)`` follows the progress, ``on_start(process)`` is told
-    of the process (to stop it from elsewhere). Raises RecordingFailed with the
-    log's end if lerobot-record fails, and stops it (SIGTERM) if this process is interrupted."""
-    keys, terminal = pty.openpty()  # lerobot-record reads its controls from a terminal on stdin
+    of the process, which runs in its own process group (whoever stops the run stops it). Raises
+    RecordingFailed with the log's end if lerobot-record fails."""
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}  # not pynput
     done = 0
-    with log_path.open("w") as log:
+    keys, terminal = pty.openpty()  # lerobot-record reads its controls from a terminal on stdin
+    log = log_path.open("w")
+    try:
         process = subprocess.Popen(
             list(command),
             stdin=terminal,
@@ -60,18 +60,25 @@ def record_trials(
             stderr=subprocess.STDOUT,
             env=env,
             text=True,
+            errors="replace",  # one undecodable byte in its output must not end the recording
             start_new_session=True,  # its own process group: stopped as a whole, with what it forks
         )
+    except BaseException:
+        os.close(keys)
+        log.close()
+        raise
+    finally:
         os.close(terminal)
+    with log:
         if on_start is not None:
             on_start(process)
         try:
             for line in process.stdout:
                 log.write(line)
-                if (match := TRIAL_DONE.search(line)) is not None:
+                if (match := TRIAL_DONE_PATTERN.search(line)) is not None:
                     done = int(match.group(1))
                     os.write(keys, NEXT_EPISODE)
-                elif (match := ALL_DONE.search(line)) is not None:
+                elif (match := ALL_TRIALS_DONE_PATTERN.search(line)) is not None:
                     done = int(match.group(1))
                     os.write(keys, STOP_RECORDING)
                 else:
@@ -81,7 +88,8 @@ def record_trials(
                     on_trial(done, trials)
             returncode = process.wait()
         except BaseException:
-            process.send_signal(signal.SIGTERM)  # --robot.stop_on_sigterm=true keeps its finished episodes
+            with contextlib.suppress(ProcessLookupError):  # its whole group, as the run's stop does
+                os.killpg(process.pid, signal.SIGKILL)
             process.wait()
             raise
         finally:

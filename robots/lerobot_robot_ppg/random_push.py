@@ -10,13 +10,12 @@ from ppg_lerobot.actions import Push, sample_grid_pushes
 from ppg_lerobot.arm import ArmCalibration
 from ppg_lerobot.features import action_features
 from ppg_lerobot.plants import plant_setup
+from ppg_lerobot.recording_progress import ALL_TRIALS_DONE, TRIAL_DONE
 
 from .config_random_push import RandomPushTeleopConfig
 from .devices import NothingToCalibrate
 
 logger = logging.getLogger(__name__)
-# What a driver of lerobot-record waits for before it presses q (ppg_datasets.recording_driver).
-ALL_TRIALS_DONE = "ppg_random_push: all {trials} trials done"
 
 
 class RandomPushTeleop(NothingToCalibrate, Teleoperator):
@@ -68,10 +67,11 @@ class RandomPushTeleop(NothingToCalibrate, Teleoperator):
         return sample_grid_pushes(self.space, self._rng, 1, self.angles)[0].to_action()
 
     def _log_trial_done(self) -> None:
-        if self._trials_done == self.config.trials:
-            logger.info(ALL_TRIALS_DONE.format(trials=self.config.trials) + ": press q to stop the recording")
+        trials = self.config.trials
+        if self._trials_done == trials:
+            logger.info(ALL_TRIALS_DONE.format(trials=trials))
         else:
-            logger.info("ppg_random_push: trial %d of %s done", self._trials_done, self.config.trials or "unlimited")
+            logger.info(TRIAL_DONE.format(done=self._trials_done, trials=trials or "unlimited"))
 
     def send_feedback(self, feedback: dict) -> None:
         pass
