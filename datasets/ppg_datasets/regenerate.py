@@ -24,6 +24,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
@@ -32,7 +33,7 @@ from pathlib import Path
 import draccus
 
 from ppg_lerobot.cli import user_errors_exit_cleanly
-from ppg_lerobot.integrity import DamagedDatasetError, verify_checksums, write_checksums
+from ppg_lerobot.integrity import CHECKSUMS_FILE, DamagedDatasetError, verify_checksums, write_checksums
 
 from .dataset_plans import REPO_OWNER, Job, plan_jobs
 from .label import DEPTH_X265_PARAMS
@@ -43,6 +44,7 @@ from .manifest import (
     labelled_facts,
     load_manifest,
     machine_description,
+    made_alike,
     recording_facts,
     save_manifest,
     summary_lines,
@@ -76,6 +78,7 @@ class Regeneration:
         self._facts: dict[str, dict] = {}
         self._children: set[subprocess.Popen] = set()  # what the worker threads run, to stop on failure
         self._stopping = False
+        self._lock = threading.Lock()  # _children and _stopping: no command starts once stopping began
 
     # --- is it there already?
     def is_sound(self, job: Job) -> str | None:
@@ -87,19 +90,26 @@ class Regeneration:
         try:
             if not verify_checksums(job.root):
                 return "unfinished (no checksums)"
-            facts = self.facts(job)
+            self.facts(job)  # a dataset that does not load is damaged
         except (DamagedDatasetError, DatasetReadError, OSError, ValueError, KeyError) as err:
             return f"damaged: {err}"
-        expected = self.expected_counts(job)
-        wrong = {k: (facts.get(k), v) for k, v in expected.items() if facts.get(k) != v}
-        return f"incomplete: {wrong} (found, asked)" if wrong else None
+        wrong = self.wrong_counts(job)
+        return f"incomplete: {wrong}" if wrong else None
+
+    def wrong_counts(self, job: Job) -> str | None:
+        """Which of the dataset's counts differ from what the plan asks (found, asked), or None."""
+        facts = self.facts(job)
+        wrong = {k: (facts.get(k), v) for k, v in self.expected_counts(job).items() if facts.get(k) != v}
+        return f"{wrong} (found, asked)" if wrong else None
 
     def expected_counts(self, job: Job) -> dict:
+        """One episode per trial, each its pushes and an end-of-trial frame (a late key would shift them)."""
         p = job.plant
-        if job.kind == "recording":
-            return {"trials": p.trials, "trials_ended": p.trials, "pushes": p.trials * p.pushes_per_trial}
-        chunks = len(p.chunk_seeds)
-        return {"trials": p.trials * chunks, "pushes": p.trials * p.pushes_per_trial * chunks}
+        trials = p.trials * (1 if job.kind == "recording" else len(p.chunk_seeds))
+        counts = {"trials": trials, "pushes": trials * p.pushes_per_trial}
+        if job.kind != "labelled":
+            counts |= {"trials_ended": trials, "episodes": trials, "frames": trials * (p.pushes_per_trial + 1)}
+        return counts
 
     def facts(self, job: Job) -> dict:
         """What the manifest holds of ``job``'s dataset, read once its checksums are verified or written."""
@@ -161,6 +171,12 @@ class Regeneration:
             "--overwrite=true",
         ]
 
+    def _started(self, process: subprocess.Popen) -> None:
+        with self._lock:
+            self._children.add(process)
+            if self._stopping:  # started as the run stopped: it goes too
+                os.killpg(process.pid, signal.SIGKILL)
+
     def make(self, job: Job) -> float:
         """Build ``job``'s dataset from scratch (in a worker thread); returns the minutes it took."""
         if self._stopping:
@@ -176,7 +192,7 @@ class Regeneration:
                 job.plant.trials,
                 log_path,
                 lambda k, n: logger.info("  %s: trial %d of %d", job.name, k, n),
-                self._children.add,
+                self._started,
             )
             if done != job.plant.trials:
                 raise RuntimeError(
@@ -187,7 +203,7 @@ class Regeneration:
                 process = subprocess.Popen(
                     self.command(job), stdout=log, stderr=subprocess.STDOUT, start_new_session=True
                 )
-                self._children.add(process)
+                self._started(process)
                 process.wait()
             if process.returncode != 0:
                 tail = "\n".join(log_path.read_text(errors="replace").splitlines()[-15:])
@@ -215,7 +231,8 @@ class Regeneration:
             try:
                 self._run_jobs(pool, pending, running, finished)
             except BaseException:  # a failed job, Ctrl-C or SIGTERM: stop the other jobs' commands too
-                self._stopping = True
+                for signum in (signal.SIGINT, signal.SIGTERM):  # a second one would cut the stopping short
+                    signal.signal(signum, signal.SIG_IGN)
                 self.stop_children()
                 pool.shutdown(wait=False, cancel_futures=True)
                 raise
@@ -224,7 +241,9 @@ class Regeneration:
     def stop_children(self, grace_s: float = 60.0) -> None:
         """SIGTERM to every command still running, and to what it forked; SIGKILL after ``grace_s``.
         What they leave has no checksums, so the next run makes it again."""
-        alive = [p for p in self._children if p.poll() is None]
+        with self._lock:
+            self._stopping = True
+            alive = [p for p in self._children if p.poll() is None]
         for signum in (signal.SIGTERM, signal.SIGKILL):
             for process in alive:
                 with contextlib.suppress(ProcessLookupError):
@@ -235,6 +254,7 @@ class Regeneration:
 
     def _run_jobs(self, pool, pending: dict, running: dict, finished: set) -> None:
         """Submit each job once what it needs is finished; wait for one to end; until all are done."""
+        retried: set[str] = set()
         while pending or running:
             for name, job in list(pending.items()):
                 if all(n in finished for n in job.needs):
@@ -246,29 +266,48 @@ class Regeneration:
                         continue
                     logger.info("%s: %s; making it", name, why)
                     self.rebuilt.add(name)
+                    self.unverify_dependents(name)
                     running[pool.submit(self.make, job)] = job
             if not running:
+                if pending:
+                    raise RuntimeError(f"Jobs wait for jobs that are not in the plan: {sorted(pending)}")
                 continue
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in done:
                 job = running.pop(future)
-                logger.info(self.report(job, future.result()))  # a failure stops the run here
+                minutes = future.result()  # a failure stops the run here
+                wrong = self.wrong_counts(job)
+                if wrong and job.name not in retried:  # e.g. a key pressed a frame late: once more
+                    logger.warning("%s was made with %s; making it again", job.name, wrong)
+                    retried.add(job.name)
+                    running[pool.submit(self.make, job)] = job
+                    continue
+                if wrong:
+                    raise RuntimeError(f"{job.name} was made twice with {wrong}; see {self.logs / job.name}.log")
+                logger.info(self.report(job, minutes))
                 finished.add(job.name)
+
+    def unverify_dependents(self, name: str) -> None:
+        """Remove the checksums of everything made from ``name``, which is being made again: a run stopped
+        before they are made again too must not find them sound next time."""
+        for job in self.jobs.values():
+            if name in job.needs:
+                (job.root / CHECKSUMS_FILE).unlink(missing_ok=True)
+                self.unverify_dependents(job.name)
 
 
 def check_against_manifest(facts: dict[str, dict], manifest: dict) -> list[Finding]:
-    findings = []
+    findings, machine = [], machine_description()
     for name, found in facts.items():
         expected = manifest["datasets"].get(name)
         if expected is None:
             findings.append(Finding(name, "manifest entry", "missing", "record it with --write_manifest=true"))
             continue
-        findings += compare(name, expected, found)
+        findings += compare(name, expected, found, same_machine=made_alike(expected, machine))
     return findings
 
 
 def _interrupt(signum, frame):
-    signal.signal(signum, signal.SIG_IGN)  # once: a second one would cut short the stopping of the jobs
     raise KeyboardInterrupt(f"signal {signum}")
 
 
