@@ -308,7 +308,8 @@ def label_dataset(cfg: LabelConfig) -> dict:
     shutil.rmtree(partial, ignore_errors=True)
     partial.parent.mkdir(parents=True, exist_ok=True)
     origin, stats = _write_labelled(cfg, job, repo_id, partial, groups, labelled_trials)
-    summary = _summary(cfg, repo_id, job, groups, origin, stats, skipped, incomplete)
+    sizes = [len(labelled_trials[k].pushes) for name in SPLITS for group in groups[name] for k in group]
+    summary = _summary(cfg, repo_id, job, groups, origin, stats, skipped, incomplete, sizes)
     (partial / LABELS_FILE).write_text(json.dumps(summary, indent=2))
     write_checksums(partial)
     if target_root.exists():
@@ -400,7 +401,9 @@ def _read(source, index: int, where: str) -> dict:
         raise DatasetReadError(f"Cannot read {where}: {type(err).__name__}: {err}{hint}") from err
 
 
-def _summary(cfg, repo_id, job: LabelJob, split, origin, stats: list[PushStats], skipped, incomplete) -> dict:
+def _summary(
+    cfg, repo_id, job: LabelJob, split, origin, stats: list[PushStats], skipped, incomplete, trial_sizes: list[int]
+) -> dict:
     by_angle: dict[str, dict] = {}
     for angle in job.setup.action_space.angles:
         areas = [s.revealed_cm2 for s in stats if abs(s.theta_deg - math.degrees(angle)) < 0.5]
@@ -409,7 +412,10 @@ def _summary(cfg, repo_id, job: LabelJob, split, origin, stats: list[PushStats],
             "mean_revealed_cm2": round(float(np.mean(areas)), 2) if areas else None,
         }
     areas = [s.revealed_cm2 for s in stats]
-    rates = [s.revealed_px / s.valid_px for s in stats if s.valid_px]
+    rates = [s.revealed_px / s.valid_px if s.valid_px else 0.0 for s in stats]
+    ends = np.cumsum(trial_sizes)[:-1]  # the stats are in the labelled trials' order
+    trial_areas = [float(np.mean(a)) for a in np.split(np.array(areas), ends)]
+    trial_rates = [float(np.mean(r)) for r in np.split(np.array(rates), ends)]
     return {
         "source_repo_id": cfg.source_repo_id,
         "repo_id": repo_id,
@@ -424,10 +430,16 @@ def _summary(cfg, repo_id, job: LabelJob, split, origin, stats: list[PushStats],
         "statistics": {
             "mean_revealed_cm2": round(float(np.mean(areas)), 2) if areas else None,
             "mean_revealed_px": round(float(np.mean([s.revealed_px for s in stats])), 1) if stats else None,
-            # spreads over pushes, so that a regeneration's means can be compared within their noise
-            "sd_revealed_cm2": round(float(np.std(areas, ddof=1)), 3) if len(areas) > 1 else None,
             "positive_rate": round(float(np.mean(rates)), 5) if rates else None,  # revealed of valid pixels
+            # spreads, so that a regeneration's means can be compared within their noise: over pushes, and
+            # over the trials' means (a trial's pushes share a plant, so they are not independent)
+            "sd_revealed_cm2": round(float(np.std(areas, ddof=1)), 3) if len(areas) > 1 else None,
             "sd_positive_rate": round(float(np.std(rates, ddof=1)), 5) if len(rates) > 1 else None,
+            "trials": len(trial_sizes),
+            "sd_trial_mean_revealed_cm2": round(float(np.std(trial_areas, ddof=1)), 3)
+            if len(trial_areas) > 1
+            else None,
+            "sd_trial_positive_rate": round(float(np.std(trial_rates, ddof=1)), 6) if len(trial_rates) > 1 else None,
             "pushes_revealing_nothing": int(sum(1 for s in stats if s.revealed_px == 0)),
             "by_angle_deg": by_angle,
         },

@@ -30,7 +30,12 @@ from .schema import check_interaction_log
 MANIFEST_VERSION = 1
 Z_TOLERANCE = 3.0  # standard errors of the difference; a mean off by more is a different dataset
 EXACT_FIELDS = ("episodes", "frames", "trials", "trials_ended", "pushes", "splits")
-STATISTICS = (("mean_revealed_cm2", "sd_revealed_cm2"), ("positive_rate", "sd_positive_rate"))
+# Each mean, the spread of its trials' means (trials are independent; a trial's pushes share a plant),
+# and the spread over pushes (from ppg-label before it wrote the first; it understates the noise).
+STATISTICS = (
+    ("mean_revealed_cm2", "sd_trial_mean_revealed_cm2", "sd_revealed_cm2"),
+    ("positive_rate", "sd_trial_positive_rate", "sd_positive_rate"),
+)
 CPU_FLAGS_OF_NOTE = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_tile", "amx_bf16")
 
 
@@ -135,7 +140,7 @@ def labelled_facts(root: Path) -> dict:
         "trials": sum(len(v) for v in summary["split_trials"].values()),
         "splits": info.get("splits", {}),
         "rule": summary["rule"],
-        "statistics": {name: stats.get(name) for pair in STATISTICS for name in pair},
+        "statistics": {name: stats.get(name) for names in STATISTICS for name in names},
     }
 
 
@@ -156,22 +161,34 @@ class Finding:
         return f"{self.dataset}: {self.what} {self.verdict}" + (f" ({self.detail})" if self.detail else "")
 
 
+def _standard_error(entry: dict, by_trial: str, by_push: str) -> float | None:
+    stats = entry["statistics"]
+    if stats.get(by_trial) is not None and entry.get("trials"):
+        return stats[by_trial] / math.sqrt(entry["trials"])
+    if stats.get(by_push) is not None and entry.get("pushes"):
+        return stats[by_push] / math.sqrt(entry["pushes"])
+    return None
+
+
 def _statistic_findings(name: str, expected: dict, found: dict) -> list[Finding]:
     findings = []
-    n_expected, n_found = expected["pushes"], found["pushes"]
-    for mean, sd in STATISTICS:
+    for mean, by_trial, by_push in STATISTICS:
         a, b = expected["statistics"].get(mean), found["statistics"].get(mean)
-        sa, sb = expected["statistics"].get(sd), found["statistics"].get(sd)
-        if a is None or b is None or sa is None or sb is None:
+        if a is None:
             continue
-        allowed = Z_TOLERANCE * math.sqrt(sa**2 / n_expected + sb**2 / n_found)
+        errors = [_standard_error(entry, by_trial, by_push) for entry in (expected, found)]
+        if b is None or None in errors:
+            findings.append(Finding(name, mean, "differs", "missing from the new dataset"))
+            continue
+        allowed = Z_TOLERANCE * math.hypot(*errors)
         verdict = "equal" if a == b else "within tolerance" if abs(a - b) <= allowed else "differs"
         findings.append(Finding(name, mean, verdict, f"{b:g} against {a:g}, allowed +-{allowed:.3g}"))
     return findings
 
 
-def compare(name: str, expected: dict, found: dict) -> list[Finding]:
-    """Every fact of ``found`` against the manifest's ``expected`` entry for dataset ``name``."""
+def compare(name: str, expected: dict, found: dict, same_machine: bool = False) -> list[Finding]:
+    """Every fact of ``found`` against the manifest's ``expected`` entry for dataset ``name``. On the kind
+    of machine that made the entry (``same_machine``) the files must be identical too."""
     findings = []
     for field in EXACT_FIELDS:
         if field in expected:
@@ -188,7 +205,8 @@ def compare(name: str, expected: dict, found: dict) -> list[Finding]:
     else:
         # Data from another CPU differs in its bytes; the statistics above decide then.
         shown = ", ".join(differing[:3]) + (f" and {len(differing) - 3} more" if len(differing) > 3 else "")
-        findings.append(Finding(name, "files", "not identical", f"{shown} differ"))
+        verdict = "differs" if same_machine else "not identical"
+        findings.append(Finding(name, "files", verdict, f"{shown} differ"))
     return findings
 
 
@@ -221,3 +239,9 @@ def summary_lines(findings: list[Finding]) -> list[str]:
             parts.insert(0, f"counts differ: {', '.join(wrong)}" if wrong else f"{len(counts)} counts equal")
         lines.append(f"{name}: {'; '.join(parts)}")
     return lines
+
+
+def made_alike(entry: dict, machine: dict) -> bool:
+    """Whether ``entry`` was made on this kind of machine: the CPU, its float-path flags, the versions."""
+    made_on = entry.get("made_on") or {}
+    return all(made_on.get(key) == machine[key] for key in ("cpu", "cpu_flags", "versions"))

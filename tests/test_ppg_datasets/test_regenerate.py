@@ -56,30 +56,20 @@ def test_a_regeneration_records_every_trial_then_keeps_sound_datasets_and_rebuil
 
 def test_a_regeneration_fails_on_counts_or_statistics_off_the_manifest_and_passes_noise():
     files = {"data/chunk-000/file-000.parquet": "parquet:ab"}
-    expected = {
-        "pushes": 400,
-        "trials": 40,
-        "statistics": {
-            "mean_revealed_cm2": 20.0,
-            "sd_revealed_cm2": 30.0,
-            "positive_rate": 0.01,
-            "sd_positive_rate": 0.02,
-        },
-        "files": files,
-    }
-    allowed = Z_TOLERANCE * (2 * 30.0**2 / 400) ** 0.5  # 6.4 cm2 between two means of 400 pushes
-    near = {
-        **expected,
-        "statistics": {**expected["statistics"], "mean_revealed_cm2": 20.0 + 0.9 * allowed},
-        "files": {},
-    }
+    statistics = {"mean_revealed_cm2": 20.0, "sd_trial_mean_revealed_cm2": 12.0, "sd_revealed_cm2": 30.0}
+    expected = {"pushes": 400, "trials": 40, "statistics": statistics, "files": files}
+    allowed = Z_TOLERANCE * (2 * 12.0**2 / 40) ** 0.5  # 8.0 cm2 between two means of 40 trials
+    near = {**expected, "statistics": {**statistics, "mean_revealed_cm2": 20.0 + 0.9 * allowed}, "files": {}}
     findings = {f.what: f for f in compare("d", expected, near)}
-    assert findings["mean_revealed_cm2"].verdict == "within tolerance" and findings["positive_rate"].verdict == "equal"
+    assert findings["mean_revealed_cm2"].verdict == "within tolerance"
     assert findings["files"].verdict == "not identical" and all(f.ok for f in findings.values())
+    assert not {f.what: f for f in compare("d", expected, near, same_machine=True)}["files"].ok
     far = {**near, "statistics": {**near["statistics"], "mean_revealed_cm2": 20.0 + 1.1 * allowed}, "trials": 39}
     bad = [f for f in compare("d", expected, far) if not f.ok]
     assert [f.what for f in bad] == ["trials", "mean_revealed_cm2"]
     assert summary_lines(bad)[0].startswith("d: counts differ: trials 39 against 40; mean_revealed_cm2 differs")
+    missing = {**near, "statistics": {}}
+    assert [f.what for f in compare("d", expected, missing) if not f.ok] == ["mean_revealed_cm2"]
 
 
 @pytest.mark.slow
@@ -101,6 +91,6 @@ def test_a_stopped_regeneration_stops_its_recordings_and_leaves_nothing_that_pas
     rest = process.stderr.read()
     assert process.wait(timeout=120) == 130 and "Stopped. The datasets finished so far are kept" in rest
     chunk = home / "ppg_lerobot" / "dracaena_tiny_6000"
-    recordings = subprocess.run(["pgrep", "-f", f"--dataset.root={chunk}"], capture_output=True, text=True)
-    assert recordings.stdout == ""  # its lerobot-record is stopped with it
+    recordings = subprocess.run(["pgrep", "-f", "--", f"--dataset.root={chunk}"], capture_output=True, text=True)
+    assert recordings.returncode == 1, recordings  # no process matched: its lerobot-record is stopped with it
     assert not (chunk / CHECKSUMS_FILE).exists()  # so the next run makes the chunk again
