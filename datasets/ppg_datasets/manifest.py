@@ -5,8 +5,8 @@ Counts and splits follow from the seeds alone and must match exactly. The files 
 machine like the one that made the manifest: videos bitwise, parquet tables and JSON files in content
 (Hugging Face datasets writes a random fingerprint into a parquet's metadata, LeRobot its statistics in
 thread order). Elsewhere MuJoCo's float paths differ between instruction sets, a chaotic plant diverges,
-and only the label statistics can agree: within ``Z_TOLERANCE`` standard errors of the difference of two
-means over the dataset's pushes."""
+and only the label statistics can agree: within ``Z_TOLERANCE`` standard errors of the difference of the
+two means, from the spread of each dataset's trial means."""
 
 from __future__ import annotations
 
