@@ -25,6 +25,7 @@ from ppg_lerobot.features import ACTION_KEY, STATE
 from ppg_lerobot.integrity import CHECKSUMS_FILE
 
 from .reading import LABELS_FILE, open_dataset
+from .recorded_trials import trials
 from .schema import check_interaction_log
 
 MANIFEST_VERSION = 1
@@ -114,8 +115,6 @@ def _parquet_content_digest(path: Path) -> str:
 
 def recording_facts(repo_id: str, root: Path) -> dict:
     """Episodes, frames, trials (and those with an end-of-trial frame) and executed pushes of a recording."""
-    from .label import trials  # label.py imports this module's neighbours; keep the import one-way
-
     source = open_dataset(repo_id, root)
     log = check_interaction_log(source.meta.features, f"dataset at {root}")
     columns = source.hf_dataset.with_format("numpy")

@@ -233,7 +233,7 @@ def test_a_missing_dataset_is_named(tmp_path):
 
 
 def test_trials_follow_the_plant_not_the_time_based_episodes():
-    from ppg_datasets.label import trials
+    from ppg_datasets.recorded_trials import trials
     from ppg_datasets.schema import check_interaction_log
 
     from ppg_lerobot.actions import ACTION_NAMES, Push
