@@ -31,7 +31,7 @@ class RecordingFailed(RuntimeError):
     """lerobot-record exited with an error; the message holds the end of its log."""
 
 
-def _log_tail(log_path: Path, lines: int = 15) -> str:
+def log_tail(log_path: Path, lines: int = 15) -> str:
     text = log_path.read_text(errors="replace").splitlines()
     return "\n".join(text[-lines:])
 
@@ -96,6 +96,6 @@ def record_trials(
             os.close(keys)
     if returncode != 0:
         raise RecordingFailed(
-            f"lerobot-record failed (exit {returncode}); the end of {log_path}:\n{_log_tail(log_path)}"
+            f"lerobot-record failed (exit {returncode}); the end of {log_path}:\n{log_tail(log_path)}"
         )
     return done

@@ -50,7 +50,7 @@ from .manifest import (
     summary_lines,
 )
 from .reading import DatasetReadError
-from .recording_driver import record_trials
+from .recording_driver import log_tail, record_trials
 
 logger = logging.getLogger(__name__)
 MANIFESTS = Path(__file__).resolve().parents[1] / "manifests"
@@ -206,7 +206,7 @@ class Regeneration:
                 self._started(process)
                 process.wait()
             if process.returncode != 0:
-                tail = "\n".join(log_path.read_text(errors="replace").splitlines()[-15:])
+                tail = log_tail(log_path)
                 raise RuntimeError(
                     f"{job.name}: {Path(self.command(job)[0]).name} failed; the end of {log_path}:\n{tail}"
                 )
