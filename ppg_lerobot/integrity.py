@@ -22,11 +22,18 @@ def _digest(path: Path) -> str:
         return hashlib.file_digest(f, "sha256").hexdigest()
 
 
+def _dataset_files(root: Path) -> list[str]:
+    """Every file under ``root`` but the checksums themselves, relative to it."""
+    names = (p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
+    return sorted(name for name in names if name != CHECKSUMS_FILE)
+
+
 def write_checksums(root: Path) -> Path:
     """Record the SHA-256 of every file under ``root`` (paths relative to it)."""
     root = Path(root)
-    files = sorted(p for p in root.rglob("*") if p.is_file() and p.relative_to(root).as_posix() != CHECKSUMS_FILE)
-    sums = {p.relative_to(root).as_posix(): {"sha256": _digest(p), "bytes": p.stat().st_size} for p in files}
+    sums = {
+        name: {"sha256": _digest(root / name), "bytes": (root / name).stat().st_size} for name in _dataset_files(root)
+    }
     path = root / CHECKSUMS_FILE
     path.write_text(json.dumps(sums, indent=0))
     return path
@@ -43,10 +50,15 @@ def _differs(path: Path, recorded: str | dict, full: bool) -> bool:
     return full and _digest(path) != digest
 
 
+def _first_few(names: list[str]) -> str:
+    return ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+
+
 def verify_checksums(root: Path, full: bool = True) -> bool:
     """Raise DamagedDatasetError naming the files that differ from their checksums (``full=False``: from
-    their sizes only); False where the dataset has none (a raw recording, or labelled by an earlier
-    version), True when all match."""
+    their sizes only), or that are there without one (LeRobot reads every parquet file under data/, so an
+    extra one would join the dataset); False where the dataset has none (a raw recording, or labelled by
+    an earlier version), True when all match."""
     root = Path(root)
     path = root / CHECKSUMS_FILE
     if not path.is_file():
@@ -57,10 +69,15 @@ def verify_checksums(root: Path, full: bool = True) -> bool:
         raise DamagedDatasetError(f"The checksums {path} cannot be read ({err}); label the recording again") from None
     damaged = [name for name, recorded in sums.items() if _differs(root / name, recorded, full)]
     if damaged:
-        shown = ", ".join(damaged[:3]) + (f" and {len(damaged) - 3} more" if len(damaged) > 3 else "")
         raise DamagedDatasetError(
-            f"The dataset at {root} is damaged: {shown} {'differs' if len(damaged) == 1 else 'differ'} from what "
-            f"ppg-label wrote{'' if full else ' (size)'}. Label the recording "
+            f"The dataset at {root} is damaged: {_first_few(damaged)} {'differs' if len(damaged) == 1 else 'differ'} "
+            f"from what ppg-label wrote{'' if full else ' (size)'}. Label the recording "
             f"again (or copy the dataset again); if you changed them on purpose, delete {CHECKSUMS_FILE}"
+        )
+    unlisted = [name for name in _dataset_files(root) if name not in sums]
+    if unlisted:
+        raise DamagedDatasetError(
+            f"The dataset at {root} has files that were not written with it: {_first_few(unlisted)} (LeRobot "
+            f"would read them as part of the dataset). Remove them; if you added them on purpose, delete {CHECKSUMS_FILE}"
         )
     return True

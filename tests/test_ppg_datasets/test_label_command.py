@@ -342,6 +342,10 @@ def test_damage_that_still_decodes_is_refused_before_scoring_or_training(labelle
         f.write(b"x")  # a file of another size (truncated, appended) is refused where lerobot-train builds it
     with pytest.raises(DamagedDatasetError, match=r"differs from what ppg-label wrote \(size\)"):
         SRPNetPolicy(config, dataset_meta=meta)
+    shutil.copy(labelled_vines / data.relative_to(copy), data)  # sound again
+    shutil.copy(data, data.with_name("file-001.parquet"))  # an extra file: LeRobot would read more frames
+    with pytest.raises(DamagedDatasetError, match=r"has files that were not written with it: data/chunk-000/file-001"):
+        SRPNetPolicy(config, dataset_meta=meta)
     (copy / CHECKSUMS_FILE).unlink()  # an earlier version's labelled dataset: nothing to check
     assert not verify_checksums(copy)
 
