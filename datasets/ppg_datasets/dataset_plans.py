@@ -1,10 +1,13 @@
 """What ``ppg-regenerate-datasets`` makes: the plans by name (each plant's chunks of trials, its label
 rules) and the jobs they become: a recording per chunk, their merge, a labelled dataset per rule."""
 
-from dataclasses import dataclass, field
+import json
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 REPO_OWNER = "ppg_lerobot"  # the datasets' repo ids are ppg_lerobot/<name>
+RECIPE_FILE = "meta/ppg_recipe.json"  # how a dataset was made (Job.recipe), covered by its checksums
+RECORDING_FPS = 10  # lerobot-record's loop rate; the driver ends each trial's episode
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,24 @@ class Job:
     @property
     def repo_id(self) -> str:
         return f"{REPO_OWNER}/{self.name}"
+
+    def recipe(self) -> dict:
+        """What makes the dataset what it is, beyond its counts: a recording's plant settings and seed, what
+        a merge or a labelling was made from. Kept with the dataset and in the manifest."""
+        if self.kind == "recording":
+            plant = {k: v for k, v in asdict(self.plant).items() if k not in ("rules", "chunk_seeds")}
+            return {"kind": self.kind, **plant, "first_seed": self.seed, "sensor_model": True, "fps": RECORDING_FPS}
+        return {"kind": self.kind, "made_from": list(self.needs), **({"rule": self.rule} if self.rule else {})}
+
+
+def read_recipe(root: Path) -> dict | None:
+    """The recipe stored with the dataset at ``root``, or None (made before recipes were kept)."""
+    path = root / RECIPE_FILE
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def write_recipe(job: Job) -> None:
+    (job.root / RECIPE_FILE).write_text(json.dumps(job.recipe(), indent=1, sort_keys=True) + "\n")
 
 
 def plan_jobs(plan: str, plants: list[str] | None, root: Path) -> list[Job]:

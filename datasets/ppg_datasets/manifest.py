@@ -1,7 +1,8 @@
 """What a regenerated dataset must be: its facts (pushes, trials, splits, label statistics, file
 checksums), the machine that made them, and the check of a new regeneration against them.
 
-Counts and splits follow from the seeds alone and must match exactly. The files are identical on a
+Counts and splits follow from the seeds alone and must match exactly, as must the recipe (the plan's
+settings that made the dataset, ``dataset_plans.Job.recipe``). The files are identical on a
 machine like the one that made the manifest: videos bitwise, parquet tables and JSON files in content
 (Hugging Face datasets writes a random fingerprint into a parquet's metadata, LeRobot its statistics in
 thread order). Elsewhere MuJoCo's float paths differ between instruction sets, a chaotic plant diverges,
@@ -24,13 +25,15 @@ import numpy as np
 from ppg_lerobot.features import ACTION_KEY, STATE
 from ppg_lerobot.integrity import CHECKSUMS_FILE
 
+from .dataset_plans import RECIPE_FILE
 from .reading import LABELS_FILE, open_dataset
 from .recorded_trials import trials
 from .schema import check_interaction_log
 
 MANIFEST_VERSION = 1
 Z_TOLERANCE = 3.0  # standard errors of the difference; a mean off by more is a different dataset
-EXACT_FIELDS = ("episodes", "frames", "trials", "trials_ended", "pushes", "splits")
+COUNT_FIELDS = ("episodes", "frames", "trials", "trials_ended", "pushes", "splits")
+EXACT_FIELDS = (*COUNT_FIELDS, "recipe")
 # Each mean, the spread of its trials' means (trials are independent; a trial's pushes share a plant),
 # and the spread over pushes (from ppg-label before it wrote the first; it understates the noise).
 STATISTICS = (
@@ -61,12 +64,14 @@ def machine_description() -> dict:
 
 
 def file_checksums(root: Path) -> dict[str, str]:
-    """SHA-256 per file, as ``meta/ppg_checksums.json`` records them (verify them first); for a JSON file,
-    of its content with sorted keys (LeRobot writes ``stats.json``'s features in whatever order its
-    threads finish)."""
+    """SHA-256 per file but the recipe, as ``meta/ppg_checksums.json`` records them (verify them first);
+    for a JSON file, of its content with sorted keys (LeRobot writes ``stats.json``'s features in whatever
+    order its threads finish)."""
     sums = json.loads((root / CHECKSUMS_FILE).read_text())
     found = {}
     for name, entry in sorted(sums.items()):
+        if name == RECIPE_FILE:  # a fact of its own ("recipe")
+            continue
         if name.endswith(".json"):
             canonical = json.dumps(json.loads((root / name).read_text()), sort_keys=True)
             found[name] = "json:" + hashlib.sha256(canonical.encode()).hexdigest()
@@ -231,7 +236,7 @@ def summary_lines(findings: list[Finding]) -> list[str]:
     for finding in findings:
         by_dataset.setdefault(finding.dataset, []).append(finding)
     for name, found in by_dataset.items():
-        counts = [f for f in found if f.what in EXACT_FIELDS]
+        counts = [f for f in found if f.what in COUNT_FIELDS]
         parts = [f"{f.what} {f.verdict}" + (f" ({f.detail})" if f.detail else "") for f in found if f not in counts]
         if counts:
             wrong = [f"{f.what} {f.detail}" for f in counts if not f.ok]

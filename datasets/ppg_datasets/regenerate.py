@@ -10,11 +10,11 @@ model on, ``ppg_random_push`` teleoperator; one episode per trial, see ``recordi
 ``--workers`` at a time. Everything goes where LeRobot looks by default, ``$HF_LEROBOT_HOME/ppg_lerobot/``
 (``~/.cache/huggingface/lerobot``), as the repo ids ``ppg_lerobot/<name>``.
 
-A dataset already there is verified (its checksums, its counts) and kept; a damaged, partial or stale one
-is rebuilt, and so is everything made from it. Then every dataset is compared with
-``datasets/manifests/<plan>.json`` (``manifest``): counts exactly, files identical or, from another CPU,
-label statistics within tolerance. ``--write_manifest=true`` records this run's datasets there instead.
-Ctrl-C or SIGTERM stops every command it runs; run it again to go on.
+A dataset already there is verified (its checksums, its recipe, its counts) and kept; a damaged, partial
+or stale one, or one made by another recipe, is rebuilt, and so is everything made from it. Then every
+dataset is compared with ``datasets/manifests/<plan>.json`` (``manifest``): counts and recipe exactly,
+files identical or, from another CPU, label statistics within tolerance. ``--write_manifest=true`` records
+this run's datasets there instead. Ctrl-C or SIGTERM stops every command it runs; run it again to go on.
 """
 
 import contextlib
@@ -35,7 +35,7 @@ import draccus
 from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.integrity import CHECKSUMS_FILE, DamagedDatasetError, verify_checksums, write_checksums
 
-from .dataset_plans import REPO_OWNER, Job, plan_jobs
+from .dataset_plans import RECORDING_FPS, REPO_OWNER, Job, plan_jobs, read_recipe, write_recipe
 from .label import DEPTH_X265_PARAMS
 from .manifest import (
     Finding,
@@ -93,8 +93,23 @@ class Regeneration:
             self.facts(job)  # a dataset that does not load is damaged
         except (DamagedDatasetError, DatasetReadError, OSError, ValueError, KeyError) as err:
             return f"damaged: {err}"
+        stored, asked = read_recipe(job.root), job.recipe()
+        if stored is not None and stored != asked:
+            changed = {k: (stored.get(k), v) for k, v in asked.items() if stored.get(k) != v}
+            return f"made by another recipe: {changed} (found, asked)"
         wrong = self.wrong_counts(job)
         return f"incomplete: {wrong}" if wrong else None
+
+    def keep(self, job: Job) -> None:
+        """Keep a verified dataset; one made before recipes were kept gets its recipe (its counts match
+        the plan's), covered by its checksums."""
+        if read_recipe(job.root) is None:
+            write_recipe(job)
+            write_checksums(job.root)
+            self._facts.pop(job.name, None)
+            logger.info("%s: there and verified, kept; its recipe recorded (%s)", job.name, job.root)
+        else:
+            logger.info("%s: there and verified, kept (%s)", job.name, job.root)
 
     def wrong_counts(self, job: Job) -> str | None:
         """Which of the dataset's counts differ from what the plan asks (found, asked), or None."""
@@ -115,7 +130,7 @@ class Regeneration:
         """What the manifest holds of ``job``'s dataset, read once its checksums are verified or written."""
         if job.name not in self._facts:
             facts = labelled_facts(job.root) if job.kind == "labelled" else recording_facts(job.repo_id, job.root)
-            self._facts[job.name] = {**facts, "files": file_checksums(job.root)}
+            self._facts[job.name] = {**facts, "recipe": read_recipe(job.root), "files": file_checksums(job.root)}
         return self._facts[job.name]
 
     # --- making it
@@ -142,7 +157,7 @@ class Regeneration:
                 f"--dataset.root={job.root}",
                 # One episode per trial, ended by the driver; the time is only a ceiling (30 s a push).
                 f"--dataset.num_episodes={p.trials}",
-                "--dataset.fps=10",
+                f"--dataset.fps={RECORDING_FPS}",
                 f"--dataset.episode_time_s={30 * (p.pushes_per_trial + 1)}",
                 "--dataset.reset_time_s=0",
                 "--dataset.single_task=reveal the space behind the leaves",
@@ -210,8 +225,8 @@ class Regeneration:
                 raise RuntimeError(
                     f"{job.name}: {Path(self.command(job)[0]).name} failed; the end of {log_path}:\n{tail}"
                 )
-        if job.kind != "labelled":  # ppg-label writes its own
-            write_checksums(job.root)
+        write_recipe(job)
+        write_checksums(job.root)  # over ppg-label's own too, to cover the recipe
         return (time.perf_counter() - start) / 60
 
     def report(self, job: Job, minutes: float) -> str:
@@ -261,7 +276,7 @@ class Regeneration:
                     del pending[name]
                     why = self.is_sound(job)
                     if why is None:
-                        logger.info("%s: there and verified, kept (%s)", name, job.root)
+                        self.keep(job)
                         finished.add(name)
                         continue
                     logger.info("%s: %s; making it", name, why)

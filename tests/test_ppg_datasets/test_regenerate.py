@@ -9,9 +9,11 @@ import subprocess
 
 import pytest
 from conftest import BIN, run_command
+from ppg_datasets.dataset_plans import RECIPE_FILE
 from ppg_datasets.manifest import Z_TOLERANCE, compare, summary_lines
+from ppg_datasets.regenerate import RegenerateConfig, Regeneration
 
-from ppg_lerobot.integrity import CHECKSUMS_FILE
+from ppg_lerobot.integrity import CHECKSUMS_FILE, write_checksums
 
 
 def regenerate(home, manifest, *flags):
@@ -41,17 +43,29 @@ def test_a_regeneration_records_every_trial_then_keeps_sound_datasets_and_rebuil
     root = home / "ppg_lerobot"
     assert (root / "vines_tiny_vines_all" / "meta" / "info.json").is_file()  # where LeRobot looks by default
 
+    stored = json.loads((root / "vines_tiny_1000" / RECIPE_FILE).read_text())
+    assert datasets["vines_tiny_1000"]["recipe"] == stored and (stored["first_seed"], stored["camera_px"]) == (1000, 64)
     damaged = root / "vines_tiny" / "data" / "chunk-000" / "file-000.parquet"  # the merge of the chunks
     data = bytearray(damaged.read_bytes())
     data[len(data) // 2] ^= 1
     damaged.write_bytes(data)
+    (root / "vines_tiny_2000" / RECIPE_FILE).unlink()  # made before recipes were kept
+    write_checksums(root / "vines_tiny_2000")
     second = regenerate(home, manifest)
-    for chunk in ("vines_tiny_1000", "vines_tiny_2000"):
-        assert f"{chunk}: there and verified, kept" in second
+    assert "vines_tiny_1000: there and verified, kept (" in second
+    assert "vines_tiny_2000: there and verified, kept; its recipe recorded" in second
+    assert json.loads((root / "vines_tiny_2000" / RECIPE_FILE).read_text()) == datasets["vines_tiny_2000"]["recipe"]
     assert "vines_tiny: damaged" in second  # and what was made from it, though it verifies:
     assert "vines_tiny_vines_all: made from a dataset rebuilt in this run; making it" in second
-    assert "counts differ" not in second and "4 counts equal; mean_revealed_cm2 equal" in second
+    assert "counts differ" not in second and "4 counts equal; recipe equal; mean_revealed_cm2 equal" in second
     assert second.count("files identical") == 4, second[-2000:]  # the same seeds here: the same data
+
+    stale = root / "vines_tiny_1000"  # as if made when the plan had a larger camera: sound, but stale
+    (stale / RECIPE_FILE).write_text(json.dumps({**stored, "camera_px": 128}))
+    write_checksums(stale)
+    regeneration = Regeneration(RegenerateConfig(plan="tiny", plants=["vines"]), root, BIN)
+    why = regeneration.is_sound(regeneration.jobs["vines_tiny_1000"])
+    assert why == "made by another recipe: {'camera_px': (128, 64)} (found, asked)"
 
 
 def test_a_regeneration_fails_on_counts_or_statistics_off_the_manifest_and_passes_noise():
