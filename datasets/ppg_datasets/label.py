@@ -308,11 +308,11 @@ def _write_labelled(
 
 def trial_frames(job: LabelJob, trial: RecordedTrial) -> list[tuple[dict, PushStats]]:
     """The labelled frame of every push of ``trial`` and its statistics (in a worker, or in-process)."""
-    previous, frames, setup = None, [], job.setup
+    frames, setup = [], job.setup
+    items = _read_trial(job, trial)
     for i in trial.pushes:
         where = f"{job.root} frame {i}"
-        before_item = previous[1] if previous is not None and previous[0] == i else _read(job.source, i, where)
-        after_item = _read(job.source, i + 1, f"{job.root} frame {i + 1}")
+        before_item, after_item = items[i], items[i + 1]
         before = frame_maps(before_item, setup, where)
         after = frame_maps(after_item, setup, f"{job.root} frame {i + 1}")
         label = job.rule.reveal(before, after, setup.workspace_map)
@@ -321,15 +321,19 @@ def trial_frames(job: LabelJob, trial: RecordedTrial) -> list[tuple[dict, PushSt
             math.degrees(push.theta), setup.area_cm2(label.revealed), int(label.revealed.sum()), int(label.valid.sum())
         )
         frames.append((_output_frame(before_item, job.features, label), stats))
-        previous = (i + 1, after_item)
     return frames
 
 
-def _read(source, index: int, where: str) -> dict:
+def _read_trial(job: LabelJob, trial: RecordedTrial) -> dict[int, dict]:
+    """Each push's frame and after-frame of ``trial`` by index, its videos decoded once per stream."""
+    from .frame_reader import read_frames  # torch and LeRobot's decoders: not for --help
+
+    indices = sorted({k for i in trial.pushes for k in (i, i + 1)})
     try:
-        return source[index]
+        return dict(zip(indices, read_frames(job.source, indices), strict=True))
     except Exception as err:
         hint = f" {OPEN_GOP_HINT}" if type(err).__name__ == "FrameTimestampError" else ""
+        where = f"{job.root} frames {indices[0]}-{indices[-1]}"
         raise DatasetReadError(f"Cannot read {where}: {type(err).__name__}: {err}{hint}") from err
 
 

@@ -6,6 +6,9 @@ from pathlib import Path
 from .parquet_recovery import has_footer
 
 LABELS_FILE = "meta/ppg_labels.json"  # what ppg-label writes beside a labelled dataset's metadata
+# How open_dataset reads frames: depth in metres, colour as uint8 (frame_reader reads them alike)
+DEPTH_UNIT = "m"
+RETURN_UINT8 = True
 REPAIR_COMMAND = "ppg-repair-recording"
 
 
@@ -47,6 +50,6 @@ def open_dataset(repo_id: str, root: Path):
             f"run {REPAIR_COMMAND} --root={root}"
         )
     try:
-        return LeRobotDataset(repo_id, root=root, depth_output_unit="m", return_uint8=True)
+        return LeRobotDataset(repo_id, root=root, depth_output_unit=DEPTH_UNIT, return_uint8=RETURN_UINT8)
     except Exception as err:
         raise DatasetReadError(f"Cannot read the dataset at {root}: {type(err).__name__}: {err}") from err
