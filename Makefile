@@ -25,5 +25,9 @@ demo: setup
 	$(BIN)/ppg-benchmark --output_dir=outputs/demo --settings='[vines/base]' --trials=3 \
 	  --single_step_plants='[]' --targeted_trials=0
 
+# Every test but franky-sim's, a worker per core (pytest-xdist); then franky-sim's alone, since its arm
+# tracks within a millimetre only on a CPU nothing else is using. Both run; either failing fails.
 test: setup
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -m "not franky_sim"; parallel=$$?; \
+	$(BIN)/python -m pytest -n0 -m franky_sim; alone=$$?; \
+	exit $$(( parallel || alone ))

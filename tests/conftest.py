@@ -2,9 +2,11 @@ import contextlib
 import dataclasses
 import functools
 import os
+import shutil
 import signal
 import subprocess
 import sys
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -12,6 +14,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
 
 import pytest
 import warm_processes
+from filelock import FileLock
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.sim import PlantSim, SimConfig
@@ -21,11 +24,24 @@ from ppg_lerobot.sim.sensor import SensorConfig
 RECORDING_FIXTURES = {"recorded_vines", "recorded_dracaena", "labelled_vines", "labelled_dracaena", "labelled_toy"}
 
 
+# Modules whose module-scoped fixture runs several commands at once: one pytest-xdist worker runs each
+# whole, so the fixture runs once.
+WHOLE_MODULES = {"test_cli_help.py", "test_cli_errors.py", "test_toy_plant.py", "test_rgbd_camera.py"}
+
+
 def pytest_collection_modifyitems(items):
-    """Mark the tests that need a recording as slow (``pytest -m "not slow"`` skips them)."""
+    """Mark the tests that need a recording as slow (``pytest -m "not slow"`` skips them), and those that
+    drive franky-sim as ``franky_sim``: its arm tracks within a millimetre only on a CPU it does not share
+    with busy work (the reach check failed 6 times in 9 on 2 cores running other jobs), so ``make test`` runs them
+    alone after the rest. Under pytest-xdist, a module in ``WHOLE_MODULES`` runs on one worker."""
     for item in items:
         if RECORDING_FIXTURES & set(item.fixturenames):
             item.add_marker(pytest.mark.slow)
+        if "franky_sim" in item.fixturenames:
+            item.add_marker(pytest.mark.franky_sim)
+            item.add_marker(pytest.mark.xdist_group("franky_sim"))
+        elif item.path.name in WHOLE_MODULES:
+            item.add_marker(pytest.mark.xdist_group(item.path.name))
 
 
 BIN = Path(sys.executable).parent
@@ -57,9 +73,20 @@ def dracaena_sim():
     sim.close()
 
 
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: a worker per core, at most 4 (each holds a fork server with torch and LeRobot loaded,
+    about 1 GB; the suite's longest tests, not its number, bound it past that)."""
+    return min(os.cpu_count() or 1, 4)
+
+
 def pytest_sessionstart(session):
-    """The fork server for warm commands, before any test raises pytest's priority (``franky_sim``)."""
-    warm_processes.start_server()
+    """The fork server for warm commands, before any test raises pytest's priority (``franky_sim``); not
+    in pytest-xdist's controller, which runs no test (each worker starts its own)."""
+    controls_workers = getattr(session.config, "workerinput", None) is None and session.config.getoption(
+        "numprocesses", None
+    )
+    if not controls_workers:
+        warm_processes.start_server()
 
 
 def run_command(name: str, *args: str, timeout: int = 600, **env: str) -> subprocess.CompletedProcess:
@@ -117,23 +144,42 @@ def lerobot_record(root: Path, *options: str, plant: str = "vines", pushes: int 
     return warm_processes.run(command, timeout=600)
 
 
+def made_once_per_run(tmp_path_factory, name: str, make: Callable[[Path], None]) -> Path:
+    """``make(root)`` once for the whole run, however many pytest-xdist workers ask: the first makes it
+    under a lock in the run's shared temporary directory, the others wait and read it (read-only)."""
+    shared = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        shared = shared.parent  # the run's directory, above each worker's own
+    root = shared / "made_once" / name
+    done, lock = root.with_name(f"{root.name}.done"), root.with_name(f"{root.name}.lock")
+    root.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(lock):
+        if not done.exists():
+            shutil.rmtree(root, ignore_errors=True)  # a worker that failed making it left this
+            make(root)
+            done.touch()
+    return root
+
+
+def record_checked(root: Path, clean_log: bool = False, **options) -> None:
+    """``lerobot_record`` to its end; with ``clean_log``, also without a traceback in its log (LeRobot
+    logs some errors and goes on)."""
+    result = lerobot_record(root, **options)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert not clean_log or "Traceback" not in result.stderr, result.stderr[-3000:]
+
+
 @pytest.fixture(scope="session")
 def recorded_vines(tmp_path_factory) -> Path:
-    """A raw vines interaction log, 3 trials of 2 pushes, recorded once for the session (its log without
-    a traceback: LeRobot logs some errors and goes on)."""
-    root = tmp_path_factory.mktemp("recorded") / "vines"
-    result = lerobot_record(root, episodes=3)
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert "Traceback" not in result.stderr, result.stderr[-3000:]
-    return root
+    """A raw vines interaction log, 3 trials of 2 pushes, recorded once for the run."""
+    make = functools.partial(record_checked, clean_log=True, episodes=3)
+    return made_once_per_run(tmp_path_factory, "recorded/vines", make)
 
 
 @pytest.fixture(scope="session")
 def recorded_dracaena(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("recorded") / "dracaena"
-    result = lerobot_record(root, plant="dracaena", pushes=3, episodes=1)
-    assert result.returncode == 0, result.stderr[-3000:]
-    return root
+    make = functools.partial(record_checked, plant="dracaena", pushes=3, episodes=1)
+    return made_once_per_run(tmp_path_factory, "recorded/dracaena", make)
 
 
 # A narrow SRPNet at quarter resolution: the same code paths as the paper's, fast on a CPU.
@@ -234,23 +280,23 @@ def project_checkpoint(name: str) -> Path:
     return PRETRAINED_DIR / name
 
 
+def label_into(source: Path, target_repo_id: str, root: Path) -> None:
+    from ppg_datasets.label import LabelConfig, label_dataset
+
+    label_dataset(LabelConfig("local/ppg_sim_test", str(source), str(root), target_repo_id=target_repo_id))
+
+
 @pytest.fixture(scope="session")
 def labelled_vines(recorded_vines, tmp_path_factory) -> Path:
     """``recorded_vines`` labelled with vines_all: 3 episodes of 2 pushes, one per split."""
-    from ppg_datasets.label import LabelConfig, label_dataset
-
-    root = tmp_path_factory.mktemp("labelled") / "vines"
-    label_dataset(LabelConfig("local/ppg_sim_test", str(recorded_vines), str(root), target_repo_id="local/vines_all"))
-    return root
+    make = functools.partial(label_into, recorded_vines, "local/vines_all")
+    return made_once_per_run(tmp_path_factory, "labelled/vines", make)
 
 
 @pytest.fixture(scope="session")
 def labelled_dracaena(recorded_dracaena, tmp_path_factory) -> Path:
-    from ppg_datasets.label import LabelConfig, label_dataset
-
-    root = tmp_path_factory.mktemp("labelled") / "dracaena"
-    label_dataset(LabelConfig("local/ppg_sim_test", str(recorded_dracaena), str(root), target_repo_id="local/dracaena"))
-    return root
+    make = functools.partial(label_into, recorded_dracaena, "local/dracaena")
+    return made_once_per_run(tmp_path_factory, "labelled/dracaena", make)
 
 
 # ---- the Franka: franky-sim on loopback, and a replayed camera ----------------------------------------
@@ -269,8 +315,9 @@ def _real_time_if_allowed() -> None:
 @contextlib.contextmanager
 def franky_sim_server():
     """franky-sim's FR3 behind the libfranka protocol, in its own process on a fresh loopback address
-    (libfranka always uses port 1337, so every server needs its own address)."""
-    host = f"127.0.{os.getpid() % 200 + 20}.{next(_next_host)}"
+    (libfranka always uses port 1337, so every server needs its own address, per xdist worker too)."""
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
+    host = f"127.{worker + 20}.{os.getpid() % 200 + 20}.{next(_next_host)}"
     server = subprocess.Popen(
         [str(BIN / "franky-sim"), "--simulator", "mujoco", "--hostname", host],
         stdout=subprocess.PIPE,
