@@ -32,8 +32,8 @@ WHOLE_MODULES = {"test_cli_help.py", "test_cli_errors.py", "test_toy_plant.py", 
 def pytest_collection_modifyitems(items):
     """Mark the tests that need a recording as slow (``pytest -m "not slow"`` skips them), and those that
     drive franky-sim as ``franky_sim``: its arm tracks within a millimetre only on a CPU it does not share
-    with busy work (the reach check failed 6 times in 9 on 2 cores running other jobs), so ``make test`` runs them
-    alone after the rest. Under pytest-xdist, a module in ``WHOLE_MODULES`` runs on one worker."""
+    with busy work (the reach check failed 6 times in 9 on 2 cores running other jobs), so ``make test``
+    runs them alone after the rest. Under pytest-xdist, a module in ``WHOLE_MODULES`` runs on one worker."""
     for item in items:
         if RECORDING_FIXTURES & set(item.fixturenames):
             item.add_marker(pytest.mark.slow)
