@@ -50,7 +50,8 @@ def _differs(path: Path, recorded: str | dict, full: bool) -> bool:
     return full and _digest(path) != digest
 
 
-def _first_few(names: list[str]) -> str:
+def first_few(names: list[str]) -> str:
+    """The first three names, and how many more."""
     return ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
 
 
@@ -70,14 +71,14 @@ def verify_checksums(root: Path, full: bool = True) -> bool:
     damaged = [name for name, recorded in sums.items() if _differs(root / name, recorded, full)]
     if damaged:
         raise DamagedDatasetError(
-            f"The dataset at {root} is damaged: {_first_few(damaged)} {'differs' if len(damaged) == 1 else 'differ'} "
+            f"The dataset at {root} is damaged: {first_few(damaged)} {'differs' if len(damaged) == 1 else 'differ'} "
             f"from what ppg-label wrote{'' if full else ' (size)'}. Label the recording "
             f"again (or copy the dataset again); if you changed them on purpose, delete {CHECKSUMS_FILE}"
         )
     unlisted = [name for name in _dataset_files(root) if name not in sums]
     if unlisted:
         raise DamagedDatasetError(
-            f"The dataset at {root} has files that were not written with it: {_first_few(unlisted)} (LeRobot "
+            f"The dataset at {root} has files that were not written with it: {first_few(unlisted)} (LeRobot "
             f"would read them as part of the dataset). Remove them; if you added them on purpose, delete {CHECKSUMS_FILE}"
         )
     return True

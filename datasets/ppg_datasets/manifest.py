@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ppg_lerobot.features import ACTION_KEY, STATE
-from ppg_lerobot.integrity import CHECKSUMS_FILE
+from ppg_lerobot.integrity import CHECKSUMS_FILE, first_few
 
 from .dataset_plans import RECIPE_FILE
 from .reading import LABELS_FILE, open_dataset
@@ -208,9 +208,8 @@ def compare(name: str, expected: dict, found: dict, same_machine: bool = False) 
         findings.append(Finding(name, "files", "identical", f"{len(expected['files'])} files"))
     else:
         # Data from another CPU differs in its bytes; the statistics above decide then.
-        shown = ", ".join(differing[:3]) + (f" and {len(differing) - 3} more" if len(differing) > 3 else "")
         verdict = "differs" if same_machine else "not identical"
-        findings.append(Finding(name, "files", verdict, f"{shown} differ"))
+        findings.append(Finding(name, "files", verdict, f"{first_few(differing)} differ"))
     return findings
 
 
