@@ -8,6 +8,7 @@ from pathlib import Path
 REPO_OWNER = "ppg_lerobot"  # the datasets' repo ids are ppg_lerobot/<name>
 RECIPE_FILE = "meta/ppg_recipe.json"  # how a dataset was made (Job.recipe), covered by its checksums
 RECORDING_FPS = 10  # lerobot-record's loop rate; the driver ends each trial's episode
+SENSOR_MODEL = True  # recordings see the simulated camera's errors, as the paper's robot did
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,13 @@ class Job:
         a merge or a labelling was made from. Kept with the dataset and in the manifest."""
         if self.kind == "recording":
             plant = {k: v for k, v in asdict(self.plant).items() if k not in ("rules", "chunk_seeds")}
-            return {"kind": self.kind, **plant, "first_seed": self.seed, "sensor_model": True, "fps": RECORDING_FPS}
+            return {
+                "kind": self.kind,
+                **plant,
+                "first_seed": self.seed,
+                "sensor_model": SENSOR_MODEL,
+                "fps": RECORDING_FPS,
+            }
         return {"kind": self.kind, "made_from": list(self.needs), **({"rule": self.rule} if self.rule else {})}
 
 

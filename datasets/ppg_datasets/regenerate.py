@@ -35,7 +35,7 @@ import draccus
 from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.integrity import CHECKSUMS_FILE, DamagedDatasetError, verify_checksums, write_checksums
 
-from .dataset_plans import RECORDING_FPS, REPO_OWNER, Job, plan_jobs, read_recipe, write_recipe
+from .dataset_plans import RECORDING_FPS, REPO_OWNER, SENSOR_MODEL, Job, plan_jobs, read_recipe, write_recipe
 from .label import DEPTH_X265_PARAMS
 from .manifest import (
     Finding,
@@ -145,7 +145,7 @@ class Regeneration:
                 *([f"--robot.sim.size={p.size}"] if p.size else []),
                 f"--robot.sim.camera_width={p.camera_px}",
                 f"--robot.sim.camera_height={p.camera_px}",
-                "--robot.sim.sensor.enabled=true",
+                f"--robot.sim.sensor.enabled={str(SENSOR_MODEL).lower()}",
                 "--robot.publish_camera=false",
                 "--robot.stop_on_sigterm=true",
                 "--teleop.type=ppg_random_push",
