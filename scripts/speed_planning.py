@@ -13,10 +13,10 @@
 That the float32 path scores exactly like one forward pass per push, and bfloat16 within a stated
 tolerance, are tests (tests/test_planner.py).
 
-    python scripts/speed_planning.py [--checkpoint DIR] [--threads 2] [--repeats 3] [--authors-plants vines dracaena]
+    python scripts/speed_planning.py [--checkpoint DIR] [--threads 2] [--repeats 3] [--cem-repeats N] [--authors-plants vines dracaena]
 
-By default it times the project's SRPNet checkpoints on a fresh full-size plant with C_0 (the space
-visible at the start) already revealed, as in a trial's first step.
+By default it times the project's SRPNet checkpoints, the standard and the fast ones, on a fresh full-size
+plant with C_0 (the space visible at the start) already revealed, as in a trial's first step.
 """
 
 import argparse
@@ -124,7 +124,7 @@ def planning_dtypes() -> list[torch.dtype]:
     return [torch.float32, *([torch.bfloat16] if bf16_is_fast(torch.device("cpu")) else [])]
 
 
-def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
+def benchmark(path: Path, repeats: int, cem_repeats: int, authors: bool) -> list[dict]:
     policy = load(path)
     setup, space = policy.config.setup, policy.config.setup.action_space
     state, revealed = observation(policy)
@@ -142,17 +142,18 @@ def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
 
         exhaustive(scorer(), space)  # warm-up: kernels compiled, weights prepared
         name = "float32" if dtype == torch.float32 else "bfloat16"
-        for search, plan in (
-            ("exhaustive", lambda scorer=scorer: exhaustive(scorer(), space)),
+        for search, plan, times in (
+            ("exhaustive", lambda scorer=scorer: exhaustive(scorer(), space), repeats),
             (
                 f"CEM {settings.iterations} x {settings.samples}",
                 lambda scorer=scorer: cem(scorer(), space, np.random.default_rng(0), settings),
+                cem_repeats,
             ),
         ):
-            result, seconds = timed(plan, repeats)
+            result, seconds = timed(plan, times)
             rows.append(
                 {
-                    "plant": setup.name,
+                    "checkpoint": path.name,
                     "method": f"PPG planner, {name}",
                     "search": search,
                     "seconds": seconds,
@@ -173,7 +174,7 @@ def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
         _, seconds = timed(lambda: crop_scores(policy, state, cem_candidates, revealed, 1))
     rows.append(
         {
-            "plant": setup.name,
+            "checkpoint": path.name,
             "method": "naive loop, batch 1, float32",
             "search": "CEM's 900 candidates",
             "seconds": seconds,
@@ -184,7 +185,7 @@ def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
         scores, seconds = timed(lambda: crop_scores(policy, state, grid, revealed, AUTHORS_BATCH))
         rows.append(
             {
-                "plant": setup.name,
+                "checkpoint": path.name,
                 "method": "authors' algorithm, batches of 300, float32",
                 "search": "exhaustive",
                 "seconds": seconds,
@@ -198,20 +199,20 @@ def benchmark(path: Path, repeats: int, authors: bool) -> list[dict]:
 
 def table(rows: list[dict]) -> str:
     lines = [
-        "| plant | method | search | step | pushes scored | best score (push) | vs authors | conv GFLOP/s (probe) |",
+        "| checkpoint | method | search | step | pushes scored | best score (push) | vs authors | conv GFLOP/s (probe) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    authors = {r["plant"]: r["seconds"] for r in rows if r["method"].startswith("authors")}
+    authors = {r["checkpoint"]: r["seconds"] for r in rows if r["method"].startswith("authors")}
     for r in rows:
         best = f"{r['best']} ({np.round(r['push'], 3).tolist()})" if "best" in r else "-"
         ratio = (
-            f"{authors[r['plant']] / r['seconds']:.0f}x faster"
-            if r["plant"] in authors and r["search"] == "exhaustive" and not r["method"].startswith("authors")
+            f"{authors[r['checkpoint']] / r['seconds']:.0f}x faster"
+            if r["checkpoint"] in authors and r["search"] == "exhaustive" and not r["method"].startswith("authors")
             else "-"
         )
         flops = f"{r['gflops']:.0f} ({r['probe_gflops']:.0f})" if "gflops" in r else "-"
         lines.append(
-            f"| {r['plant']} | {r['method']} | {r['search']} | {r['seconds']:.3f} s | {r['scored']} | {best} | {ratio} | {flops} |"
+            f"| {r['checkpoint']} | {r['method']} | {r['search']} | {r['seconds']:.3f} s | {r['scored']} | {best} | {ratio} | {flops} |"
         )
     return "\n".join(lines)
 
@@ -221,6 +222,7 @@ def main() -> None:
     parser.add_argument("--checkpoint", action="append", default=[], help="SRPNet checkpoints (default: the project's)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2, this machine's cores)")
     parser.add_argument("--repeats", type=int, default=3, help="timed repeats of each planner step (median)")
+    parser.add_argument("--cem-repeats", type=int, help="timed repeats of each CEM step (default --repeats)")
     parser.add_argument(
         "--authors-plants",
         nargs="*",
@@ -229,11 +231,13 @@ def main() -> None:
     )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    paths = [Path(p) for p in args.checkpoint] or [PRETRAINED_DIR / "vines", PRETRAINED_DIR / "dracaena"]
+    default = ("vines", "vines_fast", "dracaena", "dracaena_fast")  # the standard and the fast ones
+    paths = [Path(p) for p in args.checkpoint] or [PRETRAINED_DIR / name for name in default]
     rows = []
     for path in paths:
         plant = PreTrainedConfig.from_pretrained(path).plant
-        rows += benchmark(path, args.repeats, authors=plant in args.authors_plants)
+        cem_repeats = args.cem_repeats or args.repeats
+        rows += benchmark(path, args.repeats, cem_repeats, authors=plant in args.authors_plants)
     print(f"\n{torch.get_num_threads()} torch threads; checkpoints {[str(p) for p in paths]}\n")
     print(table(rows))
 

@@ -36,10 +36,11 @@ from ppg_lerobot.visualize import plot_calibration, plot_revealed_curves, save_t
 
 from .average_precision import load_policy
 from .benchmark_stats import calibration, calibration_points, curves, difference_cell, paired_differences
+from .checkpoints import SRPNET, SRPNET_NO_IMAGE, checkpoint_paths, fast_networks
 
 logger = logging.getLogger(__name__)
 
-SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM = "srpnet", "srpnet_no_image", "spaghetti", "tiling", "random"
+SPAGHETTI, TILING, RANDOM = "spaghetti", "tiling", "random"
 SRPNET_EXPECTED = "srpnet_expected"  # the same network, a push scored by its expected new area
 SRPNET_PRIOR = "srpnet_prior"  # its scores blended with the image-blind SRPNet's (prior_weight of them)
 # srpnet and srpnet_no_image score a push by the paper's thresholded count; srpnet_expected by the sum
@@ -62,6 +63,9 @@ class BenchmarkConfig:
     # SRPNet checkpoints in place of the plants' defaults (the project's own): each one's config names its
     # plant, and one without image inputs serves srpnet_no_image
     checkpoints: list[str] = field(default_factory=list)
+    # The plants' default SRPNets: standard (the vines' 200 px network), fast (narrower ones that plan
+    # about 3x faster in float32), or auto: fast where the CPU computes bfloat16 slowly (no AVX-512 BF16 / AMX)
+    networks: str = "auto"
     methods: list[str] = field(default_factory=lambda: list(BENCHMARK_METHODS))
     settings: list[str] = field(
         default_factory=lambda: ["vines/base", "vines/sparse", "vines/separated", "dracaena/base"]
@@ -124,6 +128,7 @@ def revisit_of(cfg: BenchmarkConfig, default: RevisitDiscount = PAPER_PLANNER) -
 
 def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
     revisit_of(cfg)  # a bad discount or radius fails before any trial runs
+    fast_networks(cfg.networks)
     if not 0.0 <= cfg.prior_weight <= 1.0:
         raise ValueError(
             f"prior_weight is the image-blind model's share of the score: give it in [0, 1], not {cfg.prior_weight}"
@@ -147,25 +152,13 @@ def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
     return jobs
 
 
-def checkpoint_paths(cfg: BenchmarkConfig) -> dict[tuple[str, str], Path]:
-    """(plant, srpnet | srpnet_no_image) -> checkpoint: the plants' defaults, replaced by ``checkpoints``."""
-    paths: dict[tuple[str, str], Path] = {}
-    for directory in cfg.checkpoints:
-        config_file = Path(directory) / "config.json"
-        if not config_file.is_file():
-            raise FileNotFoundError(f"{directory} is no SRPNet checkpoint: it has no config.json")
-        config = json.loads(config_file.read_text())
-        image_blind = not config.get("use_rgb", True) and not config.get("use_height", True)
-        paths[(config["plant"], SRPNET_NO_IMAGE if image_blind else SRPNET)] = Path(directory)
-    return paths
-
-
 class MethodBook:
     """Builds each method once per plant, in the worker process."""
 
     def __init__(self, cfg: BenchmarkConfig):
         self.cfg, self.methods = cfg, {}
-        self.checkpoints = checkpoint_paths(cfg)
+        self.checkpoints = checkpoint_paths(cfg.checkpoints)
+        self.fast = fast_networks(cfg.networks)
 
     def get(self, plant: str, method: str) -> PushChooser:
         key = (plant, method)
@@ -177,7 +170,7 @@ class MethodBook:
         method = SRPNET if method in (SRPNET_EXPECTED, SRPNET_PRIOR) else method
         if (plant, method) in self.checkpoints:
             return self.checkpoints[(plant, method)]
-        default = get_plant(plant).default_checkpoints.get(method)
+        default = get_plant(plant).default_checkpoint(method, self.fast)
         if default is None:
             raise ValueError(f"The {plant} plant has no default {method} checkpoint; pass --checkpoints=[<dir>]")
         return PRETRAINED_DIR / default
@@ -258,6 +251,7 @@ def finished_trials(out: Path, cfg: BenchmarkConfig) -> list[dict]:
     line cut short by a kill is dropped (its trial runs again) and the log rewritten without it."""
     log, saved = out / TRIALS_FILE, out / CONFIG_FILE
     config = {k: v for k, v in asdict(cfg).items() if k not in RESUMABLE_FIELDS}
+    config["fast_networks"] = fast_networks(cfg.networks)  # what auto chose: the CPU of a resumed run may differ
     if cfg.overwrite or not log.is_file():
         saved.write_text(json.dumps(config, indent=1))
         log.write_text("")
@@ -320,6 +314,7 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
         records.sort(key=lambda t: (order[t["setting"]], t["key"], t["seed"]))
     summary = {
         "config": asdict(cfg),
+        "fast_networks": fast_networks(cfg.networks),
         "paired_differences": paired_differences(trials, COMPARED_WITH),
         "calibration": calibration(trials),
         "trials": trials,

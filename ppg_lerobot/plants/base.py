@@ -85,6 +85,8 @@ class Plant(draccus.ChoiceRegistry):
     size_field: ClassVar[str | None] = None  # the scene parameter that SimConfig.size overrides
     # SRPNet checkpoints the benchmark uses by default: method -> directory name in the policy's pretrained/
     default_checkpoints: ClassVar[Mapping[str, str]] = {}
+    # Narrower ones that plan fast in float32, for CPUs without native bfloat16: method -> directory
+    fast_checkpoints: ClassVar[Mapping[str, str]] = {}
     random_baseline_name: ClassVar[str] = "Random"
     spaghetti_baseline_name: ClassVar[str] = "PPG w/ spaghetti"
     # A 10-push trial succeeds (the env's is_success) once it revealed this share of the space hidden at
@@ -94,6 +96,13 @@ class Plant(draccus.ChoiceRegistry):
     @property
     def name(self) -> str:
         return self.setup.name
+
+    def default_checkpoint(self, method: str, fast: bool) -> str | None:
+        """The directory of ``method``'s SRPNet in the policy's pretrained/: with ``fast``, the fast one where
+        the plant has one."""
+        if fast and method in self.fast_checkpoints:
+            return self.fast_checkpoints[method]
+        return self.default_checkpoints.get(method)
 
     # ---- the simulated scene --------------------------------------------------------------------------
     def build_scene(self, params: Any, seed: int) -> SceneModel:

@@ -14,7 +14,9 @@ from conftest import PROJECT, dataset_config, project_checkpoint, run_command
 def test_the_committed_checkpoints_load_for_both_plants():
     from ppg_experiments.average_precision import load_policy
 
-    for name, plant in (("vines", "vines"), ("vines_no_image", "vines"), ("dracaena", "dracaena")):
+    checkpoints = {"vines": "vines", "vines_no_image": "vines", "vines_fast": "vines"}
+    checkpoints |= {"dracaena": "dracaena", "dracaena_fast": "dracaena"}
+    for name, plant in checkpoints.items():
         policy = load_policy(project_checkpoint(name))
         assert policy.config.plant == plant and 0 < policy.config.reveal_threshold < 0.5  # chosen on val
         assert sum(p.numel() for p in policy.parameters()) * 4 < 20e6
@@ -50,11 +52,31 @@ def test_the_readme_benchmark_command_reproduces_the_committed_run():
     config = draccus.encode(draccus.parse(BenchmarkConfig, args=argv[1:]))
     committed = json.loads((PRETRAINED_DIR / "benchmark_results.json").read_text())["config"]
     committed.setdefault("revisit_discount", 1.0)  # the run predates the discount: every method planned with 1
+    committed.setdefault("networks", "standard")  # and the fast networks: it planned with the standard ones
     differing = {k: (config.get(k), v) for k, v in committed.items() if config.get(k) != v}
     assert differing == {}, differing
     defaults = draccus.encode(BenchmarkConfig())
     unrecorded = {k for k in set(config) - set(committed) if config[k] != defaults[k]}
     assert not unrecorded, unrecorded  # nothing set that the committed run did not record
+
+
+def test_auto_networks_are_the_fast_checkpoints_where_bfloat16_is_slow(monkeypatch):
+    from ppg_experiments import benchmark, checkpoints
+    from ppg_experiments.benchmark import BenchmarkConfig, MethodBook
+
+    for bf16_fast in (True, False):
+        monkeypatch.setattr(checkpoints, "bf16_is_fast", lambda device, fast=bf16_fast: fast)
+        for choice, wanted in (
+            ("standard", "vines"),
+            ("fast", "vines_fast"),
+            ("auto", "vines" if bf16_fast else "vines_fast"),
+        ):
+            book = MethodBook(BenchmarkConfig(networks=choice))
+            assert book.checkpoint("vines", "srpnet").name == wanted, (choice, bf16_fast)
+            assert book.checkpoint("dracaena", "srpnet_prior").name == wanted.replace("vines", "dracaena")
+            assert book.checkpoint("vines", "srpnet_no_image").name == "vines_no_image"  # cheap already
+    with pytest.raises(ValueError, match=r"networks must be one of \['auto', 'standard', 'fast'\], got 'narrow'"):
+        benchmark.jobs_of(BenchmarkConfig(networks="narrow"))
 
 
 def test_the_prior_method_blends_srpnet_with_its_image_blind_model_under_the_revisit_discount():

@@ -74,7 +74,8 @@ def table_rows(text: str, first_cell: re.Pattern) -> list[list[str]]:
 
 def test_the_checkpoint_table_quotes_each_checkpoints_ap_json_and_weights():
     rows = table_rows(PRETRAINED_README.read_text(), re.compile(r"`(\w+)`"))
-    assert {row[0].strip("`") for row in rows} == {"vines", "vines_no_image", "dracaena", "dracaena_no_image"}
+    shipped = {path.name for path in PRETRAINED_DIR.iterdir() if (path / "config.json").is_file()}
+    assert {row[0].strip("`") for row in rows} == shipped >= {"vines", "vines_fast", "dracaena", "dracaena_fast"}
     for folder, *_, step, val_ap, test_ap, threshold, size in rows:
         checkpoint = PRETRAINED_DIR / folder.strip("`")
         ap = json.loads((checkpoint / "ap.json").read_text())

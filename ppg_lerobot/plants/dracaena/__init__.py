@@ -100,6 +100,7 @@ class Dracaena(Plant):
     )
     size_field = "n_leaves"
     default_checkpoints = MappingProxyType({"srpnet": "dracaena", "srpnet_no_image": "dracaena_no_image"})
+    fast_checkpoints = MappingProxyType({"srpnet": "dracaena_fast"})
     # revealed after 10 pushes on validation seeds 70001-70003: SRPNet 0.21-0.25, tiling 0.05-0.15, random 0.07-0.10
     success_fraction = 0.2
     random_baseline_name = "Random tangential"

@@ -82,6 +82,7 @@ class Vines(Plant):
     )
     size_field = "n_vines"
     default_checkpoints = MappingProxyType({"srpnet": "vines", "srpnet_no_image": "vines_no_image"})
+    fast_checkpoints = MappingProxyType({"srpnet": "vines_fast"})
     # revealed after 10 pushes on validation seeds 70001-70003: SRPNet 0.31-0.36, tiling 0.19-0.27, random 0.15-0.29
     success_fraction = 0.3
     random_baseline_name = "Random horizontal"
