@@ -20,10 +20,10 @@ setup: $(STAMP)
 
 # The main job: PPG with the project's SRPNet against the baselines, 3 trials of 10 pushes on simulated
 # vines; writes outputs/demo/results.md, exploration.png, trial_strip.png and trial.rrd (ppg-benchmark
-# without flags: the full study).
+# without flags: the full study, with SRPNet's scoring variants too).
 demo: setup
 	$(BIN)/ppg-benchmark --output_dir=outputs/demo --settings='[vines/base]' --trials=3 \
-	  --single_step_plants='[]' --targeted_trials=0
+	  --methods='[srpnet, srpnet_no_image, spaghetti, tiling]' --single_step_plants='[]' --targeted_trials=0
 
 # Every test but franky-sim's, a worker per core (pytest-xdist); then franky-sim's alone, since its arm
 # tracks within a millimetre only on a CPU nothing else is using. Both run; either failing fails.
