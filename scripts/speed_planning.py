@@ -233,10 +233,10 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     default = ("vines", "vines_fast", "dracaena", "dracaena_fast")  # the standard and the fast ones
     paths = [Path(p) for p in args.checkpoint] or [PRETRAINED_DIR / name for name in default]
+    cem_repeats = args.cem_repeats or args.repeats
     rows = []
     for path in paths:
         plant = PreTrainedConfig.from_pretrained(path).plant
-        cem_repeats = args.cem_repeats or args.repeats
         rows += benchmark(path, args.repeats, cem_repeats, authors=plant in args.authors_plants)
     print(f"\n{torch.get_num_threads()} torch threads; checkpoints {[str(p) for p in paths]}\n")
     print(table(rows))

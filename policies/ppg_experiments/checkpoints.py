@@ -6,9 +6,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from lerobot_policy_srpnet.configuration_srpnet import SRPNET
+
 from ppg_lerobot.precision import bf16_is_fast
 
-SRPNET, SRPNET_NO_IMAGE = "srpnet", "srpnet_no_image"
+SRPNET_NO_IMAGE = "srpnet_no_image"  # the benchmark's name for the plant's image-blind SRPNet
 
 NETWORKS = ("auto", "standard", "fast")
 
