@@ -80,6 +80,9 @@ def _child(argv: list[str], environment: dict, cwd: str, stdout: str, stderr: st
         os.dup2(target, fd)
         os.close(target)
     signal.signal(signal.SIGINT, signal.default_int_handler)  # as a fresh interpreter has it
+    # and its default start method: a forkserver child inherits "forkserver", so every process the command
+    # started (LeRobot's episode saving) would cold-start a fork server of its own, 15 s an episode
+    multiprocessing.set_start_method(None, force=True)
     if stacks_on_fault:
         faulthandler.enable()
     try:
