@@ -26,17 +26,17 @@ from tqdm import tqdm
 
 from ppg_lerobot.baselines import baseline_chooser, baseline_names
 from ppg_lerobot.cli import user_errors_exit_cleanly
-from ppg_lerobot.evaluation import mean_ci
 from ppg_lerobot.planner import PushChooser, RevisitDiscount
 from ppg_lerobot.plants import get_plant, plant_setup
 from ppg_lerobot.scorers import BlendedScorer
 from ppg_lerobot.sim import SimConfig
-from ppg_lerobot.trials import Setting, TrialRunner
+from ppg_lerobot.trials import Setting, TrialRunner, TrialStep
 from ppg_lerobot.visualize import plot_calibration, plot_revealed_curves, save_trial_rerun, save_trial_strip
 
 from .average_precision import load_policy
-from .benchmark_stats import calibration, calibration_points, curves, difference_cell, paired_differences
+from .benchmark_stats import calibration, calibration_points, curves, paired_differences
 from .checkpoints import SRPNET, SRPNET_NO_IMAGE, checkpoint_paths, fast_networks
+from .results_markdown import results_table
 
 logger = logging.getLogger(__name__)
 
@@ -106,6 +106,17 @@ class Job:
     method: str
     seed: int
     steps: int
+    pictures: bool = False  # keep every push of the trial, with SRPNet's predicted reveal, for trial_strip.png
+
+
+@dataclass
+class TrialPictures:
+    """A trial push by push, as ``save_trial_strip`` draws it."""
+
+    method: str  # the planner's name
+    steps: list[TrialStep] = field(default_factory=list)
+    predicted: list[np.ndarray | None] = field(default_factory=list)
+    threshold: float = 0.5
 
 
 def setting_of(cfg: BenchmarkConfig, name: str, target_rect: list[float] | None = None) -> Setting:
@@ -149,6 +160,11 @@ def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
     if cfg.targeted_trials:
         targeted = setting_of(cfg, cfg.targeted_setting, cfg.target_rect)
         add("targeted", targeted, TARGETED_METHODS, cfg.targeted_trials, cfg.targeted_steps)
+    if cfg.trial_strip:  # the strip's trial keeps its pushes as it runs, so it need not run twice
+        first = cfg.settings[0] if cfg.settings else None
+        for job in jobs:
+            if (job.experiment, job.setting.name, job.method, job.seed) == ("exploration", first, SRPNET, cfg.seed):
+                job.pictures = True
     return jobs
 
 
@@ -156,7 +172,7 @@ class MethodBook:
     """Builds each method once per plant, in the worker process."""
 
     def __init__(self, cfg: BenchmarkConfig):
-        self.cfg, self.methods = cfg, {}
+        self.cfg, self.methods, self.policies = cfg, {}, {}
         self.checkpoints = checkpoint_paths(cfg.checkpoints)
         self.fast = fast_networks(cfg.networks)
 
@@ -179,9 +195,9 @@ class MethodBook:
         cfg = self.cfg
         if method in baseline_names():
             return baseline_chooser(method, plant_setup(plant), planner=cfg.planner, revisit=revisit_of(cfg))
-        policy = self._policy(plant, method)
+        policy = self.policy(plant, method)
         if method == SRPNET_PRIOR:
-            prior = self._policy(plant, SRPNET_NO_IMAGE).reveal_model()
+            prior = self.policy(plant, SRPNET_NO_IMAGE).reveal_model()
             blend = BlendedScorer([policy.reveal_model(), prior], [1 - cfg.prior_weight, cfg.prior_weight])
             chooser = policy.push_chooser(SRPNET, blend)
             chooser.name += f", {cfg.prior_weight:g} image-blind"
@@ -191,8 +207,13 @@ class MethodBook:
             chooser.name += ", expected area"
         return chooser
 
-    def _policy(self, plant: str, method: str):
-        """The method's SRPNet, with the benchmark's planner settings."""
+    def policy(self, plant: str, method: str):
+        """The method's SRPNet, with the benchmark's planner settings (loaded once)."""
+        if (plant, method) not in self.policies:
+            self.policies[(plant, method)] = self._load_policy(plant, method)
+        return self.policies[(plant, method)]
+
+    def _load_policy(self, plant: str, method: str):
         cfg, path = self.cfg, self.checkpoint(plant, method)
         policy = load_policy(path)
         if policy.config.plant != plant:
@@ -213,13 +234,26 @@ def _init_worker(cfg: BenchmarkConfig) -> None:
     _worker = (MethodBook(cfg), TrialRunner())
 
 
-def _run(job: Job) -> tuple[str, dict]:
-    book, runner = _worker
+def run_trial(book: MethodBook, runner: TrialRunner, job: Job) -> tuple[dict, TrialPictures | None]:
+    """One trial's record; with its pictures where the job asks for them."""
     method = book.get(job.setting.plant, job.method)
     rule = plant_setup(job.setting.plant).label_rule
+    pictures, keep = None, None
+    if job.pictures:
+        policy = book.policy(job.setting.plant, job.method)
+        pictures = TrialPictures(method.name, threshold=policy.config.reveal_threshold)
+
+        def keep(step: TrialStep) -> None:
+            pictures.steps.append(step)
+            pictures.predicted.append(policy.predicted_reveal(step.before, step.push))
+
     with torch.inference_mode():
-        trial = runner.run(job.setting, method, job.seed, job.steps, rule)
-    return job.experiment, {**asdict(trial), "key": job.method}
+        trial = runner.run(job.setting, method, job.seed, job.steps, rule, on_step=keep)
+    return {**asdict(trial), "key": job.method}, pictures
+
+
+def _run(job: Job) -> tuple[str, dict, TrialPictures | None]:
+    return job.experiment, *run_trial(*_worker, job)
 
 
 TRIALS_FILE, CONFIG_FILE = "trials.jsonl", "benchmark_config.json"
@@ -304,8 +338,13 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
     todo = spread_plants(todo, cfg.workers)
     context = multiprocessing.get_context("spawn")  # MuJoCo's EGL renderer does not survive fork
     log = out / TRIALS_FILE  # every finished trial at once, so an interrupted run keeps them
+    pictures = None
     with context.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg,)) as pool, log.open("a") as sink:
-        for experiment, trial in tqdm(pool.imap_unordered(_run, todo), total=len(todo), desc="trials", unit="trial"):
+        for experiment, trial, kept in tqdm(
+            pool.imap_unordered(_run, todo), total=len(todo), desc="trials", unit="trial"
+        ):
+            if kept is not None:
+                pictures = kept
             trials[experiment].append(trial)
             sink.write(json.dumps({"experiment": experiment, **trial}) + "\n")
             sink.flush()
@@ -320,112 +359,40 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
         "trials": trials,
     }
     (out / "results.json").write_text(json.dumps(summary, indent=1))
-    (out / "results.md").write_text(results_table(trials))
+    (out / "results.md").write_text(results_table(trials, COMPARED_WITH))
     for experiment, title in (("exploration", "Exploration"), ("targeted", "Targeted revealing")):
         if trials[experiment]:
             plot_revealed_curves(out / f"{experiment}.png", curves(trials[experiment]), title)
     points = calibration_points(trials["exploration"])
     if points:
         plot_calibration(out / "calibration.png", points)
-    if cfg.trial_strip and SRPNET in cfg.methods and cfg.settings:
-        write_trial_pictures(cfg, out)
+    picture_job = next((job for job in jobs if job.pictures), None)
+    if picture_job is not None:
+        write_trial_pictures(out, picture_job, pictures or rerun_for_pictures(cfg, picture_job))
     return summary
 
 
-def write_trial_pictures(cfg: BenchmarkConfig, out: Path) -> Path:
-    """Run the first SRPNet trial of the first setting again, keeping every push, and draw it: before and
-    after each push, the push, SRPNet's predicted reveal and C_t."""
-    setting = setting_of(cfg, cfg.settings[0])
-    book = MethodBook(cfg)
-    chooser = book.get(setting.plant, SRPNET)
-    policy = load_policy(book.checkpoint(setting.plant, SRPNET))
-    steps, predicted = [], []
-
-    def keep(step) -> None:
-        steps.append(step)
-        predicted.append(policy.predicted_reveal(step.before, step.push))
-
+def rerun_for_pictures(cfg: BenchmarkConfig, job: Job) -> TrialPictures:
+    """The pictures of a trial that finished in an earlier run (which this one resumed): run it again."""
+    logger.info("Running trial %s/%s/%d again for its pictures", job.setting.name, job.method, job.seed)
     runner = TrialRunner()
     try:
-        with torch.inference_mode():
-            runner.run(setting, chooser, cfg.seed, cfg.steps, plant_setup(setting.plant).label_rule, on_step=keep)
+        return run_trial(MethodBook(cfg), runner, job)[1]
     finally:
         runner.close()
-    wmap = plant_setup(setting.plant).workspace_map
-    threshold = policy.config.reveal_threshold
-    strip = save_trial_strip(out / "trial_strip.png", wmap, steps, predicted, threshold)
-    logger.info("Trial strip (%s, seed %d, %s): %s", setting.name, cfg.seed, chooser.name, strip)
+
+
+def write_trial_pictures(out: Path, job: Job, pictures: TrialPictures) -> Path:
+    """The trial push by push: before and after each push, the push, SRPNet's predicted reveal and C_t."""
+    wmap = plant_setup(job.setting.plant).workspace_map
+    kept = (pictures.steps, pictures.predicted, pictures.threshold)
+    strip = save_trial_strip(out / "trial_strip.png", wmap, *kept)
+    logger.info("Trial strip (%s, seed %d, %s): %s", job.setting.name, job.seed, pictures.method, strip)
     try:
-        logger.info(
-            "Rerun recording of the same trial: %s",
-            save_trial_rerun(out / "trial.rrd", wmap, steps, predicted, threshold),
-        )
+        logger.info("Rerun recording of the same trial: %s", save_trial_rerun(out / "trial.rrd", wmap, *kept))
     except ImportError as err:
         logger.info("No rerun recording: %s", err)
     return strip
-
-
-def calibration_table(rows: list[dict]) -> list[str]:
-    lines = [
-        "### Calibration: the planned push's predicted new area against the area it revealed (cm^2 per push)",
-        "",
-        "| experiment | setting | method | pushes | predicted | revealed | revealed / predicted | correlation |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        ratio = "-" if r["revealed_over_predicted"] is None else f"{r['revealed_over_predicted']:.2f}"
-        corr = "-" if r["correlation"] is None else f"{r['correlation']:.2f}"
-        lines.append(
-            f"| {r['experiment']} | {r['setting']} | {r['method']} | {r['pushes']} | {r['predicted_cm2_per_push']:.1f} "
-            f"| {r['revealed_cm2_per_push']:.1f} | {ratio} | {corr} |"
-        )
-    return [*lines, ""]
-
-
-def differences_table(rows: list[dict]) -> list[str]:
-    lines = [
-        "### Paired differences: final area of one method minus another's on the same seeds (cm^2), mean [95% CI]",
-        "",
-        "| experiment | setting | method | minus | trials | difference |",
-        "|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['experiment']} | {r['setting']} | {r['method']} | {r['minus']} | {r['trials']} | {difference_cell(r)} |"
-        )
-    return [*lines, ""]
-
-
-def results_table(trials: dict[str, list[dict]]) -> str:
-    lines = []
-    for experiment, title in (
-        ("single_step", "Single push: area revealed by the first push (cm^2), mean [95% CI]"),
-        ("exploration", "Exploration: cumulative area revealed (cm^2) after the last push, mean [95% CI]"),
-        ("targeted", "Targeted revealing: area revealed inside the target (cm^2) after the last push, mean [95% CI]"),
-    ):
-        if not trials[experiment]:
-            continue
-        lines += [f"### {title}", "", "| setting | method | trials | area | planning s/push |", "|---|---|---|---|---|"]
-        for setting, methods in curves(trials[experiment]).items():
-            for method, values in sorted(methods.items(), key=lambda kv: -kv[1][:, -1].mean()):
-                planning = [
-                    s
-                    for t in trials[experiment]
-                    if t["setting"] == setting and t["method"] == method
-                    for s in t["planning_s"]
-                ]
-                ci = mean_ci(values[:, -1])
-                lines.append(
-                    f"| {setting} | {method} | {ci.n} | {ci.mean:.1f} [{ci.low:.1f}, {ci.high:.1f}] | {np.mean(planning):.2f} |"
-                )
-        lines.append("")
-    differences = paired_differences(trials, COMPARED_WITH)
-    if differences:
-        lines += differences_table(differences)
-    rows = calibration(trials)
-    if rows:
-        lines += calibration_table(rows)
-    return "\n".join(lines)
 
 
 @user_errors_exit_cleanly

@@ -20,9 +20,9 @@ from .benchmark import (
     SRPNET_NO_IMAGE,
     SRPNET_PRIOR,
     TILING,
-    differences_table,
 )
 from .benchmark_stats import final_areas, paired_differences
+from .results_markdown import differences_table
 
 # The README's blocks of tables, by name, and the committed run (in the policy's pretrained/) behind each
 COMMITTED_RUNS = {"": "benchmark_results.json", "dracaena-revisit": "benchmark_dracaena_revisit.json"}

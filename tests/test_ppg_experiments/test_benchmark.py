@@ -231,10 +231,11 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path, tiny_vines_checkpo
     assert f"| vines/base | {srpnet:.1f} [" in written or f"| vines/base | **{srpnet:.1f} [" in written
     assert "2 trials of 2 pushes" in written and "sensor model on" in written
     assert (out / "exploration.png").stat().st_size > 10_000 and (out / "targeted.png").is_file()
-    # the first SRPNet trial again, push by push: one row of four 240 px tiles per push
+    # the first SRPNet trial, push by push, kept as it ran: one row of four 240 px tiles per push
     strip = cv2.imread(str(out / "trial_strip.png"))
     assert strip.shape[1] == 4 * 240 + 3 * 4 and strip.shape[0] == 2 * 240 + 4
     assert "Trial strip (vines/base, seed 90000, PPG w/ SRPNet)" in result.stderr
+    assert "again for its pictures" not in result.stderr  # not run a second time
     assert (out / "trial.rrd").stat().st_size > 10_000  # rerun-sdk comes with the [viz] extra the tests install
 
 
