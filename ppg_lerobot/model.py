@@ -97,14 +97,22 @@ def crop_at_pushes(wmap: WorkspaceMap, maps: torch.Tensor, actions: torch.Tensor
 
 
 def crops_of_one_map(
-    wmap: WorkspaceMap, planes: torch.Tensor, actions: torch.Tensor, size: int, step: int = 1
+    wmap: WorkspaceMap,
+    planes: torch.Tensor,
+    actions: torch.Tensor,
+    size: int,
+    step: int = 1,
+    channels_last: bool = False,
 ) -> torch.Tensor:
     """(B, C, size // step, size // step) crops of one (C, H, W) map, centred at each push's start (every
-    ``step``-th pixel): as ``crop_at_pushes``, bounds checked, but gathered from a view of all the map's windows."""
+    ``step``-th pixel): as ``crop_at_pushes``, bounds checked, but gathered from a view of all the map's
+    windows; with ``channels_last``, gathered in that memory format (no copy to convert them later)."""
     rows, cols = crop_origin(wmap, actions[:, 0].cpu(), actions[:, 1].cpu(), size)
     if _leaves_map(rows, cols, size, tuple(planes.shape[-2:])).any():
         crop_at_pushes(wmap, planes[None].expand(len(actions), -1, -1, -1), actions, size)  # raises, naming the push
     windows = planes.unfold(1, size, 1).unfold(2, size, 1)[..., ::step, ::step]  # (C, H', W', n, n), a view
+    if channels_last:  # gathered as (B, n, n, C)
+        return windows.permute(1, 2, 3, 4, 0)[rows, cols].permute(0, 3, 1, 2)
     return windows[:, rows, cols].transpose(0, 1)
 
 
@@ -291,15 +299,17 @@ class RevealPredictor(nn.Module):
 
     def planning_map(self, rgb: torch.Tensor, height: torch.Tensor, depth_valid: torch.Tensor) -> torch.Tensor:
         """(C, H', W'): the input channels of a whole map (rgb (3, H, W), height (1, H, W)), averaged over
-        the pooling window at every offset, so that any crop's pooled image is a strided slice of it."""
+        the pooling window at every offset, so that any crop's pooled image is a strided slice of it. Stored
+        channel-last (H', W', C), so that ``images_at`` gathers channels_last crops in one copy."""
         image = self._channels(rgb[None], height[None], depth_valid[None])
         factor = self.inputs.crop_size // self.inputs.network_size
-        return (F.avg_pool2d(image, factor, stride=1) if factor > 1 else image)[0]
+        pooled = (F.avg_pool2d(image, factor, stride=1) if factor > 1 else image)[0]
+        return pooled.permute(1, 2, 0).contiguous().permute(2, 0, 1)
 
     def images_at(self, wmap: WorkspaceMap, planning_map: torch.Tensor, starts: torch.Tensor) -> torch.Tensor:
-        """(B, C, n, n): the pooled images of the crops around push starts (B, 2)."""
+        """(B, C, n, n), channels_last: the pooled images of the crops around push starts (B, 2)."""
         step = self.inputs.crop_size // self.inputs.network_size
-        return crops_of_one_map(wmap, planning_map, starts, self.inputs.crop_size, step).contiguous()
+        return crops_of_one_map(wmap, planning_map, starts, self.inputs.crop_size, step, channels_last=True)
 
     @property
     def image_blind(self) -> bool:

@@ -177,17 +177,23 @@ class NetworkScorer:
             margins = self.predictor._at_crop_size(margins)[:, 0]
             return score_margins(margins[push_of], counted.to(margins.device), self.margin).cpu()
         # the distinct crops of the call not encoded earlier in this step are encoded in one batch; the
-        # pushes then go in batches of batch_size
+        # pushes then go in batches of batch_size, those of each batch of crops together
         starts, start_of = torch.unique(actions[:, :2], dim=0, return_inverse=True)
-        crop_maps, rows = prepared.crop_maps(starts, lambda new: self._encode(planning_map, decoder, new))
-        crop_of = rows[start_of]
+        located = prepared.crop_maps(starts, lambda new: self._encode(planning_map, decoder, new))
+        segment_of, crop_of = located.segment_of[start_of], located.row_of[start_of]
+        scores = torch.empty(len(actions))
+        for segment, crop_maps in enumerate(located.segments):
+            members = (segment_of == segment).nonzero()[:, 0]
+            if not len(members):
+                continue
 
-        def batch(part: slice) -> torch.Tensor:
-            return decoder.count(
-                crop_maps, crop_of[part], encoded[part] if encoded is not None else None, counted[part], self.margin
-            )
+            def batch(part: slice, members=members, crop_maps=crop_maps) -> torch.Tensor:
+                pushes = members[part]
+                codes = encoded[pushes] if encoded is not None else None
+                return decoder.count(crop_maps, crop_of[pushes], codes, counted[pushes], self.margin)
 
-        return in_batches(batch, len(actions), self.batch_size).cpu()
+            scores[members] = in_batches(batch, len(members), self.batch_size).cpu()
+        return scores
 
     def _encode(self, planning_map: torch.Tensor, decoder: PlanningDecoder, starts: torch.Tensor) -> list[torch.Tensor]:
         images = self.predictor.images_at(self.setup.workspace_map, planning_map, starts)
@@ -218,44 +224,44 @@ class BlendedScorer:
 
 
 @dataclass
+class LocatedCrops:
+    """Where the crop maps of some push starts are: ``segments[k]`` holds one encoding's per-level maps
+    (n_k, C, H, W), and start i is row ``row_of[i]`` of segment ``segment_of[i]``."""
+
+    segments: list[list[torch.Tensor]]
+    segment_of: torch.Tensor
+    row_of: torch.Tensor
+
+
+@dataclass
 class PreparedMap:
-    """One observation prepared for ``NetworkScorer``: its planning map, the decoder, and a bank of the
-    crop maps of the push starts encoded so far in this planning step (CEM's iterations come back to the
-    same starts). The bank holds ``capacity`` crops (about 0.5 MB each for the project's networks, in
-    memory only as far as used); when a call would overflow it, it starts again empty."""
+    """One observation prepared for ``NetworkScorer``: its planning map, the decoder, and the crop maps of
+    the push starts encoded so far in this planning step (CEM's iterations come back to the same starts),
+    each encoding kept as it came (copying them into one bank cost 5 % of a step). It keeps ``capacity``
+    crops (about 0.5 MB each for the project's networks); when a call would overflow it, it starts again
+    empty."""
 
     planning_map: torch.Tensor
     decoder: PlanningDecoder
     capacity: int = 512
-    _rows: dict = field(default_factory=dict)  # start -> bank row
-    _bank: list = field(default_factory=list)  # per level (capacity, C, H, W), channels_last
+    _where: dict = field(default_factory=dict)  # start -> (segment, row)
+    _segments: list = field(default_factory=list)
 
-    def crop_maps(
-        self, starts: torch.Tensor, encode: Callable[[torch.Tensor], list[torch.Tensor]]
-    ) -> tuple[list[torch.Tensor], torch.Tensor]:
-        """The bank's per-level crop maps and the bank row of each of ``starts`` (N, 2), encoding those
-        not in it yet."""
-        if len(starts) > self.capacity:  # more than the bank holds: this call's own maps, not kept
-            return encode(starts), torch.arange(len(starts))
+    def crop_maps(self, starts: torch.Tensor, encode: Callable[[torch.Tensor], list[torch.Tensor]]) -> LocatedCrops:
+        """The crop maps of ``starts`` (N, 2), encoding those not kept yet."""
+        if len(starts) > self.capacity:  # more than it keeps: this call's own maps, not kept
+            return LocatedCrops([encode(starts)], torch.zeros(len(starts), dtype=torch.long), torch.arange(len(starts)))
         keys = [row.tobytes() for row in starts.numpy()]
-        fresh = [i for i, key in enumerate(keys) if key not in self._rows]
-        if len(self._rows) + len(fresh) > self.capacity:
-            self._rows.clear()
+        fresh = [i for i, key in enumerate(keys) if key not in self._where]
+        if len(self._where) + len(fresh) > self.capacity:
+            self._where.clear()
+            self._segments.clear()
             fresh = list(range(len(keys)))
         if fresh:
-            maps = encode(starts[fresh])
-            if not self._bank:
-                self._bank = [
-                    torch.empty(
-                        self.capacity, *m.shape[1:], dtype=m.dtype, device=m.device, memory_format=torch.channels_last
-                    )
-                    for m in maps
-                ]
-            first = len(self._rows)
-            for bank, level in zip(self._bank, maps, strict=True):
-                bank[first : first + len(fresh)] = level
-            self._rows.update((keys[i], first + j) for j, i in enumerate(fresh))
-        return self._bank, torch.tensor([self._rows[key] for key in keys], dtype=torch.long)
+            self._where.update((keys[i], (len(self._segments), row)) for row, i in enumerate(fresh))
+            self._segments.append(encode(starts[fresh]))
+        where = torch.tensor([self._where[key] for key in keys], dtype=torch.long).reshape(-1, 2)
+        return LocatedCrops(self._segments, where[:, 0], where[:, 1])
 
 
 class PushScorer:

@@ -14,7 +14,7 @@ out=${OUT_ROOT:-outputs/fast}
 here=$(dirname "$0")
 BIN=${BIN:-$here/../.venv/bin}
 pretrained=$here/../policies/lerobot_policy_srpnet/pretrained
-train() {  # plant dataset preset
+train() {  # plant dataset preset planner_batch_size
   local run=$out/$1
   if [[ ! -f $run/results.json ]]; then
     mkdir -p "$run"
@@ -22,11 +22,11 @@ train() {  # plant dataset preset
       --variants='[full]' --model.preset="$3" --model.widths='[8,8,16,32,64]' --model.action_channels=64 \
       --train.steps=2000 --train.batch_size=32 --train.eval_every=200 --train.seed=0 --threads=1 >"$run.log" 2>&1
   fi
-  "$BIN"/python - "$run" "$pretrained/$1" "$pretrained/${1%_fast}" <<'EOF'
+  "$BIN"/python - "$run" "$pretrained/$1" "$pretrained/${1%_fast}" "$4" <<'EOF'
 import json, shutil, sys
 from pathlib import Path
 
-run, installed, standard = map(Path, sys.argv[1:])
+run, installed, standard = map(Path, sys.argv[1:4])
 shutil.rmtree(installed, ignore_errors=True)
 shutil.copytree(run / "full", installed)
 ap = json.loads((installed / "ap.json").read_text())
@@ -37,18 +37,22 @@ config = json.loads((installed / "config.json").read_text())
 planning = ("revisit_discount", "revisit_radius_m", "planner", "scoring", "cem_iterations", "cem_samples",
             "cem_elite_fraction", "planner_seed", "planner_batch_size")
 config |= {key: value for key, value in json.loads((standard / "config.json").read_text()).items() if key in planning}
+config["planner_batch_size"] = int(sys.argv[4])
 (installed / "config.json").write_text(json.dumps(config, indent=4) + "\n")
 print(f"{installed}: installed from {run}")
 EOF
 }
 declare -A dataset=([vines]=vines_paper_vines_all [dracaena]=dracaena_paper_dracaena)
 declare -A preset=([vines]=cpu_200px [dracaena]=cpu)  # the standard checkpoint's resolution
+# pushes per decoder pass, the fastest in float32 on a 2-core AVX2 EPYC (scores identical at any batch):
+# the Dracaena's 100 px passes are small enough that 128 beats 32 by about 8 %, the vines' 200 px ones not
+declare -A planner_batch=([vines]=32 [dracaena]=128)
 plants=("$@")
 [[ ${#plants[@]} -gt 0 ]] || plants=(vines dracaena)
 pids=()
 for plant in "${plants[@]}"; do
   [[ -v dataset[$plant] ]] || { echo "unknown plant '$plant': give vines or dracaena" >&2; exit 2; }
-  train "${plant}_fast" "${dataset[$plant]}" "${preset[$plant]}" &
+  train "${plant}_fast" "${dataset[$plant]}" "${preset[$plant]}" "${planner_batch[$plant]}" &
   pids+=($!)
 done
 for pid in "${pids[@]}"; do wait "$pid"; done
