@@ -177,7 +177,7 @@ class NetworkScorer:
             margins = self.predictor._at_crop_size(margins)[:, 0]
             return score_margins(margins[push_of], counted.to(margins.device), self.margin).cpu()
         # the distinct crops of the call not encoded earlier in this step are encoded in one batch; the
-        # pushes then go in batches of batch_size, those of each batch of crops together
+        # pushes then go in batches of batch_size, grouped by the encoding that holds their crops
         starts, start_of = torch.unique(actions[:, :2], dim=0, return_inverse=True)
         located = prepared.crop_maps(starts, lambda new: self._encode(planning_map, decoder, new))
         segment_of, crop_of = located.segment_of[start_of], located.row_of[start_of]
