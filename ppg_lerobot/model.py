@@ -106,7 +106,8 @@ def crops_of_one_map(
 ) -> torch.Tensor:
     """(B, C, size // step, size // step) crops of one (C, H, W) map, centred at each push's start (every
     ``step``-th pixel): as ``crop_at_pushes``, bounds checked, but gathered from a view of all the map's
-    windows; with ``channels_last``, gathered in that memory format (no copy to convert them later)."""
+    windows; with ``channels_last``, gathered as (B, n, n, C), which is channels_last memory where ``planes``
+    is stored channel-last (as ``RevealPredictor.planning_map`` is), so no copy converts them later."""
     rows, cols = crop_origin(wmap, actions[:, 0].cpu(), actions[:, 1].cpu(), size)
     if _leaves_map(rows, cols, size, tuple(planes.shape[-2:])).any():
         crop_at_pushes(wmap, planes[None].expand(len(actions), -1, -1, -1), actions, size)  # raises, naming the push
