@@ -1,12 +1,13 @@
 """Choosing the push that reveals the most new space (the paper's Algorithm 1, Sec. 4.3): ``PPG`` scores
-candidates with a ``PushScorer`` and searches the grid (``search``); a ``RevisitDiscount`` below 1 lowers
-the scores of pushes that start where the trial pushed before. ``PushChooser`` is what the baselines
+candidates with a ``PushScorer`` and searches the grid (``search``); a ``RevisitDiscount`` lowers the
+scores of pushes that start where the trial pushed before, by a fixed factor or by what those pushes
+revealed against what the model predicted (``TrialPushes``). ``PushChooser`` is what the baselines
 implement too.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -17,15 +18,45 @@ from .scorers import MapState, PushScorer, RevealScorer
 from .search import PLANNERS, CEMSettings, PlanResult, cem, exhaustive
 
 
+@dataclass
+class TrialPushes:
+    """The trial's pushes so far, as the planner learns from them: where each started, the new space the
+    model predicted it to reveal and the new space it revealed (both in workspace-map pixels; revealed is
+    NaN until the next observation shows it)."""
+
+    starts: list[np.ndarray] = field(default_factory=list)
+    predicted: list[float] = field(default_factory=list)
+    revealed: list[float] = field(default_factory=list)
+
+    def add(self, push: np.ndarray, predicted: float) -> None:
+        self.starts.append(np.asarray(push[:2], dtype=np.float64).copy())
+        self.predicted.append(float(predicted))
+        self.revealed.append(float("nan"))
+
+    def observe(self, revealed_px: float) -> None:
+        """What the last push revealed, once the observation after it is in."""
+        if self.revealed and np.isnan(self.revealed[-1]):
+            self.revealed[-1] = float(revealed_px)
+
+    def start_array(self) -> np.ndarray:
+        return np.array(self.starts, dtype=np.float64).reshape(-1, 2)
+
+
 @dataclass(frozen=True)
 class RevisitDiscount:
     """Scores of pushes starting within ``radius_m`` of an earlier push start of the trial, times
     ``factor``. A push where the trial pushed before reveals about half what one elsewhere does (foliage
     swings back into place), while every model, seeing one frame, predicts it as much (the committed test
-    benchmark, pretrained/benchmark_results.json, all plants and models). 1 is the paper's planner."""
+    benchmark, pretrained/benchmark_results.json, all plants and models). 1 is the paper's planner.
+
+    ``from_trial``: the factor is learned instead, per candidate, from the trial's own earlier pushes
+    within the radius: what they revealed over what the model predicted for them, at most 1. Where the
+    model's predictions held up, pushing there again costs nothing; where they did not, its scores there
+    shrink by as much. ``factor`` is then unused."""
 
     factor: float = 1.0
     radius_m: float = 0.05
+    from_trial: bool = False
 
     def __post_init__(self):
         if not 0.0 < self.factor <= 1.0:
@@ -33,12 +64,19 @@ class RevisitDiscount:
         if self.radius_m <= 0.0:
             raise ValueError(f"The revisit radius must be positive (metres), got {self.radius_m}")
 
-    def weights(self, pushes: np.ndarray, earlier_starts: np.ndarray) -> np.ndarray:
-        """(N,) factor for pushes (N, 5) within the radius of any of ``earlier_starts`` (M, 2), else 1."""
-        if self.factor == 1.0 or len(earlier_starts) == 0:
+    def weights(self, pushes: np.ndarray, trial: TrialPushes) -> np.ndarray:
+        """(N,) factor for pushes (N, 5) given the trial's earlier pushes; 1 away from all of them."""
+        starts = trial.start_array()
+        if len(starts) == 0 or (self.factor == 1.0 and not self.from_trial):
             return np.ones(len(pushes))
-        distance = np.linalg.norm(pushes[:, None, :2] - earlier_starts[None], axis=2).min(1)
-        return np.where(distance < self.radius_m, self.factor, 1.0)
+        near = np.linalg.norm(pushes[:, None, :2] - starts[None], axis=2) < self.radius_m  # (N, M)
+        if not self.from_trial:
+            return np.where(near.any(1), self.factor, 1.0)
+        predicted, revealed = np.array(trial.predicted), np.array(trial.revealed)
+        near &= (~np.isnan(revealed) & (predicted > 0))[None]  # pairs the trial has seen through
+        predicted_near, revealed_near = near @ predicted, near @ np.nan_to_num(revealed)
+        ratio = np.divide(revealed_near, predicted_near, out=np.ones(len(pushes)), where=predicted_near > 0)
+        return np.minimum(ratio, 1.0)
 
 
 class PushChooser:
@@ -57,7 +95,10 @@ class PushChooser:
 
 class PPG(PushChooser):
     """Algorithm 1 with a reveal model: the push predicted to reveal the most space outside C_t.
-    ``median_blur`` is the model's height preparation (the Dracaena SRPNet's 5 x 5 median)."""
+    ``median_blur`` is the model's height preparation (the Dracaena SRPNet's 5 x 5 median).
+    ``predicted_scale`` calibrates the model's predictions (what its chosen pushes revealed per predicted
+    pixel on validation seeds): it changes no choice by itself, but the predictions it reports and those a
+    discount learned from the trial is measured against are the calibrated ones."""
 
     def __init__(
         self,
@@ -68,6 +109,7 @@ class PPG(PushChooser):
         planner: str = "cem",
         cem_settings: CEMSettings | None = None,
         revisit: RevisitDiscount | None = None,
+        predicted_scale: float = 1.0,
     ):
         if planner not in PLANNERS:
             raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}")
@@ -75,25 +117,35 @@ class PPG(PushChooser):
         self.scorer = PushScorer(setup, model)
         self.planner, self.cem_settings = planner, cem_settings or CEMSettings()
         self.revisit = revisit or RevisitDiscount()
-        self.earlier_starts: list[np.ndarray] = []
+        if predicted_scale <= 0:
+            raise ValueError(f"The predicted-area scale must be positive (1: the model's own), got {predicted_scale}")
+        self.predicted_scale = predicted_scale
+        self.trial = TrialPushes()
+        self._revealed_before: np.ndarray | None = None
 
     def reset(self, rng: np.random.Generator) -> None:
         super().reset(rng)
-        self.earlier_starts = []
+        self.trial, self._revealed_before = TrialPushes(), None
 
     def choose(self, maps: MapImages, revealed: np.ndarray) -> Push:
         state = MapState.from_maps(maps, self.median_blur)
-        earlier = np.array(self.earlier_starts).reshape(-1, 2)
+        revealed = np.asarray(revealed, dtype=bool)
+        if self._revealed_before is not None:  # what the last push revealed, counted as its score counts
+            self.trial.observe(int((revealed & ~self._revealed_before & self.setup.roi_mask).sum()))
+        self._revealed_before = revealed.copy()
 
         def score(pushes):
-            return self.scorer(state, pushes, revealed) * self.revisit.weights(pushes, earlier)
+            return self.scorer(state, pushes, revealed) * self.revisit.weights(pushes, self.trial)
 
         space = self.setup.action_space
         if self.planner == "exhaustive":
             plan = exhaustive(score, space)
         else:
             plan = cem(score, space, self.rng, self.cem_settings)
-        plan.score /= float(self.revisit.weights(plan.push[None], earlier)[0])  # the model's own prediction
+        weight = float(self.revisit.weights(plan.push[None], self.trial)[0])
+        # the model's own prediction (a zero weight leaves every score 0: score the push again), calibrated
+        own = plan.score / weight if weight > 0 else float(self.scorer(state, plan.push[None], revealed)[0])
+        plan.score = own * self.predicted_scale
         self.last_plan = plan
-        self.earlier_starts.append(plan.push[:2].copy())
+        self.trial.add(plan.push, plan.score)
         return Push.from_array(plan.push)

@@ -111,6 +111,13 @@ class SRPNetConfig(PreTrainedConfig):
     # chosen for it on validation seeds, as it does its reveal_threshold.
     revisit_discount: float = 1.0
     revisit_radius_m: float = 0.05
+    # Learn that discount from the trial instead: near earlier pushes, scores times what those pushes
+    # revealed over what this network predicted for them, at most 1 (revisit_discount is then unused)
+    revisit_from_trial: bool = False
+    # The planner's predicted new area is the network's times this: what the pushes it chose revealed per
+    # predicted pixel on validation seeds (1: uncalibrated). It changes no choice alone; the discount
+    # learned from the trial compares what pushes revealed with these calibrated predictions
+    predicted_area_scale: float = 1.0
     cem_iterations: int = 3
     cem_samples: int = 300
     cem_elite_fraction: float = 0.2
@@ -166,6 +173,10 @@ class SRPNetConfig(PreTrainedConfig):
             raise ValueError(f"reveal_threshold must lie in (0, 1), got {self.reveal_threshold}")
         check_scoring(self.scoring)
         _ = self.revisit  # a bad discount or radius fails here
+        if self.predicted_area_scale <= 0:
+            raise ValueError(
+                f"predicted_area_scale must be positive (1: the network's own predictions), got {self.predicted_area_scale}"
+            )
         if self.val_ap_freq < 0:
             raise ValueError(f"val_ap_freq must be a number of training steps (0: off), got {self.val_ap_freq}")
         if not 0.0 <= self.color_jitter <= 1.0:
@@ -231,7 +242,7 @@ class SRPNetConfig(PreTrainedConfig):
 
     @property
     def revisit(self) -> RevisitDiscount:
-        return RevisitDiscount(self.revisit_discount, self.revisit_radius_m)
+        return RevisitDiscount(self.revisit_discount, self.revisit_radius_m, self.revisit_from_trial)
 
     @property
     def observation_delta_indices(self) -> None:

@@ -157,8 +157,10 @@ class SRPNetPolicy(PreTrainedPolicy):
             return baseline_chooser(method, setup, **planner)
         image_blind = not (config.use_rgb or config.use_height)
         label = "PPG w/ SRPNet" + (" (no image)" if image_blind else "")
+        label += ", revisits learned from the trial" if config.revisit_from_trial else ""
         blur = config.model_inputs.height_scaling.median_blur
-        return PPG(label, setup, reveal_model or self.reveal_model(), blur, **planner)
+        model = reveal_model or self.reveal_model()
+        return PPG(label, setup, model, blur, **planner, predicted_scale=config.predicted_area_scale)
 
     def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
         """Refused: SRPNet plans one push at a time from the trial's state (C_t grows with every

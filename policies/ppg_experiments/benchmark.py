@@ -34,7 +34,7 @@ from ppg_lerobot.trials import Setting, TrialRunner, TrialStep
 from ppg_lerobot.visualize import plot_calibration, plot_revealed_curves, save_trial_rerun, save_trial_strip
 
 from .average_precision import load_policy
-from .benchmark_stats import calibration, calibration_points, curves, paired_differences
+from .benchmark_stats import calibration, calibration_points, curves, fruitless_pushes, paired_differences
 from .checkpoints import SRPNET, SRPNET_NO_IMAGE, checkpoint_paths, fast_networks
 from .results_markdown import results_table
 
@@ -43,17 +43,28 @@ logger = logging.getLogger(__name__)
 SPAGHETTI, TILING, RANDOM = "spaghetti", "tiling", "random"
 SRPNET_EXPECTED = "srpnet_expected"  # the same network, a push scored by its expected new area
 SRPNET_PRIOR = "srpnet_prior"  # its scores blended with the image-blind SRPNet's (prior_weight of them)
+SRPNET_FEEDBACK = "srpnet_feedback"  # its revisit discount learned from the trial (revisit_from_trial)
 # srpnet and srpnet_no_image score a push by the paper's thresholded count; srpnet_expected by the sum
 # of the predicted probabilities (SRPNetConfig.scoring)
-SCORING_OF = {SRPNET: "count", SRPNET_NO_IMAGE: "count", SRPNET_EXPECTED: "expected", SRPNET_PRIOR: "count"}
-BENCHMARK_METHODS = (SRPNET, SRPNET_EXPECTED, SRPNET_PRIOR, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
-EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, SRPNET_EXPECTED, SRPNET_PRIOR)  # Fig. 5
-TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, SRPNET_EXPECTED, SRPNET_PRIOR)  # Fig. 6: no tiling
+SCORING_OF = {
+    SRPNET: "count",
+    SRPNET_NO_IMAGE: "count",
+    SRPNET_EXPECTED: "expected",
+    SRPNET_PRIOR: "count",
+    SRPNET_FEEDBACK: "count",
+}
+SRPNET_VARIANTS = (SRPNET_EXPECTED, SRPNET_PRIOR, SRPNET_FEEDBACK)  # the full SRPNet's checkpoint, planned otherwise
+BENCHMARK_METHODS = (SRPNET, *SRPNET_VARIANTS, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
+DEFAULT_METHODS = tuple(m for m in BENCHMARK_METHODS if m != SRPNET_FEEDBACK)  # a candidate, on request
+SINGLE_STEP_METHODS = DEFAULT_METHODS  # a first push has no trial to learn from: feedback is srpnet there
+EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, *SRPNET_VARIANTS)  # Fig. 5
+TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, *SRPNET_VARIANTS)  # Fig. 6: no tiling
 # The paired differences reported (same seeds): SRPNet minus each of these
 COMPARED_WITH = {
     SRPNET: (SRPNET_NO_IMAGE, SPAGHETTI, TILING),
     SRPNET_EXPECTED: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
     SRPNET_PRIOR: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
+    SRPNET_FEEDBACK: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
 }
 
 
@@ -66,7 +77,7 @@ class BenchmarkConfig:
     # The plants' default SRPNets: standard (the vines' 200 px network), fast (narrower ones that plan
     # about 3x faster in float32), or auto: fast where the CPU computes bfloat16 slowly (no AVX-512 BF16 / AMX)
     networks: str = "auto"
-    methods: list[str] = field(default_factory=lambda: list(BENCHMARK_METHODS))
+    methods: list[str] = field(default_factory=lambda: list(DEFAULT_METHODS))
     settings: list[str] = field(
         default_factory=lambda: ["vines/base", "vines/sparse", "vines/separated", "dracaena/base"]
     )
@@ -84,6 +95,9 @@ class BenchmarkConfig:
     # SRPNet checkpoint's own (chosen on validation seeds) and the paper's for the hand-crafted models
     revisit_discount: float | None = None
     revisit_radius_m: float | None = None
+    # true: learn that discount from the trial's own pushes (RevisitDiscount.from_trial); None: each SRPNet
+    # checkpoint's own, false for the hand-crafted models. srpnet_feedback always learns it
+    revisit_from_trial: bool | None = None
     # srpnet_prior: the image-blind SRPNet's share of the blended score (the full SRPNet's is 1 - it)
     prior_weight: float = 0.5
     seed: int = 90000  # first scene seed; trial i uses seed + i on every method (training used < 10000)
@@ -134,7 +148,10 @@ PAPER_PLANNER = RevisitDiscount()  # no discount
 def revisit_of(cfg: BenchmarkConfig, default: RevisitDiscount = PAPER_PLANNER) -> RevisitDiscount:
     """The benchmark's revisit discount, where it sets one, over ``default``."""
     factor = default.factor if cfg.revisit_discount is None else cfg.revisit_discount
-    return RevisitDiscount(factor, default.radius_m if cfg.revisit_radius_m is None else cfg.revisit_radius_m)
+    radius = default.radius_m if cfg.revisit_radius_m is None else cfg.revisit_radius_m
+    return RevisitDiscount(
+        factor, radius, default.from_trial if cfg.revisit_from_trial is None else cfg.revisit_from_trial
+    )
 
 
 def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
@@ -154,7 +171,7 @@ def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
             jobs.extend(Job(experiment, setting, m, cfg.seed + i, steps) for m in methods if m in cfg.methods)
 
     for plant in cfg.single_step_plants:
-        add("single_step", setting_of(cfg, plant), BENCHMARK_METHODS, cfg.single_step_trials, 1)
+        add("single_step", setting_of(cfg, plant), SINGLE_STEP_METHODS, cfg.single_step_trials, 1)
     for name in cfg.settings:
         add("exploration", setting_of(cfg, name), EXPLORATION_METHODS, cfg.trials, cfg.steps)
     if cfg.targeted_trials:
@@ -183,7 +200,7 @@ class MethodBook:
         return self.methods[key]
 
     def checkpoint(self, plant: str, method: str) -> Path:
-        method = SRPNET if method in (SRPNET_EXPECTED, SRPNET_PRIOR) else method
+        method = SRPNET if method in SRPNET_VARIANTS else method
         if (plant, method) in self.checkpoints:
             return self.checkpoints[(plant, method)]
         default = get_plant(plant).default_checkpoint(method, self.fast)
@@ -221,6 +238,7 @@ class MethodBook:
         policy.config.planner, policy.config.scoring = cfg.planner, SCORING_OF[method]
         revisit = revisit_of(cfg, policy.config.revisit)
         policy.config.revisit_discount, policy.config.revisit_radius_m = revisit.factor, revisit.radius_m
+        policy.config.revisit_from_trial = revisit.from_trial or method == SRPNET_FEEDBACK
         return policy
 
 
@@ -356,6 +374,7 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
         "fast_networks": fast_networks(cfg.networks),
         "paired_differences": paired_differences(trials, COMPARED_WITH),
         "calibration": calibration(trials),
+        "fruitless_pushes": fruitless_pushes(trials),
         "trials": trials,
     }
     (out / "results.json").write_text(json.dumps(summary, indent=1))

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import warm_processes
@@ -197,8 +198,13 @@ def test_save_and_load_round_trip_and_a_mismatched_checkpoint_is_named(labelled_
 
 def test_select_action_plans_a_feasible_push_and_keeps_the_revealed_space(labelled_vines):
     labelled = LeRobotDataset("local/vines_all", root=labelled_vines)
-    policy = SRPNetPolicy(dataset_config(labelled_vines, cem_samples=40, revisit_discount=0.5))
-    assert policy.chooser.revisit.factor == 0.5
+    policy = SRPNetPolicy(
+        dataset_config(
+            labelled_vines, cem_samples=40, revisit_discount=0.5, revisit_from_trial=True, predicted_area_scale=0.5
+        )
+    )
+    assert policy.chooser.revisit.factor == 0.5 and policy.chooser.revisit.from_trial
+    assert policy.chooser.predicted_scale == 0.5 and "learned from the trial" in policy.chooser.name
     frames = preprocessed_frames(policy.config, labelled, range(2))
     push = policy.select_action(frames[0])
     assert push.shape == (1, 5) and VINES.action_space.is_feasible(Push.from_array(push[0].numpy()))
@@ -206,9 +212,12 @@ def test_select_action_plans_a_feasible_push_and_keeps_the_revealed_space(labell
     assert start.any()
     policy.select_action(frames[1])
     assert (policy.revealed_space.revealed >= start).all()
-    assert len(policy.chooser.earlier_starts) == 2  # the pushes the revisit discount keeps away from
+    assert len(policy.chooser.trial.starts) == 2  # the pushes the revisit discount keeps away from
+    trial = policy.chooser.trial  # the first push's reveal is known once the second observation is in
+    assert trial.revealed[0] == (policy.revealed_space.revealed & ~start & VINES.roi_mask).sum()
+    assert np.isnan(trial.revealed[1]) and trial.predicted[0] >= 0
     policy.reset()
-    assert policy.revealed_space.revealed is None and not policy.chooser.earlier_starts
+    assert policy.revealed_space.revealed is None and not policy.chooser.trial.starts
     batch = {k: torch.cat([frames[0][k], frames[1][k]]) for k in frames[0] if isinstance(frames[0][k], torch.Tensor)}
     with pytest.raises(ValueError, match="one trial at a time"):
         policy.select_action(batch)
@@ -281,3 +290,5 @@ def test_a_preset_sizes_the_network_and_explicit_fields_override_it():
         SRPNetConfig(preset="huge")
     with pytest.raises(ValueError, match=r"revisit radius must be positive"):
         SRPNetConfig(revisit_radius_m=0.0)
+    with pytest.raises(ValueError, match=r"predicted_area_scale must be positive"):
+        SRPNetConfig(predicted_area_scale=0.0)

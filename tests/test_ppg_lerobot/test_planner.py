@@ -6,7 +6,7 @@ import torch
 
 from ppg_lerobot.baselines import SpaghettiPredictor, tiling_sequence
 from ppg_lerobot.geometry import MapImages
-from ppg_lerobot.planner import PPG, RevisitDiscount
+from ppg_lerobot.planner import PPG, RevisitDiscount, TrialPushes
 from ppg_lerobot.plants.dracaena import DRACAENA
 from ppg_lerobot.plants.vines import VINES
 from ppg_lerobot.precision import bf16_is_fast
@@ -119,6 +119,73 @@ def test_the_revisit_discount_moves_the_next_push_away_from_where_the_trial_push
         assert np.array_equal(ppg.choose(maps, nothing_yet).to_array(), first)
     with pytest.raises(ValueError, match="revisit discount factor must lie in"):
         RevisitDiscount(0.0)
+
+
+def test_a_discount_learned_from_the_trial_is_what_nearby_pushes_revealed_over_their_prediction():
+    trial = TrialPushes()
+    for start, predicted, revealed in (((0.0, 0.0), 100, 25), ((0.2, 0.0), 100, 150), ((0.0, 0.02), 300, 75)):
+        trial.add(np.array([*start, 0.0, 0.0, 0.1]), predicted)
+        trial.observe(revealed)
+    trial.add(np.array([0.4, 0.0, 0.0, 0.0, 0.1]), 100)  # not observed yet: it teaches nothing
+    candidates = np.array([[0.01, 0.0, 0, 0, 0.1], [0.21, 0.0, 0, 0, 0.1], [0.4, 0.0, 0, 0, 0.1], [0.6, 0, 0, 0, 0.1]])
+    learned = RevisitDiscount(0.5, 0.05, from_trial=True).weights(candidates, trial)
+    # near the first and third pushes: (25 + 75) / (100 + 300); near the second it revealed more: 1
+    assert np.allclose(learned, [0.25, 1.0, 1.0, 1.0])
+    assert np.allclose(RevisitDiscount(0.5, 0.05).weights(candidates, trial), [0.5, 0.5, 0.5, 1.0])
+    assert np.allclose(RevisitDiscount(0.5, 0.05, from_trial=True).weights(candidates, TrialPushes()), 1.0)
+
+
+def test_a_push_that_revealed_nothing_sends_the_learning_planner_elsewhere():
+    """The bright patch the model predicts revealed stays unrevealed: the push there revealed nothing, so
+    the next push starts beyond the radius, and the score it reports is still the model's own."""
+    rgb = np.zeros((*VINES.workspace_map.shape, 3), dtype=np.uint8)
+    rgb[150:170, 250:270, 0] = 255
+    maps = MapImages(rgb, np.zeros(VINES.workspace_map.shape, np.float32), np.ones(VINES.workspace_map.shape, bool))
+    nothing_yet = np.zeros(VINES.workspace_map.shape, dtype=bool)
+    revisit = RevisitDiscount(radius_m=0.05, from_trial=True)
+    ppg = PPG("test", VINES, CropScorer(VINES, square_predictor, 200), planner="exhaustive", revisit=revisit)
+    ppg.reset(np.random.default_rng(0))
+    first = ppg.choose(maps, nothing_yet).to_array()
+    some = nothing_yet.copy()
+    some[0:10, 0:10] = VINES.roi_mask[0:10, 0:10]  # C_t grows elsewhere, by pixels of the region only
+    second = ppg.choose(maps, some).to_array()
+    assert ppg.trial.revealed[0] == int(VINES.roi_mask[0:10, 0:10].sum())
+    assert np.linalg.norm(second[:2] - first[:2]) >= 0.05 and ppg.last_plan.score == 400
+    third = ppg.choose(maps, some).to_array()  # the second revealed nothing either
+    assert ppg.trial.revealed[1] == 0 and ppg.trial.predicted == [400, 400, 400]
+    assert min(np.linalg.norm(third[:2] - p[:2]) for p in (first, second)) >= 0.05
+    ppg.reset(np.random.default_rng(0))
+    assert not ppg.trial.starts and np.array_equal(ppg.choose(maps, nothing_yet).to_array(), first)
+
+
+@pytest.mark.parametrize("scale, stays", [(1.0, False), (0.5, True)])
+def test_the_learned_discount_measures_reveals_against_the_calibrated_prediction(scale, stays):
+    """The first push is predicted 400 px and reveals 200 elsewhere on the board. Against the model's own
+    prediction that is half, and the next push moves away; against a prediction calibrated by 0.5 on
+    validation seeds, the push did as well as expected, and the planner pushes there again."""
+    rgb = np.zeros((*VINES.workspace_map.shape, 3), dtype=np.uint8)
+    rgb[150:170, 250:270, 0] = 255
+    maps = MapImages(rgb, np.zeros(VINES.workspace_map.shape, np.float32), np.ones(VINES.workspace_map.shape, bool))
+    revisit = RevisitDiscount(radius_m=0.05, from_trial=True)
+    ppg = PPG(
+        "test",
+        VINES,
+        CropScorer(VINES, square_predictor, 200),
+        planner="exhaustive",
+        revisit=revisit,
+        predicted_scale=scale,
+    )
+    ppg.reset(np.random.default_rng(0))
+    first = ppg.choose(maps, np.zeros(VINES.workspace_map.shape, dtype=bool)).to_array()
+    assert ppg.last_plan.score == 400 * scale
+    elsewhere = np.zeros(VINES.workspace_map.shape, dtype=bool)
+    rows, cols = np.nonzero(VINES.roi_mask)
+    elsewhere[rows[:200], cols[:200]] = True
+    second = ppg.choose(maps, elsewhere).to_array()
+    assert ppg.trial.revealed[0] == 200
+    assert np.array_equal(second, first) == stays
+    with pytest.raises(ValueError, match="predicted-area scale must be positive"):
+        PPG("test", VINES, CropScorer(VINES, square_predictor, 200), predicted_scale=0)
 
 
 def test_a_blend_scores_the_weighted_sum_of_its_models():
