@@ -124,3 +124,32 @@ def calibration(trials: dict[str, list[dict]]) -> list[dict]:
                     }
                 )
     return rows
+
+
+FRUITLESS_CM2 = 10.0  # a push revealing less than this achieved next to nothing (issue 29's measure)
+
+
+def fruitless_pushes(trials: dict[str, list[dict]], below_cm2: float = FRUITLESS_CM2) -> list[dict]:
+    """Per multi-push experiment, setting and method: the pushes of a trial that revealed under
+    ``below_cm2``, mean per trial with a 95% bootstrap CI (over trials)."""
+    rows = []
+    for experiment, records in trials.items():
+        counts: dict[tuple[str, str], list[int]] = {}
+        for t in records:
+            gains = np.diff(t["revealed_cm2"])
+            if len(gains) > 1:
+                counts.setdefault((t["setting"], t["method"]), []).append(int((gains < below_cm2).sum()))
+        for (setting, method), per_trial in counts.items():
+            ci = mean_ci(per_trial)
+            rows.append(
+                {
+                    "experiment": experiment,
+                    "setting": setting,
+                    "method": method,
+                    "trials": ci.n,
+                    "pushes_per_trial": len(np.diff(records[0]["revealed_cm2"])),
+                    "fruitless_per_trial": ci.mean,
+                    "ci95": [ci.low, ci.high],
+                }
+            )
+    return rows

@@ -7,7 +7,7 @@ import numpy as np
 
 from ppg_lerobot.evaluation import mean_ci
 
-from .benchmark_stats import calibration, curves, difference_cell, paired_differences
+from .benchmark_stats import FRUITLESS_CM2, calibration, curves, difference_cell, fruitless_pushes, paired_differences
 
 
 def calibration_table(rows: list[dict]) -> list[str]:
@@ -41,9 +41,25 @@ def differences_table(rows: list[dict]) -> list[str]:
     return [*lines, ""]
 
 
+def fruitless_table(rows: list[dict]) -> list[str]:
+    lines = [
+        f"### Fruitless pushes: pushes of a trial that revealed under {FRUITLESS_CM2:g} cm^2, mean per trial [95% CI]",
+        "",
+        "| experiment | setting | method | trials | pushes a trial | fruitless |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in sorted(rows, key=lambda r: (r["experiment"], r["setting"], r["fruitless_per_trial"])):
+        low, high = r["ci95"]
+        lines.append(
+            f"| {r['experiment']} | {r['setting']} | {r['method']} | {r['trials']} | {r['pushes_per_trial']} "
+            f"| {r['fruitless_per_trial']:.1f} [{low:.1f}, {high:.1f}] |"
+        )
+    return [*lines, ""]
+
+
 def results_table(trials: dict[str, list[dict]], compared_with: dict[str, tuple[str, ...]]) -> str:
-    """Every experiment's areas, then SRPNet's paired differences with the methods of ``compared_with``, then
-    the calibration of each planner."""
+    """Every experiment's areas, then SRPNet's paired differences with the methods of ``compared_with``, the
+    calibration of each planner and the fruitless pushes of each method."""
     lines = []
     for experiment, title in (
         ("single_step", "Single push: area revealed by the first push (cm^2), mean [95% CI]"),
@@ -72,4 +88,7 @@ def results_table(trials: dict[str, list[dict]], compared_with: dict[str, tuple[
     rows = calibration(trials)
     if rows:
         lines += calibration_table(rows)
+    fruitless = fruitless_pushes(trials)
+    if fruitless:
+        lines += fruitless_table(fruitless)
     return "\n".join(lines)

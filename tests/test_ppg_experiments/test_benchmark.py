@@ -113,6 +113,24 @@ def test_the_prior_method_blends_srpnet_with_its_image_blind_model_under_the_rev
     assert DRACAENA.action_space.is_feasible(push) and chooser.last_plan.score > 0
 
 
+def test_the_feedback_method_learns_its_revisit_discount_and_only_it_does():
+    from ppg_experiments import benchmark
+    from ppg_experiments.benchmark import BenchmarkConfig, MethodBook
+
+    book = MethodBook(BenchmarkConfig())
+    feedback, paper = book.get("vines", "srpnet_feedback"), book.get("vines", "srpnet")
+    assert feedback.revisit.from_trial and not paper.revisit.from_trial
+    assert "learned from the trial" in feedback.name and "learned" not in paper.name
+    assert book.checkpoint("vines", "srpnet_feedback") == book.checkpoint("vines", "srpnet")
+    assert not book.get("vines", "spaghetti").revisit.from_trial
+    assert MethodBook(BenchmarkConfig(revisit_from_trial=True)).get("vines", "spaghetti").revisit.from_trial
+    jobs = benchmark.jobs_of(BenchmarkConfig(methods=["srpnet", "srpnet_feedback"], trials=1, targeted_trials=1))
+    # a first push has nothing to learn from: the single-push experiment runs it as srpnet only
+    assert {j.method for j in jobs if j.experiment == "single_step"} == {"srpnet"}
+    assert {j.method for j in jobs if j.experiment != "single_step"} == {"srpnet", "srpnet_feedback"}
+    assert "srpnet_feedback" not in BenchmarkConfig().methods  # a candidate, run on request
+
+
 def test_two_runs_pair_on_their_common_seeds(tmp_path):
     from ppg_experiments.run_comparison import paired_across_runs
 
@@ -168,7 +186,7 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path, tiny_vines_checkpo
         "ppg-benchmark",
         f"--output_dir={out}",
         f"--checkpoints=[{','.join(map(str, tiny_vines_checkpoints))}]",
-        "--methods=[tiling,random,spaghetti,srpnet_no_image,srpnet,srpnet_expected]",
+        "--methods=[tiling,random,spaghetti,srpnet_no_image,srpnet,srpnet_expected,srpnet_feedback]",
         "--revisit_discount=0.5",
         "--settings=[vines/base]",
         "--single_step_plants=[vines]",
@@ -183,11 +201,18 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path, tiny_vines_checkpo
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads((out / "results.json").read_text())
     exploration = summary["trials"]["exploration"]
-    assert {t["key"] for t in exploration} == {"tiling", "spaghetti", "srpnet_no_image", "srpnet", "srpnet_expected"}
+    assert {t["key"] for t in exploration} == {
+        "tiling",
+        "spaghetti",
+        "srpnet_no_image",
+        "srpnet",
+        "srpnet_expected",
+        "srpnet_feedback",
+    }
     assert all(len(t["revealed_cm2"]) == 3 and np.all(np.diff(t["revealed_cm2"]) >= 0) for t in exploration)
     assert sorted({t["seed"] for t in exploration}) == [90000, 90001]
-    assert len(summary["trials"]["single_step"]) == 2 * 6 and len(summary["trials"]["targeted"]) == 4
-    assert len((out / "trials.jsonl").read_text().splitlines()) == 10 + 12 + 4  # kept as they finished
+    assert len(summary["trials"]["single_step"]) == 2 * 6 and len(summary["trials"]["targeted"]) == 5
+    assert len((out / "trials.jsonl").read_text().splitlines()) == 12 + 12 + 5  # kept as they finished
     table = (out / "results.md").read_text()
     assert "| vines/base | Tiling | 2 |" in table and "Targeted revealing" in table
     assert "PPG w/ SRPNet, expected area" in table
@@ -207,6 +232,8 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path, tiny_vines_checkpo
         ("PPG w/ SRPNet, expected area", "PPG w/ SRPNet"),
         ("PPG w/ SRPNet, expected area", "PPG w/ SRPNet (no image)"),
         ("PPG w/ SRPNet, expected area", "PPG w/ hanging spaghetti"),
+        *(("PPG w/ SRPNet, revisits learned from the trial", m) for m in ("PPG w/ SRPNet", "PPG w/ SRPNet (no image)")),
+        ("PPG w/ SRPNet, revisits learned from the trial", "PPG w/ hanging spaghetti"),
     }
     assert "Paired differences" in table
     # every planned push's predicted area against what it revealed; the baselines plan nothing
@@ -218,6 +245,11 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path, tiny_vines_checkpo
         np.mean([np.diff(t["revealed_cm2"]) for t in srpnet_trials])
     )
     assert "Calibration" in table and (out / "calibration.png").stat().st_size > 10_000
+    # pushes that revealed under 10 cm^2, counted per trial
+    row = next(r for r in summary["fruitless_pushes"] if r["experiment"] == "exploration" and r["method"] == "Tiling")
+    tiling = [np.sum(np.diff(t["revealed_cm2"]) < 10) for t in exploration if t["key"] == "tiling"]
+    assert row["trials"] == 2 and row["fruitless_per_trial"] == pytest.approx(np.mean(tiling))
+    assert "Fruitless pushes" in table
     # the README's tables come from such a results.json
     readme = tmp_path / "README.md"
     readme.write_text("# x\n\n<!-- benchmark-tables: begin -->\nold\n<!-- benchmark-tables: end -->\n\nrest\n")
