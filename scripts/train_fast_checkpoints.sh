@@ -4,7 +4,8 @@
 # ppg-benchmark's --networks=auto picks them. Trains one per plant on the paper-size datasets, the two side
 # by side on one torch thread each (2000 steps of 32, validated every 200, kept at the best val AP, the
 # planner's threshold F1-best on val), then installs each as pretrained/<plant>_fast with the planner
-# settings chosen on validation seeds for the plant's standard checkpoint (the Dracaena's revisit discount).
+# settings chosen on validation seeds for the plant's standard checkpoint (the Dracaena's revisit discount),
+# then those chosen on validation seeds for the fast one itself (section 8: calibration, revisits learned).
 # A plant whose run finished before (its results.json) is only installed again.
 # Usage: scripts/train_fast_checkpoints.sh [vines|dracaena ...]   (default both; DATA_ROOT and OUT_ROOT as in
 #   train_paper_models.sh)
@@ -14,7 +15,7 @@ out=${OUT_ROOT:-outputs/fast}
 here=$(dirname "$0")
 BIN=${BIN:-$here/../.venv/bin}
 pretrained=$here/../policies/lerobot_policy_srpnet/pretrained
-train() {  # plant dataset preset planner_batch_size
+train() {  # plant dataset preset planner_batch_size chosen_settings_json
   local run=$out/$1
   if [[ ! -f $run/results.json ]]; then
     mkdir -p "$run"
@@ -22,7 +23,7 @@ train() {  # plant dataset preset planner_batch_size
       --variants='[full]' --model.preset="$3" --model.widths='[8,8,16,32,64]' --model.action_channels=64 \
       --train.steps=2000 --train.batch_size=32 --train.eval_every=200 --train.seed=0 --threads=1 >"$run.log" 2>&1
   fi
-  "$BIN"/python - "$run" "$pretrained/$1" "$pretrained/${1%_fast}" "$4" <<'EOF'
+  "$BIN"/python - "$run" "$pretrained/$1" "$pretrained/${1%_fast}" "$4" "$5" <<'EOF'
 import json, shutil, sys
 from pathlib import Path
 
@@ -38,6 +39,7 @@ planning = ("revisit_discount", "revisit_radius_m", "planner", "scoring", "cem_i
             "cem_elite_fraction", "planner_seed", "planner_batch_size")
 config |= {key: value for key, value in json.loads((standard / "config.json").read_text()).items() if key in planning}
 config["planner_batch_size"] = int(sys.argv[4])
+config |= json.loads(sys.argv[5])
 (installed / "config.json").write_text(json.dumps(config, indent=4) + "\n")
 print(f"{installed}: installed from {run}")
 EOF
@@ -47,12 +49,16 @@ declare -A preset=([vines]=cpu_200px [dracaena]=cpu)  # the standard checkpoint'
 # pushes per decoder pass, the fastest in float32 on a 2-core AVX2 EPYC (scores identical at any batch):
 # the Dracaena's 100 px passes are small enough that 128 beats 32 by about 8 %, the vines' 200 px ones not
 declare -A planner_batch=([vines]=32 [dracaena]=128)
+# chosen for the fast checkpoints on validation seeds 80000-80009 (pretrained/README.md, section 8): the
+# calibration of their predictions, and the Dracaena's revisit discount learned from the trial
+declare -A chosen=([vines]='{"predicted_area_scale": 0.79}'
+                   [dracaena]='{"revisit_from_trial": true, "predicted_area_scale": 0.35}')
 plants=("$@")
 [[ ${#plants[@]} -gt 0 ]] || plants=(vines dracaena)
 pids=()
 for plant in "${plants[@]}"; do
   [[ -v dataset[$plant] ]] || { echo "unknown plant '$plant': give vines or dracaena" >&2; exit 2; }
-  train "${plant}_fast" "${dataset[$plant]}" "${preset[$plant]}" "${planner_batch[$plant]}" &
+  train "${plant}_fast" "${dataset[$plant]}" "${preset[$plant]}" "${planner_batch[$plant]}" "${chosen[$plant]}" &
   pids+=($!)
 done
 for pid in "${pids[@]}"; do wait "$pid"; done
