@@ -1,9 +1,15 @@
 """The PPG planner: CEM and exhaustive search over the push grid, and the revealed space C_t."""
 
+import json
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import torch
+from conftest import PROJECT
 
+from ppg_lerobot.actions import Push
 from ppg_lerobot.baselines import SpaghettiPredictor, tiling_sequence
 from ppg_lerobot.geometry import MapImages
 from ppg_lerobot.planner import PPG, RevisitDiscount, TrialPushes
@@ -482,3 +488,31 @@ def test_the_fused_passes_match_their_torch_reference_on_any_cpu(dtype):
             fused,
             reference,
         )
+
+
+@pytest.mark.slow
+def test_the_device_check_plans_and_trains_without_lerobot_mujoco_or_open3d(tmp_path):
+    """scripts/device_check.py, issue 28's CUDA check, runs where only torch and the small libraries are:
+    on this CPU it plans and trains the fast vines SRPNet, and imports nothing the device machines lack."""
+    out = tmp_path / "check.json"
+    probe = (
+        "import runpy, sys; sys.argv = sys.argv[1:]; "
+        "code = 0\ntry:\n    runpy.run_path(sys.argv[0], run_name='__main__')\nexcept SystemExit as end:\n    code = end.code\n"
+        "missing = [m for m in ('lerobot', 'mujoco', 'open3d') if m in sys.modules]\n"
+        "assert not missing, missing\nsys.exit(code)"
+    )
+    script = PROJECT / "scripts" / "device_check.py"
+    args = ["--devices", "cpu", "--repeats", "1", "--train-steps", "1", "--out", str(out)]
+    result = subprocess.run(
+        [sys.executable, "-c", probe, str(script), *args], capture_output=True, text=True, timeout=600
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["device"], r["dtype"], r["what"]) for r in rows[:3]] == [
+        ("cpu", "float32", "cem"),
+        ("cpu", "float32", "exhaustive"),
+        ("cpu", "float32", "train step, batch 32"),
+    ]
+    assert rows[1]["scored"] == len(VINES.action_space.grid()) and all(r["seconds"] > 0 for r in rows)
+    assert VINES.action_space.is_feasible(Push.from_array(np.array(rows[0]["push"])))
+    assert "| cpu | float32 | cem |" in result.stdout
