@@ -239,6 +239,8 @@ class MethodBook:
         revisit = revisit_of(cfg, policy.config.revisit)
         policy.config.revisit_discount, policy.config.revisit_radius_m = revisit.factor, revisit.radius_m
         policy.config.revisit_from_trial = revisit.from_trial or method == SRPNET_FEEDBACK
+        if method in (SRPNET_EXPECTED, SRPNET_PRIOR):  # the scale was fitted to the checkpoint's own count scores
+            policy.config.predicted_area_scale = 1.0
         return policy
 
 

@@ -115,6 +115,7 @@ def test_the_prior_method_blends_srpnet_with_its_image_blind_model_under_the_rev
 
 def test_the_feedback_method_learns_its_revisit_discount_and_only_it_does():
     from ppg_experiments import benchmark
+    from ppg_experiments.average_precision import load_policy
     from ppg_experiments.benchmark import BenchmarkConfig, MethodBook
 
     book = MethodBook(BenchmarkConfig())
@@ -129,6 +130,12 @@ def test_the_feedback_method_learns_its_revisit_discount_and_only_it_does():
     assert {j.method for j in jobs if j.experiment == "single_step"} == {"srpnet"}
     assert {j.method for j in jobs if j.experiment != "single_step"} == {"srpnet", "srpnet_feedback"}
     assert "srpnet_feedback" not in BenchmarkConfig().methods  # a candidate, run on request
+    # the checkpoint's calibration holds for its own scores, not for a variant's
+    own_scale = load_policy(book.checkpoint("vines", "srpnet")).config.predicted_area_scale
+    assert paper.predicted_scale == own_scale == feedback.predicted_scale
+    assert (
+        book.get("vines", "srpnet_expected").predicted_scale == 1.0 == book.get("vines", "srpnet_prior").predicted_scale
+    )
 
 
 def test_two_runs_pair_on_their_common_seeds(tmp_path):
