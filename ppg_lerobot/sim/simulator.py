@@ -31,7 +31,7 @@ from ..geometry import (
 from ..plants import get_plant, plant_setup
 from . import scene_cache
 from .config import SimConfig, check_sim_config
-from .rendering import headless_renderer
+from .rendering import headless_renderer, render_rgbd
 from .scene import (
     CLASS_OTHER,
     CLASS_PLANT,
@@ -369,17 +369,13 @@ class PlantSim:
         workspace_from_camera = np.linalg.inv(self.scene.world_from_workspace) @ world_from_cam
         return CameraModel(w, h, f, f, (w - 1) / 2.0, (h - 1) / 2.0, workspace_from_camera)
 
-    def _render(self, mode: str) -> np.ndarray:
+    def _segmentation(self) -> np.ndarray:
         r = self._renderer
         r.update_scene(self.data, camera=self._camera_id)
-        if mode == "depth":
-            r.enable_depth_rendering()
-        elif mode == "segmentation":
-            r.enable_segmentation_rendering()
+        r.enable_segmentation_rendering()
         try:
             return r.render().copy()
         finally:
-            r.disable_depth_rendering()
             r.disable_segmentation_rendering()
 
     def _tool_footprint(self) -> np.ndarray:
@@ -389,8 +385,7 @@ class PlantSim:
 
     def _frames(self) -> tuple[np.ndarray, np.ndarray]:
         mujoco.mj_forward(self.model, self.data)
-        rgb = self._render("rgb")
-        depth = self._render("depth").astype(np.float32)
+        rgb, depth = render_rgbd(self._renderer, self.data, self._camera_id)
         depth[depth >= self.model.vis.map.zfar * self.model.stat.extent * 0.999] = 0.0  # nothing there
         return rgb, depth
 
@@ -421,7 +416,7 @@ class PlantSim:
         """Exact segmentation of what the camera sees now, in camera and map pixels. Validation only."""
         rgb, depth = self._frames()
         _, lookup = self._maps(rgb, depth)
-        seg = self._render("segmentation")
+        seg = self._segmentation()
         ids, types = seg[..., 0], seg[..., 1]
         classes = np.full(ids.shape, CLASS_OTHER, dtype=np.uint8)
         is_geom = (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)

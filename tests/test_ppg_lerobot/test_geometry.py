@@ -67,6 +67,22 @@ def test_top_down_splat_keeps_the_highest_point():
     assert lookup.source.tolist() == [[1, 2]]  # the 30 cm point wins its cell; the far point is off-map
 
 
+def test_top_down_splat_matches_a_per_cell_search_with_ties_and_unusable_points():
+    wmap = WorkspaceMap(x_min=0.0, y_min=0.0, cols=5, rows=4, resolution=0.1, projection="top_down")
+    rng = np.random.default_rng(3)
+    n = 3000
+    points = np.stack([rng.uniform(-0.05, 0.55, n), rng.uniform(-0.05, 0.45, n), rng.integers(0, 4, n) / 10], axis=1)
+    usable = rng.random(n) > 0.3
+    lookup = top_down_lookup(points[None], usable[None], wmap)
+    row, col, inside = wmap.cells_of(points[:, 0], points[:, 1])
+    for r in range(wmap.rows):
+        for c in range(wmap.cols):
+            here = np.flatnonzero(usable & inside & (row == r) & (col == c))
+            assert lookup.hit[r, c] == (here.size > 0)
+            if here.size:  # the highest point, and of equally high ones the last in the image
+                assert lookup.source[r, c] == here[points[here, 2] == points[here, 2].max()].max()
+
+
 def test_height_depth_roundtrip_marks_invalid_as_zero():
     wmap = WorkspaceMap(0, 0, 3, 1, 0.1, "board", depth_plane=1.0)
     height = np.array([[0.0, 0.25, 0.5]], dtype=np.float32)

@@ -96,6 +96,29 @@ def test_observation_is_consistent_with_ground_truth(vines_sim):
     assert np.median(seen.maps.height[(truth.map_classes == CLASS_PLANT) & seen.maps.valid]) > 0.01
 
 
+@pytest.mark.parametrize("sim_name", ["vines_sim", "dracaena_sim"])
+def test_one_render_pass_gives_the_renderers_colour_and_depth_bitwise(sim_name, request):
+    import mujoco
+
+    from ppg_lerobot.sim.rendering import render_rgbd
+
+    sim = request.getfixturevalue(sim_name)
+    sim.push(Push(0.0, 0.05, 0.012, 1.0, 0.1))
+    mujoco.mj_forward(sim.model, sim.data)
+    rgb, depth = render_rgbd(sim._renderer, sim.data, sim._camera_id)
+    renderer = sim._renderer
+    renderer.update_scene(sim.data, camera=sim._camera_id)
+    expected_rgb = renderer.render().copy()
+    renderer.enable_depth_rendering()
+    try:
+        expected_depth = renderer.render().copy()
+    finally:
+        renderer.disable_depth_rendering()
+    np.testing.assert_array_equal(rgb, expected_rgb)
+    np.testing.assert_array_equal(depth, expected_depth)
+    assert np.ptp(depth) > 0.05  # a scene, not an empty buffer
+
+
 def test_a_push_reveals_board_along_its_path(vines_sim):
     before = vines_sim.observe()
     # push horizontally through the leafiest column of the middle band
