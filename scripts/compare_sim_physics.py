@@ -8,7 +8,8 @@ alternating in one process.
     python scripts/compare_sim_physics.py --plant vines --set integrator=Euler --pushes 200
     python scripts/compare_sim_physics.py --plant vines --set scene.presettle_s=6
 
-``option=value`` sets ``MjModel.opt``; ``scene.field=value`` a field of the scene (``SceneModel``).
+``option=value`` sets ``MjModel.opt``; ``scene.field=value`` a field of the scene (``SceneModel``);
+``timeline.field=value`` a field of the push timeline (``PushTimeline``, e.g. ``timeline.calm_s=0.6``).
 
 The settled-scene cache is off here: each side builds and settles its own scenes under its own options.
 """
@@ -64,7 +65,9 @@ def scene_set(changes: dict[str, str]):
 
 def run(config: SimConfig, scenes: int, per_scene: int, changes: dict[str, str]) -> tuple[list[PushRecord], float]:
     scene_changes = {k.removeprefix("scene."): v for k, v in changes.items() if k.startswith("scene.")}
-    options = {k: v for k, v in changes.items() if not k.startswith("scene.")}
+    timeline = {k.removeprefix("timeline."): float(v) for k, v in changes.items() if k.startswith("timeline.")}
+    options = {k: v for k, v in changes.items() if not k.startswith(("scene.", "timeline."))}
+    config = dataclasses.replace(config, timeline=dataclasses.replace(config.timeline, **timeline))
     mujoco.MjModel.from_xml_string = options_set(options) if options else COMPILE
     simulator.build_scene = scene_set(scene_changes) if scene_changes else BUILD_SCENE
     try:
@@ -83,7 +86,7 @@ def main() -> None:
         "--set",
         action="append",
         default=[],
-        help="option=value (MjModel.opt) or scene.field=value, e.g. integrator=Euler",
+        help="option=value (MjModel.opt), scene.field=value or timeline.field=value, e.g. integrator=Euler",
     )
     parser.add_argument("--pushes", type=int, default=200)
     parser.add_argument("--pushes-per-plant", type=int, default=10)

@@ -3,6 +3,11 @@
 sleeping in the same process.
 
     python scripts/speed_sim.py --pushes 20 [--baseline-pushes 5] [--profile]
+    python scripts/speed_sim.py --against HEAD~3 --pushes 10 --rounds 3
+
+``--against REV`` times the same seeded pushes with the code of git revision ``REV`` (checked out into a
+temporary worktree) and with the working tree, alternating in fresh processes round by round, so that both
+see the same machine load; it reports each side's median and the ratio.
 """
 
 from __future__ import annotations
@@ -10,8 +15,14 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
+import json
+import os
 import pstats
+import subprocess
+import sys
+import tempfile
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -36,13 +47,64 @@ def summarize(name: str, timings, baseline=None) -> str:
     return row
 
 
+REPO = Path(__file__).resolve().parents[1]
+# Run in the tree being timed (its own ppg_lerobot first on the path): per-push seconds as JSON.
+TIMING_SNIPPET = """
+import json, sys
+from ppg_lerobot.sim import SimConfig
+from ppg_lerobot.sim.studies import time_pushes
+plant, pushes, seed = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+timings = time_pushes(SimConfig(plant=plant, seed=seed), pushes, seed=seed, progress=False)
+print(json.dumps([[t.push_s, t.observe_s] for t in timings]))
+"""
+
+
+def timed_in(tree: Path, plant: str, pushes: int, seed: int) -> list[list[float]]:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    command = [sys.executable, "-c", TIMING_SNIPPET, plant, str(pushes), str(seed)]
+    out = subprocess.run(command, cwd=tree, env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def against(revision: str, pushes: int, rounds: int, seed: int) -> None:
+    """The working tree against ``revision``, alternating round by round in fresh processes."""
+    with tempfile.TemporaryDirectory() as scratch:
+        old = Path(scratch) / "old"
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(old), revision], check=True)
+        try:
+            print(
+                f"| scene | {revision}: push, observe, total (s) | working tree: push, observe, total (s) | speed-up |"
+            )
+            print("|---|---|---|---|")
+            for plant in ("vines", "dracaena"):
+                found: dict[str, list] = {"old": [], "new": []}
+                for k in range(rounds):
+                    for side, tree in (("old", old), ("new", REPO)):
+                        found[side] += timed_in(tree, plant, pushes, seed + k)
+                cells = {side: np.median(np.array(t), axis=0) for side, t in found.items()}
+                totals = {side: float(np.median(np.sum(t, axis=1))) for side, t in found.items()}
+                shown = [f"{c[0]:.3f}, {c[1]:.3f}, {totals[side]:.3f}" for side, c in cells.items()]
+                speedup = totals["old"] / totals["new"]
+                print(
+                    f"| {plant} ({rounds * pushes} pushes each) | {shown[0]} | {shown[1]} | {speedup:.2f}x |",
+                    flush=True,
+                )
+        finally:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(old)], check=False)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--pushes", type=int, default=20)
     parser.add_argument("--baseline-pushes", type=int, default=5, help="0 skips the no-sleep baseline")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--profile", action="store_true", help="print where the time of the first scene's run goes")
+    parser.add_argument("--against", default=None, help="a git revision to time the working tree against")
+    parser.add_argument("--rounds", type=int, default=3, help="with --against: alternating rounds per plant")
     args = parser.parse_args(argv)
+    if args.against:
+        against(args.against, args.pushes, args.rounds, args.seed)
+        return
 
     rows = []
     for k, (name, config) in enumerate(SCENES.items()):

@@ -28,12 +28,17 @@ class PlantPlan:
 
 
 # The plans by name: "paper" is the paper's scale (vines >= 3,529 pushes, Dracaena >= 2,175, all seeds
-# below 10000: the benchmark's start at 90000); "tiny" is for tests.
+# below 10000: the benchmark's start at 90000); "sample" is a few full-size trials of each plant (minutes: a
+# first look, and what scripts/speed_labels.py times ppg-label on); "tiny" is for tests.
 PLANS: dict[str, tuple[PlantPlan, ...]] = {
     "paper": (
         # 45 trials a chunk: about 25 min of one core, so that a stopped run loses little
         PlantPlan("vines", ("vines_all", "vines_5cm"), (1000, 1045, 2000, 2045, 3000, 3045, 4000, 4045), trials=45),
         PlantPlan("dracaena", ("dracaena",), (6000, 7000, 8000, 9000), trials=55),
+    ),
+    "sample": (
+        PlantPlan("vines", ("vines_all",), (500,), trials=4),
+        PlantPlan("dracaena", ("dracaena",), (600,), trials=6),
     ),
     "tiny": (
         PlantPlan("vines", ("vines_all",), (1000, 2000), trials=2, pushes_per_trial=2, size=4, camera_px=64),

@@ -58,7 +58,7 @@ MANIFESTS = Path(__file__).resolve().parents[1] / "manifests"
 
 @dataclass
 class RegenerateConfig:
-    plan: str = "paper"  # paper (vines >= 3,529 pushes, Dracaena >= 2,175) or tiny (for tests)
+    plan: str = "paper"  # paper (vines >= 3,529 pushes, Dracaena >= 2,175), sample (minutes) or tiny (tests)
     plants: list[str] | None = None  # default: every plant of the plan
     workers: int = 0  # jobs at a time; 0: one per core
     root: str | None = None  # default: $HF_LEROBOT_HOME/ppg_lerobot
