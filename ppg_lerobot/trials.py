@@ -79,8 +79,9 @@ class RevealedArea:
 
 @dataclass
 class TrialResult:
-    """One trial's measurements: the revealed area after every push, the pushes, the planning times and,
-    for a method that plans, the new area it predicted for each push it chose (its plan's score)."""
+    """One trial's measurements: the revealed area after every push, the pushes, the planning times, for a
+    method that plans, the new area it predicted for each push it chose (its plan's score), and what each
+    push did to the plant."""
 
     setting: str
     method: str
@@ -89,6 +90,10 @@ class TrialResult:
     pushes: list[list[float]] = field(default_factory=list)
     planning_s: list[float] = field(default_factory=list)
     predicted_cm2: list[float | None] = field(default_factory=list)  # None: the method does not plan
+    # what each push did to the plant (``sim.plant_load``): peak tool contact force, work, largest bend
+    peak_force_n: list[float] = field(default_factory=list)
+    work_mj: list[float] = field(default_factory=list)
+    peak_bend_deg: list[float] = field(default_factory=list)
 
 
 @dataclass
@@ -143,7 +148,11 @@ class TrialRunner:
             trial.planning_s.append(time.perf_counter() - t0)
             plan = method.last_plan
             trial.predicted_cm2.append(None if plan is None else plan.score * sim.setup.workspace_map.pixel_area_cm2)
-            executed = sim.push(push).executed
+            result = sim.push(push)
+            executed, load = result.executed, result.load
+            trial.peak_force_n.append(round(load.peak_force_n, 3))
+            trial.work_mj.append(round(load.work_mj, 3))
+            trial.peak_bend_deg.append(round(load.peak_bend_deg, 3))
             observation = sim.observe(with_exact_maps=True)
             before, maps = maps, observation.maps
             cm2 = seen.observe(maps)

@@ -34,7 +34,14 @@ from ppg_lerobot.trials import Setting, TrialRunner, TrialStep
 from ppg_lerobot.visualize import plot_calibration, plot_revealed_curves, save_trial_rerun, save_trial_strip
 
 from .average_precision import load_policy
-from .benchmark_stats import calibration, calibration_points, curves, fruitless_pushes, paired_differences
+from .benchmark_stats import (
+    calibration,
+    calibration_points,
+    curves,
+    fruitless_pushes,
+    paired_differences,
+    plant_loads,
+)
 from .checkpoints import SRPNET, SRPNET_NO_IMAGE, checkpoint_paths, fast_networks
 from .results_markdown import results_table
 
@@ -377,6 +384,7 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
         "paired_differences": paired_differences(trials, COMPARED_WITH),
         "calibration": calibration(trials),
         "fruitless_pushes": fruitless_pushes(trials),
+        "plant_load": plant_loads(trials),
         "trials": trials,
     }
     (out / "results.json").write_text(json.dumps(summary, indent=1))

@@ -1,6 +1,7 @@
 """Statistics of ``ppg-benchmark`` trials, in one place for the benchmark, its README tables and run
 comparisons: final areas by seed, paired differences with 95% bootstrap CIs, revealed-area curves, and the
-calibration of each planner (predicted against revealed new area per push)."""
+calibration of each planner (predicted against revealed new area per push), fruitless pushes, and what the
+pushes did to the plant."""
 
 from __future__ import annotations
 
@@ -152,4 +153,31 @@ def fruitless_pushes(trials: dict[str, list[dict]], below_cm2: float = FRUITLESS
                     "ci95": [ci.low, ci.high],
                 }
             )
+    return rows
+
+
+PLANT_LOADS = (
+    ("peak_force_n", "peak contact force (N)"),
+    ("work_mj", "work on the plant (mJ)"),
+    ("peak_bend_deg", "largest bend (deg)"),
+)
+
+
+def plant_loads(trials: dict[str, list[dict]]) -> list[dict]:
+    """Per experiment, setting and method: the mean and 95th percentile over pushes of each plant load
+    (``PLANT_LOADS``). Trials recorded before the loads were measured are left out."""
+    rows = []
+    for experiment, records in trials.items():
+        pushes: dict[tuple[str, str], dict[str, list[float]]] = {}
+        for t in records:
+            if not t.get("peak_force_n"):
+                continue
+            found = pushes.setdefault((t["setting"], t["method"]), {name: [] for name, _ in PLANT_LOADS})
+            for name, _ in PLANT_LOADS:
+                found[name] += t[name]
+        for (setting, method), values in pushes.items():
+            row = {"experiment": experiment, "setting": setting, "method": method, "pushes": len(values["work_mj"])}
+            for name, _ in PLANT_LOADS:
+                row[name] = {"mean": fmean(values[name]), "p95": float(np.percentile(values[name], 95))}
+            rows.append(row)
     return rows

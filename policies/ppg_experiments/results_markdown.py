@@ -7,7 +7,16 @@ import numpy as np
 
 from ppg_lerobot.evaluation import mean_ci
 
-from .benchmark_stats import FRUITLESS_CM2, calibration, curves, difference_cell, fruitless_pushes, paired_differences
+from .benchmark_stats import (
+    FRUITLESS_CM2,
+    PLANT_LOADS,
+    calibration,
+    curves,
+    difference_cell,
+    fruitless_pushes,
+    paired_differences,
+    plant_loads,
+)
 
 
 def calibration_table(rows: list[dict]) -> list[str]:
@@ -57,9 +66,23 @@ def fruitless_table(rows: list[dict]) -> list[str]:
     return [*lines, ""]
 
 
+def plant_load_table(rows: list[dict]) -> list[str]:
+    heads = " | ".join(label for _, label in PLANT_LOADS)
+    lines = [
+        "### What a push does to the plant: mean / 95th percentile over pushes",
+        "",
+        f"| experiment | setting | method | pushes | {heads} |",
+        "|---|---|---|---|" + "---|" * len(PLANT_LOADS),
+    ]
+    for r in sorted(rows, key=lambda r: (r["experiment"], r["setting"], r["peak_force_n"]["p95"])):
+        cells = " | ".join(f"{r[name]['mean']:.1f} / {r[name]['p95']:.1f}" for name, _ in PLANT_LOADS)
+        lines.append(f"| {r['experiment']} | {r['setting']} | {r['method']} | {r['pushes']} | {cells} |")
+    return [*lines, ""]
+
+
 def results_table(trials: dict[str, list[dict]], compared_with: dict[str, tuple[str, ...]]) -> str:
     """Every experiment's areas, then SRPNet's paired differences with the methods of ``compared_with``, the
-    calibration of each planner and the fruitless pushes of each method."""
+    calibration of each planner, the fruitless pushes of each method and what its pushes did to the plant."""
     lines = []
     for experiment, title in (
         ("single_step", "Single push: area revealed by the first push (cm^2), mean [95% CI]"),
@@ -91,4 +114,7 @@ def results_table(trials: dict[str, list[dict]], compared_with: dict[str, tuple[
     fruitless = fruitless_pushes(trials)
     if fruitless:
         lines += fruitless_table(fruitless)
+    loads = plant_loads(trials)
+    if loads:
+        lines += plant_load_table(loads)
     return "\n".join(lines)

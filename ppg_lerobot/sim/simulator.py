@@ -31,6 +31,7 @@ from ..geometry import (
 from ..plants import get_plant, plant_setup
 from . import scene_cache
 from .config import SimConfig, check_sim_config
+from .plant_load import PlantLoad, PlantLoadMeter
 from .rendering import headless_renderer, render_rgbd
 from .scene import (
     CLASS_OTHER,
@@ -81,6 +82,7 @@ class PushResult:
     awake_trees: int  # kinematic trees still awake when the after-image is taken (0 = at rest)
     tool_min: np.ndarray  # bounding box of every tool position commanded during the push (workspace)
     tool_max: np.ndarray
+    load: PlantLoad  # what the push did to the plant: peak contact force, work, largest bend
 
 
 @dataclass
@@ -158,6 +160,10 @@ class PlantSim:
         self._plant_mocap = self.model.body(PLANT_BASE_BODY).mocapid[0] if scene.wobble is not None else None
         self._camera_id = self.model.camera(scene.camera_name).id
         self._geom_classes = self._classify_geoms()
+        classes = self._geom_classes
+        self._load = PlantLoadMeter(
+            self.model, np.flatnonzero(classes == CLASS_ROBOT), np.flatnonzero(classes == CLASS_PLANT)
+        )
         if cached is None:
             self._set_sleep_lengths()
             self._presettle()
@@ -274,6 +280,7 @@ class PlantSim:
             (waypoints[2], waypoints[3], timeline.retract_s),
         ]
         self._set_tool(waypoints[0])  # above the start: clear of the plant, so the move there is free
+        self._load.start(self.data, self.tool_position)
         wobble_from = self._wobble
         wobble_to = self._next_wobble() if self._plant_mocap is not None else wobble_from
         steps_total = sum(max(1, round(duration / self.model.opt.timestep)) for *_, duration in phases)
@@ -290,10 +297,11 @@ class PlantSim:
                     self._move_plant(wobble_from + (wobble_to - wobble_from) * (steps + i + 1) / steps_total)
                 mujoco.mj_step(self.model, self.data)
                 held |= self._hold_newly_woken(held)
+                self._load.after_step(self.data, self.tool_position, self.scene.world_from_workspace)
             steps += n
         self._wobble = wobble_to
         steps += self._settle(held)
-        return PushResult(executed, steps, self.awake_trees(), tool_min, tool_max)
+        return PushResult(executed, steps, self.awake_trees(), tool_min, tool_max, self._load.result())
 
     def _settle(self, held: np.ndarray) -> int:
         """Keep the trees the push woke (``held``) awake until each has been calm for calm_s (at most

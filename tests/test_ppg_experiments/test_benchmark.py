@@ -257,6 +257,14 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path, tiny_vines_checkpo
     tiling = [np.sum(np.diff(t["revealed_cm2"]) < 10) for t in exploration if t["key"] == "tiling"]
     assert row["trials"] == 2 and row["fruitless_per_trial"] == pytest.approx(np.mean(tiling))
     assert "Fruitless pushes" in table
+    # what each push did to the plant, per push, and its mean and 95th percentile per method
+    assert all(len(t["peak_force_n"]) == len(t["work_mj"]) == len(t["peak_bend_deg"]) == 2 for t in exploration)
+    forces = [f for t in exploration if t["key"] == "tiling" for f in t["peak_force_n"]]
+    row = next(r for r in summary["plant_load"] if r["experiment"] == "exploration" and r["method"] == "Tiling")
+    assert row["pushes"] == 4 and row["peak_force_n"]["mean"] == pytest.approx(np.mean(forces))
+    assert row["peak_force_n"]["p95"] == pytest.approx(np.percentile(forces, 95))
+    assert max(f for t in exploration for f in t["peak_force_n"]) > 0  # some push touched the plant
+    assert "What a push does to the plant" in table
     # the README's tables come from such a results.json
     readme = tmp_path / "README.md"
     readme.write_text("# x\n\n<!-- benchmark-tables: begin -->\nold\n<!-- benchmark-tables: end -->\n\nrest\n")

@@ -119,6 +119,27 @@ def test_one_render_pass_gives_the_renderers_colour_and_depth_bitwise(sim_name, 
     assert np.ptp(depth) > 0.05  # a scene, not an empty buffer
 
 
+@pytest.mark.parametrize("sim_name", ["vines_sim", "dracaena_sim"])
+def test_each_push_reports_the_force_work_and_bend_it_put_on_the_plant(sim_name, request):
+    from ppg_lerobot.actions import sample_grid_pushes
+
+    sim = request.getfixturevalue(sim_name)
+    loads = [sim.push(p).load for p in sample_grid_pushes(sim.setup.action_space, np.random.default_rng(4), 12)]
+    touched = [load for load in loads if load.peak_force_n > 0]
+    assert touched, "no push touched the plant"
+    # the tool pushes the plant along its way: energy goes in, and the plant bends
+    assert all(load.work_mj >= 0 and load.peak_bend_deg > 0 for load in touched)
+    assert sum(load.work_mj > 1 and load.peak_bend_deg > 5 for load in touched) >= len(touched) // 2
+    assert all(load.work_mj == 0 for load in loads if load.peak_force_n == 0)
+    assert all(math.isfinite(load.peak_force_n) and load.peak_bend_deg < 180 for load in loads)
+    # read from the physics, not part of it: a replayed push does the same
+    start = sim.snapshot()
+    push = Push(0.0, 0.05, 0.3, 0.0, 0.1)
+    first = sim.push(push).load
+    sim.restore(start)
+    assert sim.push(push).load == first
+
+
 def test_a_push_reveals_board_along_its_path(vines_sim):
     before = vines_sim.observe()
     # push horizontally through the leafiest column of the middle band
