@@ -11,7 +11,11 @@ The calibration file (JSON) of one set-up holds:
   Desk already ends at the tip;
 - ``tool_yaw``: rotation of the tool about its axis (rad), 0 keeps the EE x axis along workspace x;
 - ``workspace_from_camera``: the RGB-D camera's pose in the workspace frame (4x4), intrinsics come from
-  the camera itself.
+  the camera itself;
+- ``contact_limits``: the collision behaviour sent to the arm at connect (``ContactLimits``:
+  ``{"joint_torque_nm": [7], "cartesian_force": [fx, fy, fz (N), tx, ty, tz (Nm)]}``); the plant's
+  default (``DEFAULT_CONTACT_LIMITS``) where the file has none. Past a threshold the arm stops in a
+  reflex, and the push fails with recovery.
 The tool always points along workspace -z: into the board for vines, down for the Dracaena.
 """
 
@@ -73,6 +77,49 @@ class Envelope:
 
 
 @dataclass(frozen=True)
+class ContactLimits:
+    """franky's collision behaviour (``Robot.set_collision_behavior``): the external joint torques (Nm)
+    and the external Cartesian force and torque at the end effector, in the base frame (N, Nm), past
+    which the arm stops in a reflex."""
+
+    joint_torque_nm: tuple[float, ...]
+    cartesian_force: tuple[float, ...]  # fx, fy, fz (N), tx, ty, tz (Nm)
+
+    def __post_init__(self):
+        for name, size in (("joint_torque_nm", 7), ("cartesian_force", 6)):
+            values = tuple(float(v) for v in np.asarray(getattr(self, name), dtype=np.float64).reshape(-1))
+            if len(values) != size or not all(math.isfinite(v) and v > 0 for v in values):
+                raise ValueError(f"contact_limits.{name} needs {size} positive numbers, got {list(values)}")
+            object.__setattr__(self, name, values)
+
+    def to_dict(self) -> dict:
+        return {"joint_torque_nm": list(self.joint_torque_nm), "cartesian_force": list(self.cartesian_force)}
+
+    def describe(self) -> str:
+        force, torque = list(self.cartesian_force[:3]), list(self.cartesian_force[3:])
+        return f"joint torques {list(self.joint_torque_nm)} Nm, Cartesian force {force} N and torque {torque} Nm"
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ContactLimits:
+        if not isinstance(data, dict) or not {"joint_torque_nm", "cartesian_force"} <= set(data):
+            raise ValueError(
+                'contact_limits must be {"joint_torque_nm": [7 numbers], "cartesian_force": [6 numbers]}, '
+                f"got {data!r}"
+            )
+        return cls(data["joint_torque_nm"], data["cartesian_force"])
+
+
+# Per plant, below libfranka's example thresholds (20 Nm, 20-25 N) where a rigid thing stands behind the
+# foliage, and above what foliage alone pushes back with: the simulated tool's peak contact force was 1.4 N
+# at the median push (vines; 0.8 N on the Dracaena), its 95th percentile 31 N where it pins stems to the
+# board. The vines' board stands 12 mm behind the insertion depth; the Dracaena's pot and ground below it.
+DEFAULT_CONTACT_LIMITS = {
+    "vines": ContactLimits((20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0), (30.0, 30.0, 30.0, 10.0, 10.0, 10.0)),
+    "dracaena": ContactLimits((20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0), (25.0, 25.0, 20.0, 10.0, 10.0, 10.0)),
+}
+
+
+@dataclass(frozen=True)
 class ArmCalibration:
     """How the arm, the workspace and the camera of one set-up relate (see the module docstring)."""
 
@@ -83,6 +130,7 @@ class ArmCalibration:
     tip_in_ee: np.ndarray = field(default_factory=lambda: np.zeros(3))
     tool_yaw: float = 0.0
     workspace_from_camera: np.ndarray | None = field(default=None, repr=False)
+    contact_limits: ContactLimits | None = None  # None: the plant's DEFAULT_CONTACT_LIMITS
 
     def __post_init__(self):
         object.__setattr__(self, "base_from_workspace", _rigid(self.base_from_workspace, "base_from_workspace"))
@@ -97,6 +145,10 @@ class ArmCalibration:
         if not math.isfinite(self.tool_yaw):
             raise ValueError(f"Calibration tool_yaw must be finite, got {self.tool_yaw}")
         self.envelope.check(self.home, "home position")
+        if self.contact_limits is None:
+            if self.plant not in DEFAULT_CONTACT_LIMITS:
+                raise ValueError(f"No default contact_limits for plant {self.plant!r}; give them in the calibration")
+            object.__setattr__(self, "contact_limits", DEFAULT_CONTACT_LIMITS[self.plant])
 
     # ---- frames ------------------------------------------------------------------------------------
     @property
@@ -168,6 +220,7 @@ class ArmCalibration:
         }
         if self.workspace_from_camera is not None:
             data["workspace_from_camera"] = self.workspace_from_camera.tolist()
+        data["contact_limits"] = self.contact_limits.to_dict()
         return data
 
     @classmethod
@@ -179,6 +232,7 @@ class ArmCalibration:
         if not isinstance(envelope, dict) or not {"min", "max"} <= set(envelope):
             raise ValueError(f'Calibration envelope must be {{"min": [x, y, z], "max": [x, y, z]}}, got {envelope!r}')
         camera = data.get("workspace_from_camera")
+        limits = data.get("contact_limits")
         return cls(
             plant=str(data["plant"]),
             base_from_workspace=np.asarray(data["base_from_workspace"], dtype=np.float64),
@@ -187,6 +241,7 @@ class ArmCalibration:
             tip_in_ee=np.asarray(data.get("tip_in_ee", [0.0, 0.0, 0.0]), dtype=np.float64),
             tool_yaw=float(data.get("tool_yaw", 0.0)),
             workspace_from_camera=None if camera is None else np.asarray(camera, dtype=np.float64),
+            contact_limits=None if limits is None else ContactLimits.from_dict(limits),
         )
 
     def save(self, path: str | Path) -> None:

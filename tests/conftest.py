@@ -6,6 +6,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -313,13 +314,21 @@ def _real_time_if_allowed() -> None:
 
 
 @contextlib.contextmanager
-def franky_sim_server():
+def franky_sim_server(log: list[str] | None = None):
     """franky-sim's FR3 behind the libfranka protocol, in its own process on a fresh loopback address
-    (libfranka always uses port 1337, so every server needs its own address, per xdist worker too)."""
+    (libfranka always uses port 1337, so every server needs its own address, per xdist worker too).
+    With ``log``, the server logs verbosely and a thread appends its lines there."""
     worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
     host = f"127.{worker + 20}.{os.getpid() % 200 + 20}.{next(_next_host)}"
     server = subprocess.Popen(
-        [str(BIN / "franky-sim"), "--simulator", "mujoco", "--hostname", host],
+        [
+            str(BIN / "franky-sim"),
+            "--simulator",
+            "mujoco",
+            "--hostname",
+            host,
+            *(["--verbose"] if log is not None else []),
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -331,6 +340,8 @@ def franky_sim_server():
                 break
         else:
             raise RuntimeError(f"franky-sim did not start on {host} (exit code {server.wait()})")
+        if log is not None:  # drained, so that a verbose server never blocks on a full pipe
+            threading.Thread(target=lambda: log.extend(server.stdout), daemon=True).start()
         yield host, server
     finally:
         server.kill()

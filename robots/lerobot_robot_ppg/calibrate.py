@@ -81,7 +81,7 @@ def calibrate_arm(cfg: ArmCalibrationConfig) -> None:
             f"The fit's RMS {error * 1000:.1f} mm exceeds {cfg.max_rms_m * 1000:.1f} mm: re-touch the marks"
         )
     output = Path(cfg.output)
-    camera = ArmCalibration.load(output).workspace_from_camera if output.is_file() else None
+    earlier = ArmCalibration.load(output) if output.is_file() else None  # its camera pose and contact limits stay
     calibration = ArmCalibration(
         cfg.plant,
         base_from_workspace,
@@ -89,10 +89,15 @@ def calibrate_arm(cfg: ArmCalibrationConfig) -> None:
         np.asarray(cfg.home),
         np.asarray(cfg.tip_in_ee),
         cfg.tool_yaw,
-        camera,
+        None if earlier is None else earlier.workspace_from_camera,
+        None if earlier is None or earlier.plant != cfg.plant else earlier.contact_limits,
     )
     output.parent.mkdir(parents=True, exist_ok=True)
     calibration.save(output)
+    logger.info(
+        "Contact limits, sent to the arm at connect (contact_limits in the file): %s",
+        calibration.contact_limits.describe(),
+    )
     logger.info("Wrote %s", output)
 
 

@@ -119,6 +119,9 @@ class FrankaArm:
             raise ConnectionError(f"Could not connect to the Franka at {self.robot_ip}: {err}") from err
         d = self.dynamics
         robot.relative_dynamics_factor = franky.RelativeDynamicsFactor(d.velocity, d.acceleration, d.jerk)
+        limits = self.calibration.contact_limits
+        robot.set_collision_behavior(list(limits.joint_torque_nm), list(limits.cartesian_force))
+        logger.info("Collision behaviour sent to %s: %s", self.robot_ip, limits.describe())
         return robot
 
     def joints(self) -> np.ndarray:

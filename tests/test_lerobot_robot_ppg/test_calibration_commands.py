@@ -35,7 +35,11 @@ def test_arm_calibration_from_touched_points_recovers_the_frame(tmp_path):
     result = run_command("ppg-franka-calibrate", *arm_flags(example, output), f"--base_points={touched.tolist()}")
     assert result.returncode == 0, result.stderr[-2000:]
     assert "Fit RMS" in result.stderr
+    assert (
+        "Contact limits, sent to the arm at connect (contact_limits in the file): joint torques [20.0" in result.stderr
+    )
     fitted = ArmCalibration.load(output)
+    assert json.loads(output.read_text())["contact_limits"] == example.contact_limits.to_dict()
     np.testing.assert_allclose(fitted.base_from_workspace, example.base_from_workspace, atol=2e-3)
     # a mis-touched mark is refused, and the file is left as it was
     touched[2] += [0.0, 0.02, 0.0]

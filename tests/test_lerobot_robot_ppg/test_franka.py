@@ -2,10 +2,13 @@
 over the real libfranka protocol on loopback (the simulator is started by the tests)."""
 
 import dataclasses
+import json
+import logging
 import math
 import os
 import signal
 import threading
+import time
 from typing import ClassVar
 
 import franky
@@ -18,7 +21,15 @@ from lerobot_robot_ppg.ppg_franka import PushFailed
 from lerobot_robot_ppg.reach import CornerReading, ReachLimits, corner_pushes, refusal, shrunk
 
 from ppg_lerobot.actions import ACTION_NAMES, Push
-from ppg_lerobot.arm import ArmCalibration, Envelope, UnsafeMotion, fit_rigid_transform, rms
+from ppg_lerobot.arm import (
+    DEFAULT_CONTACT_LIMITS,
+    ArmCalibration,
+    ContactLimits,
+    Envelope,
+    UnsafeMotion,
+    fit_rigid_transform,
+    rms,
+)
 from ppg_lerobot.features import maps_from_observation
 from ppg_lerobot.plants import plant_setup
 
@@ -58,8 +69,6 @@ def test_calibration_files_round_trip_and_bad_files_are_named(tmp_path):
         with pytest.raises(ValueError, match=match):
             ArmCalibration.load(path)
 
-    import json
-
     refused(json.dumps(data)[:40], "not valid JSON")  # truncated
     refused(json.dumps({k: v for k, v in data.items() if k != "envelope"}), r"missing \['envelope'\]")
     sheared = np.array(data["base_from_workspace"])
@@ -67,6 +76,19 @@ def test_calibration_files_round_trip_and_bad_files_are_named(tmp_path):
     refused(json.dumps({**data, "base_from_workspace": sheared.tolist()}), "not orthonormal")
     refused(json.dumps({**data, "home": [0.0, 0.0, 0.9]}), "home position 0 .* outside the safety envelope")
     refused(json.dumps({**data, "envelope": {"min": [0, 0, 0], "max": [0.1, -0.1, 0.1]}}), "envelope is empty")
+    # contact limits: the plant's defaults where a file has none, written out, and checked
+    assert again.contact_limits == example.contact_limits == DEFAULT_CONTACT_LIMITS["vines"]
+    older = ArmCalibration.from_dict({k: v for k, v in data.items() if k != "contact_limits"})
+    assert older.contact_limits == DEFAULT_CONTACT_LIMITS["vines"] and "contact_limits" in older.to_dict()
+    gentler = ContactLimits([10.0] * 7, [12.0, 12.0, 12.0, 5.0, 5.0, 5.0])
+    assert ArmCalibration.from_dict({**data, "contact_limits": gentler.to_dict()}).contact_limits == gentler
+    refused(
+        json.dumps({**data, "contact_limits": {"joint_torque_nm": [10] * 6, "cartesian_force": [5] * 6}}), "7 positive"
+    )
+    refused(
+        json.dumps({**data, "contact_limits": {"joint_torque_nm": [10] * 7, "cartesian_force": [-5] * 6}}), "6 positive"
+    )
+    refused(json.dumps({**data, "contact_limits": [1, 2]}), "contact_limits must be")
     with pytest.raises(FileNotFoundError, match="does not exist"):
         ArmCalibration.load(tmp_path / "nowhere.json")
     with pytest.raises(ValueError, match="calibration is for 'vines'"):
@@ -154,11 +176,14 @@ def test_envelope_restricts_the_action_space_to_whole_cells():
 # ---- franky-sim: accuracy, observations, faults ------------------------------------------------------
 @pytest.mark.slow
 @pytest.mark.parametrize("plant", ["vines", "dracaena"])
-def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant):
+def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant, caplog):
     host, _ = franky_sim
     robot, sim_maps = make_robot(tmp_path, plant, host)
-    robot.connect()
+    with caplog.at_level(logging.INFO, logger="lerobot_robot_ppg.franka_arm"):
+        robot.connect()
     try:
+        # the plant's contact limits went to the arm, before anything moved
+        assert f"Collision behaviour sent to {host}: {DEFAULT_CONTACT_LIMITS[plant].describe()}" in caplog.text
         np.testing.assert_allclose(robot.arm.tip(), robot.calibration.home, atol=WAYPOINT_TOLERANCE_M)
         observation = robot.get_observation()
         assert set(observation) == set(robot.observation_features)
@@ -182,6 +207,32 @@ def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant)
         np.testing.assert_allclose(robot.arm.tip(), robot.calibration.home, atol=WAYPOINT_TOLERANCE_M)
     finally:
         robot.disconnect()
+
+
+@pytest.mark.franky_sim
+def test_the_calibrations_contact_limits_reach_the_arm_at_connect():
+    """franky-sim receives the collision behaviour and logs it (with --verbose); it simulates no reflex,
+    so the reflex path is the fault path the other tests drive."""
+    from conftest import franky_sim_server
+    from lerobot_robot_ppg.franka_arm import Dynamics, FrankaArm
+
+    calibration = ArmCalibration.load(CALIBRATIONS / "franky_sim_dracaena.json")
+    gentle = ContactLimits([11.0, 12.0, 13.0, 14.0, 15.0, 16.0, 17.0], [21.0, 22.0, 23.0, 6.0, 7.0, 8.0])
+    log: list[str] = []
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        with franky_sim_server(log) as (host, _):
+            arm = FrankaArm(host, dataclasses.replace(calibration, contact_limits=gentle), Dynamics(), False, 0.005)
+            arm.connect(check_envelope=False)
+            ours = "Lower torque thresholds acc: [11.0, 12.0, 13.0, 14.0, 15.0, 16.0, 17.0]"
+            deadline = time.monotonic() + 10
+            while not any(ours in line for line in log) and time.monotonic() < deadline:
+                time.sleep(0.1)
+    finally:
+        os.sched_setscheduler(0, policy, param)
+    # franky sends its own defaults when it connects (20 Nm), then ours
+    assert any(ours in line for line in log), [line for line in log if "thresholds" in line]
+    assert any("Received SetCollisionBehavior" in line for line in log)
 
 
 INSERTED = 1  # a push's targets: above the start, inserted, pushed, retracted, home
