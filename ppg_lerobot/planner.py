@@ -1,8 +1,8 @@
 """Choosing the push that reveals the most new space (the paper's Algorithm 1, Sec. 4.3): ``PPG`` scores
 candidates with a ``PushScorer`` and searches the grid (``search``); a ``RevisitDiscount`` lowers the
 scores of pushes that start where the trial pushed before, by a fixed factor or by what those pushes
-revealed against what the model predicted (``TrialPushes``). ``PushChooser`` is what the baselines
-implement too.
+revealed against what the model predicted (``TrialPushes``); a ``ForceBudget`` keeps out pushes predicted
+to press the plant too hard. ``PushChooser`` is what the baselines implement too.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .actions import Push
+from .force_model import ForceModel
 from .geometry import MapImages
 from .plants import PlantSetup
 from .scorers import MapState, PushScorer, RevealScorer
@@ -79,6 +80,27 @@ class RevisitDiscount:
         return np.minimum(ratio, 1.0)
 
 
+@dataclass(frozen=True)
+class ForceBudget:
+    """Pushes the force model predicts to press the plant harder than ``max_n`` newtons are not chosen
+    while any other is left: their scores become minus their predicted force, below every allowed push's,
+    so that where none is allowed the gentlest is."""
+
+    model: ForceModel
+    max_n: float
+
+    def __post_init__(self):
+        if self.max_n <= 0:
+            raise ValueError(f"The force budget must be positive (newtons), got {self.max_n}")
+
+    def limit(self, pushes: np.ndarray, scores: np.ndarray) -> np.ndarray:
+        predicted = self.model.predict(pushes)
+        return np.where(predicted > self.max_n, -predicted, scores)
+
+    def allows(self, push: np.ndarray) -> bool:
+        return bool(self.model.predict(push[None])[0] <= self.max_n)
+
+
 class PushChooser:
     """Chooses the pushes of one trial from the workspace maps and C_t: PPG with a reveal model, or a
     baseline that ignores the scene. ``reset`` starts a trial with its own random stream."""
@@ -98,7 +120,8 @@ class PPG(PushChooser):
     ``median_blur`` is the model's height preparation (the Dracaena SRPNet's 5 x 5 median).
     ``predicted_scale`` calibrates the model's predictions (what its chosen pushes revealed per predicted
     pixel on validation seeds): it changes no choice by itself, but the predictions it reports and those a
-    discount learned from the trial is measured against are the calibrated ones."""
+    discount learned from the trial is measured against are the calibrated ones. ``force_budget`` keeps out
+    pushes predicted to press the plant too hard."""
 
     def __init__(
         self,
@@ -110,6 +133,7 @@ class PPG(PushChooser):
         cem_settings: CEMSettings | None = None,
         revisit: RevisitDiscount | None = None,
         predicted_scale: float = 1.0,
+        force_budget: ForceBudget | None = None,
     ):
         if planner not in PLANNERS:
             raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}")
@@ -120,6 +144,7 @@ class PPG(PushChooser):
         if predicted_scale <= 0:
             raise ValueError(f"The predicted-area scale must be positive (1: the model's own), got {predicted_scale}")
         self.predicted_scale = predicted_scale
+        self.force_budget = force_budget
         self.trial = TrialPushes()
         self._revealed_before: np.ndarray | None = None
 
@@ -135,7 +160,8 @@ class PPG(PushChooser):
         self._revealed_before = revealed.copy()
 
         def score(pushes):
-            return self.scorer(state, pushes, revealed) * self.revisit.weights(pushes, self.trial)
+            scores = self.scorer(state, pushes, revealed) * self.revisit.weights(pushes, self.trial)
+            return scores if self.force_budget is None else self.force_budget.limit(pushes, scores)
 
         space = self.setup.action_space
         if self.planner == "exhaustive":
@@ -143,8 +169,10 @@ class PPG(PushChooser):
         else:
             plan = cem(score, space, self.rng, self.cem_settings)
         weight = float(self.revisit.weights(plan.push[None], self.trial)[0])
-        # the model's own prediction (a zero weight leaves every score 0: score the push again), calibrated
-        own = plan.score / weight if weight > 0 else float(self.scorer(state, plan.push[None], revealed)[0])
+        within = self.force_budget is None or self.force_budget.allows(plan.push)
+        # the model's own prediction (a zero weight, or a push over the budget, leaves no score to divide:
+        # score the push again), calibrated
+        own = plan.score / weight if weight > 0 and within else float(self.scorer(state, plan.push[None], revealed)[0])
         plan.score = own * self.predicted_scale
         self.last_plan = plan
         self.trial.add(plan.push, plan.score)

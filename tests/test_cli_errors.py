@@ -30,7 +30,7 @@ USER_ERRORS = {  # command line -> what the message must name
     ),
     "unknown dataset plan": (
         ["ppg-regenerate-datasets", "--plan=huge", "--root=/tmp/x"],
-        "Unknown plan 'huge': give one of ['paper', 'tiny']",
+        "Unknown plan 'huge': give one of ['paper', 'sample', 'tiny']",
     ),
     "missing checkpoint": (
         ["ppg-publish-policy", "--policy_path=/nonexistent/run", "--repo_id=me/srpnet"],

@@ -13,9 +13,10 @@ from lerobot.optim import AdamConfig
 from ppg_lerobot.actions import ACTION_NAMES
 from ppg_lerobot.baselines import baseline_names
 from ppg_lerobot.features import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY
+from ppg_lerobot.force_model import ForceModel, default_force_model_path
 from ppg_lerobot.labels import check_rule, get_rule
 from ppg_lerobot.model import ModelInputs, check_crop_fits
-from ppg_lerobot.planner import RevisitDiscount
+from ppg_lerobot.planner import ForceBudget, RevisitDiscount
 from ppg_lerobot.plants import PlantSetup, get_plant, known_plants
 from ppg_lerobot.precision import AUTO, check_precision, resolve_precision
 from ppg_lerobot.scorers import check_scoring
@@ -118,6 +119,11 @@ class SRPNetConfig(PreTrainedConfig):
     # predicted pixel on validation seeds (1: uncalibrated). It changes no choice alone; the discount
     # learned from the trial compares what pushes revealed with these calibrated predictions
     predicted_area_scale: float = 1.0
+    # Gentle pushing: pushes the plant's force model (ppg_lerobot.force_model, fitted on simulated pushes
+    # by scripts/fit_force_model.py) predicts to press harder than force_budget_n newtons are not chosen
+    # while any other is left (None: no budget, the paper's planner); force_model_path: another model
+    force_budget_n: float | None = None
+    force_model_path: str | None = None
     cem_iterations: int = 3
     cem_samples: int = 300
     cem_elite_fraction: float = 0.2
@@ -177,6 +183,10 @@ class SRPNetConfig(PreTrainedConfig):
             raise ValueError(
                 f"predicted_area_scale must be positive (1: the network's own predictions), got {self.predicted_area_scale}"
             )
+        if self.force_budget_n is not None and self.force_budget_n <= 0:
+            raise ValueError(f"force_budget_n must be positive (newtons; None: no budget), got {self.force_budget_n}")
+        if self.force_budget_n is not None and (self.plant is not None or self.force_model_path):
+            _ = self.force_budget  # no force model for the plant fails here
         if self.val_ap_freq < 0:
             raise ValueError(f"val_ap_freq must be a number of training steps (0: off), got {self.val_ap_freq}")
         if not 0.0 <= self.color_jitter <= 1.0:
@@ -239,6 +249,17 @@ class SRPNetConfig(PreTrainedConfig):
     @property
     def cem_settings(self) -> CEMSettings:
         return CEMSettings(self.cem_iterations, self.cem_samples, self.cem_elite_fraction)
+
+    @property
+    def force_budget(self) -> ForceBudget | None:
+        if self.force_budget_n is None:
+            return None
+        if self.plant is None and not self.force_model_path:
+            raise ValueError(
+                "force_budget_n needs the plant's force model: set --policy.plant or --policy.force_model_path"
+            )
+        path = self.force_model_path or default_force_model_path(self.plant)
+        return ForceBudget(ForceModel.load(path), self.force_budget_n)
 
     @property
     def revisit(self) -> RevisitDiscount:

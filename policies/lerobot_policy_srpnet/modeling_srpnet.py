@@ -160,7 +160,11 @@ class SRPNetPolicy(PreTrainedPolicy):
         label += ", revisits learned from the trial" if config.revisit_from_trial else ""
         blur = config.model_inputs.height_scaling.median_blur
         model = reveal_model or self.reveal_model()
-        return PPG(label, setup, model, blur, **planner, predicted_scale=config.predicted_area_scale)
+        label += f", force budget {config.force_budget_n:g} N" if config.force_budget_n is not None else ""
+        gentle = config.force_budget
+        return PPG(
+            label, setup, model, blur, **planner, predicted_scale=config.predicted_area_scale, force_budget=gentle
+        )
 
     def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
         """Refused: SRPNet plans one push at a time from the trial's state (C_t grows with every

@@ -51,6 +51,7 @@ SPAGHETTI, TILING, RANDOM = "spaghetti", "tiling", "random"
 SRPNET_EXPECTED = "srpnet_expected"  # the same network, a push scored by its expected new area
 SRPNET_PRIOR = "srpnet_prior"  # its scores blended with the image-blind SRPNet's (prior_weight of them)
 SRPNET_FEEDBACK = "srpnet_feedback"  # its revisit discount learned from the trial (revisit_from_trial)
+SRPNET_GENTLE = "srpnet_gentle"  # no push predicted to press the plant harder than force_budget_n
 # srpnet and srpnet_no_image score a push by the paper's thresholded count; srpnet_expected by the sum
 # of the predicted probabilities (SRPNetConfig.scoring)
 SCORING_OF = {
@@ -59,10 +60,13 @@ SCORING_OF = {
     SRPNET_EXPECTED: "expected",
     SRPNET_PRIOR: "count",
     SRPNET_FEEDBACK: "count",
+    SRPNET_GENTLE: "count",
 }
-SRPNET_VARIANTS = (SRPNET_EXPECTED, SRPNET_PRIOR, SRPNET_FEEDBACK)  # the full SRPNet's checkpoint, planned otherwise
+# the full SRPNet's checkpoint, planned otherwise
+SRPNET_VARIANTS = (SRPNET_EXPECTED, SRPNET_PRIOR, SRPNET_FEEDBACK, SRPNET_GENTLE)
 BENCHMARK_METHODS = (SRPNET, *SRPNET_VARIANTS, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
-DEFAULT_METHODS = tuple(m for m in BENCHMARK_METHODS if m != SRPNET_FEEDBACK)  # a candidate, on request
+CANDIDATES = (SRPNET_FEEDBACK, SRPNET_GENTLE)  # run on request
+DEFAULT_METHODS = tuple(m for m in BENCHMARK_METHODS if m not in CANDIDATES)
 SINGLE_STEP_METHODS = DEFAULT_METHODS  # a first push has no trial to learn from: feedback is srpnet there
 EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, *SRPNET_VARIANTS)  # Fig. 5
 TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, *SRPNET_VARIANTS)  # Fig. 6: no tiling
@@ -72,6 +76,7 @@ COMPARED_WITH = {
     SRPNET_EXPECTED: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
     SRPNET_PRIOR: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
     SRPNET_FEEDBACK: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
+    SRPNET_GENTLE: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
 }
 
 
@@ -107,6 +112,8 @@ class BenchmarkConfig:
     revisit_from_trial: bool | None = None
     # srpnet_prior: the image-blind SRPNet's share of the blended score (the full SRPNet's is 1 - it)
     prior_weight: float = 0.5
+    # srpnet_gentle: the force budget (N) its planner keeps under, by the plant's force model
+    force_budget_n: float = 50.0
     seed: int = 90000  # first scene seed; trial i uses seed + i on every method (training used < 10000)
     workers: int = 2  # processes; each runs torch on one thread
     # What every scene shares (--sim.size for smaller scenes, camera, timeline, the sensor model); the
@@ -248,6 +255,8 @@ class MethodBook:
         policy.config.revisit_from_trial = revisit.from_trial or method == SRPNET_FEEDBACK
         if method in (SRPNET_EXPECTED, SRPNET_PRIOR):  # the scale was fitted to the checkpoint's own count scores
             policy.config.predicted_area_scale = 1.0
+        if method == SRPNET_GENTLE:
+            policy.config.force_budget_n = cfg.force_budget_n
         return policy
 
 

@@ -352,10 +352,14 @@ class RecordingArm:
         self.targets: list[np.ndarray] = []
         self.pose = franky.Affine(np.asarray(self.start))
         self.relative_dynamics_factor = None
+        self.collision_behavior = None
         RecordingArm.last = self
 
     def recover_from_errors(self):
         return True
+
+    def set_collision_behavior(self, torque_thresholds, force_thresholds):
+        self.collision_behavior = (list(torque_thresholds), list(force_thresholds))
 
     @property
     def current_cartesian_state(self):
@@ -412,6 +416,8 @@ def test_ten_thousand_fuzzed_actions_never_send_a_target_outside_the_envelope(tm
     )
     assert sum(outcomes.values()) == 10_000
     assert escapes == 0
+    limits = tight.contact_limits
+    assert RecordingArm.last.collision_behavior == (list(limits.joint_torque_nm), list(limits.cartesian_force))
     assert outcomes["executed"] > 1000 and outcomes["refused"] > 1000 and outcomes["ended"] > 100
     assert len(targets) >= 5 * outcomes["executed"]
 

@@ -11,8 +11,9 @@ from conftest import PROJECT
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.baselines import SpaghettiPredictor, tiling_sequence
+from ppg_lerobot.force_model import ForceModel, closest_approach, fit_force_model
 from ppg_lerobot.geometry import MapImages
-from ppg_lerobot.planner import PPG, RevisitDiscount, TrialPushes
+from ppg_lerobot.planner import PPG, ForceBudget, RevisitDiscount, TrialPushes
 from ppg_lerobot.plants.dracaena import DRACAENA
 from ppg_lerobot.plants.vines import VINES
 from ppg_lerobot.precision import bf16_is_fast
@@ -192,6 +193,75 @@ def test_the_learned_discount_measures_reveals_against_the_calibrated_prediction
     assert np.array_equal(second, first) == stays
     with pytest.raises(ValueError, match="predicted-area scale must be positive"):
         PPG("test", VINES, CropScorer(VINES, square_predictor, 200), predicted_scale=0)
+
+
+def stem_force_model(near_n: float, far_n: float) -> ForceModel:
+    """The Dracaena pressed with ``near_n`` by paths within 5 cm of the stem, ``far_n`` elsewhere."""
+    levels = DRACAENA.action_space.z_levels
+    return ForceModel("dracaena", (0.0, 0.0), tuple(levels), (0.0, 0.05), 0.75, ((near_n, far_n),) * len(levels), 0)
+
+
+class StemSweeper:
+    """A model that predicts the most new space for paths nearest the Dracaena's stem."""
+
+    crop_size = 200
+
+    def prepare(self, state):
+        return None
+
+    def count(self, prepared, actions, counted):
+        near = closest_approach(actions.double().numpy(), (0.0, 0.0))
+        return torch.from_numpy(np.maximum(1000.0 - 4000.0 * near, 1.0)).float()
+
+
+def test_a_force_budget_keeps_the_planner_off_pushes_predicted_to_press_too_hard():
+    """The model's best pushes sweep by the stem; under a budget that the force model predicts such paths
+    to exceed, PPG picks a push whose path stays 5 cm away and reports that push's own prediction. Where
+    every push is over budget, the one predicted to press least is chosen."""
+    wmap = DRACAENA.workspace_map
+    nothing = np.zeros(wmap.shape, dtype=bool)
+    maps = MapImages(np.zeros((*wmap.shape, 3), np.uint8), np.zeros(wmap.shape, np.float32), np.ones(wmap.shape, bool))
+
+    def plan(budget):
+        ppg = PPG("test", DRACAENA, StemSweeper(), force_budget=budget)
+        ppg.reset(np.random.default_rng(0))
+        push = ppg.choose(maps, nothing).to_array()
+        return push, ppg.last_plan.score
+
+    free, free_score = plan(None)
+    assert closest_approach(free[None], (0.0, 0.0))[0] < 0.02  # the paper's planner goes by the stem
+    gentle, score = plan(ForceBudget(stem_force_model(500.0, 2.0), 50.0))
+    assert closest_approach(gentle[None], (0.0, 0.0))[0] >= 0.05
+    own = PushScorer(DRACAENA, StemSweeper())(MapState.from_maps(maps), gentle[None], nothing)[0]
+    assert score == pytest.approx(float(own)) and 0 < score < free_score
+    # every push over budget: the one predicted to press least (away from the stem) is taken
+    over, _ = plan(ForceBudget(stem_force_model(500.0, 80.0), 50.0))
+    assert closest_approach(over[None], (0.0, 0.0))[0] >= 0.05
+    with pytest.raises(ValueError, match="force budget must be positive"):
+        ForceBudget(stem_force_model(1.0, 1.0), 0.0)
+
+
+def test_the_force_model_is_a_quantile_per_level_and_distance_from_the_stem(tmp_path):
+    rng = np.random.default_rng(0)
+    grid = DRACAENA.action_space.grid()
+    pushes = grid[rng.integers(len(grid), size=600)]
+    near = closest_approach(pushes, (0.0, 0.0)) < 0.05
+    low = pushes[:, 2] == DRACAENA.action_space.z_levels[0]
+    forces = np.where(near & low, 400.0, 3.0) + rng.random(len(pushes))
+    model = fit_force_model(DRACAENA, pushes, forces)
+    assert model.anchor == (0.0, 0.0) and model.pushes == 600
+    predicted = model.predict(pushes)
+    assert np.all(predicted[near & low] > 400) and np.all(predicted[~(near & low)] < 4)
+    model.save(tmp_path / "force.json")
+    assert ForceModel.load(tmp_path / "force.json") == model
+    # a path that passes the stem counts, wherever it starts: from 10 cm left, pushed right through it
+    assert closest_approach(np.array([[-0.1, 0.0, 0.225, 0.0, 0.15]]), (0.0, 0.0))[0] == pytest.approx(0.0)
+    assert closest_approach(np.array([[-0.1, 0.0, 0.225, np.pi, 0.15]]), (0.0, 0.0))[0] == pytest.approx(0.1)
+    # the vines have no stem: one band per level
+    vines = fit_force_model(VINES, VINES.action_space.grid()[:50], np.ones(50))
+    assert vines.anchor is None and vines.radius_edges_m == (0.0,)
+    with pytest.raises(FileNotFoundError, match=r"fit_force_model\.py"):
+        ForceModel.load(tmp_path / "none.json")
 
 
 def test_a_blend_scores_the_weighted_sum_of_its_models():
