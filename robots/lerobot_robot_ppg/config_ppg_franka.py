@@ -31,6 +31,9 @@ class PPGFrankaRobotConfig(PPGRobotConfig):
     push_speed_factor: float = 0.5
     waypoint_tolerance_m: float = 0.005  # a waypoint missed by more is a fault
     tracking_check_m: float = 0.001  # after a recovery, home and a check motion must track this well
+    # A push whose waypoints the arm missed by more is warned about (once per push): the reach check's own
+    # limit, so that a place the check did not sample and the arm does not track there is not silent
+    tracking_warning_m: float = 0.001
     realtime: bool = True  # false only for franky-sim or bench tests on a kernel without PREEMPT_RT
     excluded_rect: list[float] | None = None  # as on ppg_sim: where no push may start
     tool_radius: float = 0.03  # the tool's footprint, masked out of the camera image (m)
@@ -42,6 +45,6 @@ class PPGFrankaRobotConfig(PPGRobotConfig):
         plant_setup(self.plant, self.excluded_rect)
         if not 0.0 < self.push_speed_factor <= 1.0:
             raise ValueError(f"push_speed_factor must be in (0, 1], got {self.push_speed_factor}")
-        for name in ("waypoint_tolerance_m", "tracking_check_m"):
+        for name in ("waypoint_tolerance_m", "tracking_check_m", "tracking_warning_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")

@@ -136,6 +136,16 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
         self.push_index += 1
         errors = ", ".join(f"{e * 1000:.2f}" for e in self.last_report.waypoint_errors_m)
         logger.info("Push executed in %.2f s; waypoint errors %s mm", self.last_report.duration_s, errors)
+        worst = float(np.max(self.last_report.waypoint_errors_m))
+        if worst > self.config.tracking_warning_m:
+            logger.warning(
+                "The push %s tracked at %.2f mm, worse than %.1f mm (--robot.tracking_warning_m, the reach "
+                "check's limit): the arm does not track well there; check the envelope with "
+                "ppg-franka-check-reach, and shrink it if the check fails",
+                executed,
+                worst * 1000,
+                self.config.tracking_warning_m * 1000,
+            )
         return executed.to_action()
 
     def execute(self, push: Push) -> MotionReport:

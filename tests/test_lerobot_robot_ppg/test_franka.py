@@ -205,6 +205,12 @@ def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant,
             )
         assert robot.push_index == 2
         np.testing.assert_allclose(robot.arm.tip(), robot.calibration.home, atol=WAYPOINT_TOLERANCE_M)
+        assert "tracked at" not in caplog.text  # within the reach check's 1 mm: nothing to warn about
+        # a push tracked worse than the warning's limit is warned about, once
+        robot.config.tracking_warning_m = 1e-7
+        with caplog.at_level(logging.WARNING, logger="lerobot_robot_ppg.ppg_franka"):
+            robot.send_action(Push(0.0, 0.0, z, 0.0, 0.1).to_action())
+        assert caplog.text.count("tracked at") == 1 and "ppg-franka-check-reach" in caplog.text
     finally:
         robot.disconnect()
 
