@@ -86,7 +86,7 @@ def fit_force_model(
     setup: PlantSetup,
     pushes: np.ndarray,
     forces: np.ndarray,
-    radius_edges_m: tuple[float, ...] = (0.0, 0.05, 0.1, 0.15),
+    radius_edges_m: tuple[float, ...] = (0.0, 0.02, 0.04, 0.06, 0.08, 0.1, 0.15),
     quantile: float = 0.75,
 ) -> ForceModel:
     """The ``quantile`` of measured peak forces per level and band of closest approach; an empty cell takes

@@ -4,9 +4,9 @@ random grid pushes on training plants (seeds below 10000, as the datasets), each
 contact force measured by the simulator, then a quantile per insertion level and band of closest approach
 to the plant's stem. Writes the model where the planner finds it by default.
 
-    python scripts/fit_force_model.py --plant dracaena --scenes 30 --pushes-per-scene 10
+    python scripts/fit_force_model.py --plant dracaena --scenes 60 --pushes-per-scene 10
 
-Prints the table and the measured forces' spread per cell; about 2 min for the Dracaena on 2 cores.
+Prints the table and the measured forces' spread per cell; about 4 min for the Dracaena on 2 cores (AMD EPYC family 25).
 """
 
 import argparse
@@ -43,7 +43,7 @@ def measure(plant: str, scenes: int, per_scene: int, seed: int) -> tuple[np.ndar
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--plant", default="dracaena")
-    parser.add_argument("--scenes", type=int, default=30)
+    parser.add_argument("--scenes", type=int, default=60)
     parser.add_argument("--pushes-per-scene", type=int, default=10)
     parser.add_argument("--seed", type=int, default=5000, help="first plant seed (training seeds: below 10000)")
     parser.add_argument("--quantile", type=float, default=0.75)

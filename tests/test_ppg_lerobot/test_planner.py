@@ -245,7 +245,7 @@ def test_the_force_model_is_a_quantile_per_level_and_distance_from_the_stem(tmp_
     rng = np.random.default_rng(0)
     grid = DRACAENA.action_space.grid()
     pushes = grid[rng.integers(len(grid), size=600)]
-    near = closest_approach(pushes, (0.0, 0.0)) < 0.05
+    near = closest_approach(pushes, (0.0, 0.0)) < 0.06  # on a band edge of the default bands
     low = pushes[:, 2] == DRACAENA.action_space.z_levels[0]
     forces = np.where(near & low, 400.0, 3.0) + rng.random(len(pushes))
     model = fit_force_model(DRACAENA, pushes, forces)
