@@ -155,6 +155,40 @@ def plot_calibration(path: str | Path, points: dict[str, dict[str, tuple[np.ndar
     return save_figure(fig, path)
 
 
+def plot_force_tradeoff(path: str | Path, result: dict) -> Path:
+    """The gentle planner's area against its pushes' 95th-percentile contact force, one point per force
+    budget, beside the planner without one; ``result`` as ``scripts/gentle_tradeoff.py`` writes it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = result["budgets"]
+    fig, ax = plt.subplots(figsize=(5.2, 4.0))
+    force = [r["peak_force_n"]["p95"] for r in rows]
+    area = [r["ours_cm2"] for r in rows]
+    spread = [
+        [r["ours_cm2"] - (r["theirs_cm2"] + r["ci95_cm2"][0]) for r in rows],
+        [(r["theirs_cm2"] + r["ci95_cm2"][1]) - r["ours_cm2"] for r in rows],
+    ]
+    ax.errorbar(force, area, yerr=spread, fmt="o", capsize=3, label="force budget (N); 95% CI of the paired difference")
+    for f, a, r in zip(force, area, rows, strict=True):
+        ax.annotate(f"{r['budget_n']:g}", (f, a), textcoords="offset points", xytext=(5, -10), fontsize=8)
+    reference = rows[0]
+    ref_force, ref_area = reference["reference_peak_force_n"]["p95"], reference["theirs_cm2"]
+    ax.scatter([ref_force], [ref_area], marker="*", s=120, color="black", label="no budget", zorder=3)
+    ax.axhline(0.9 * ref_area, color="grey", linestyle="--", linewidth=1, label="90% of its area")
+    ax.axvline(0.7 * ref_force, color="grey", linestyle=":", linewidth=1, label="30% below its p95 force")
+    ax.set_xscale("log")
+    ax.set_xlabel("95th-percentile peak contact force per push (N)")
+    ax.set_ylabel("area revealed after the trial (cm$^2$)")
+    first, last = result["seeds"]
+    ax.set_title(f"PPG w/ SRPNet under a force budget: {result['setting']}, seeds {first}-{last}", fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, loc="lower right")
+    return save_figure(fig, path)
+
+
 def save_figure(fig, path: str | Path) -> Path:
     """Lay out, write (creating the folder) and close a matplotlib figure."""
     import matplotlib.pyplot as plt

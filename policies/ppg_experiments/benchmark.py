@@ -112,8 +112,9 @@ class BenchmarkConfig:
     revisit_from_trial: bool | None = None
     # srpnet_prior: the image-blind SRPNet's share of the blended score (the full SRPNet's is 1 - it)
     prior_weight: float = 0.5
-    # srpnet_gentle: the force budget (N) its planner keeps under, by the plant's force model
-    force_budget_n: float = 50.0
+    # srpnet_gentle: the force budget (N) its planner keeps under, by the plant's force model; 300 N kept
+    # the most area of 80-1000 N on the Dracaena's validation seeds (pretrained/gentle_tradeoff_val.json)
+    force_budget_n: float = 300.0
     seed: int = 90000  # first scene seed; trial i uses seed + i on every method (training used < 10000)
     workers: int = 2  # processes; each runs torch on one thread
     # What every scene shares (--sim.size for smaller scenes, camera, timeline, the sensor model); the

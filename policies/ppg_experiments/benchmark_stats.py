@@ -181,3 +181,31 @@ def plant_loads(trials: dict[str, list[dict]]) -> list[dict]:
                 row[name] = {"mean": fmean(values[name]), "p95": float(np.percentile(values[name], 95))}
             rows.append(row)
     return rows
+
+
+def force_tradeoff(reference: list[dict], gentle: dict[float, list[dict]]) -> list[dict]:
+    """Per force budget: the gentle planner's final area against the reference's on the same seeds (mean
+    of each, the paired difference with its 95% CI, the area kept), and both peak contact forces' mean and
+    95th percentile over pushes (the p95 lowered by). ``reference`` and each ``gentle[budget]``: one
+    setting's exploration trials."""
+    ours_by_seed = {t["seed"]: t["revealed_cm2"][-1] for t in reference}
+    forces = [f for t in reference for f in t["peak_force_n"]]
+    p95 = float(np.percentile(forces, 95))
+    rows = []
+    for budget, trials in sorted(gentle.items()):
+        paired = paired_difference({t["seed"]: t["revealed_cm2"][-1] for t in trials}, ours_by_seed)
+        if paired is None:
+            raise ValueError(f"The trials under the {budget} N budget share no seed with the reference's")
+        theirs = [f for t in trials for f in t["peak_force_n"]]
+        gentle_p95 = float(np.percentile(theirs, 95))
+        rows.append(
+            {
+                "budget_n": budget,
+                **paired,
+                "area_kept": paired["ours_cm2"] / paired["theirs_cm2"],
+                "peak_force_n": {"mean": fmean(theirs), "p95": gentle_p95},
+                "reference_peak_force_n": {"mean": fmean(forces), "p95": p95},
+                "p95_lowered_by": 1.0 - gentle_p95 / p95,
+            }
+        )
+    return rows

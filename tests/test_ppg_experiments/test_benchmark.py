@@ -171,6 +171,32 @@ def test_two_runs_pair_on_their_common_seeds(tmp_path):
     assert result.returncode == 2 and "share no trials" in result.stderr and "Traceback" not in result.stderr
 
 
+def test_the_gentle_trade_off_pairs_each_budget_with_the_planner_without_one(tmp_path):
+    from ppg_experiments.benchmark_stats import force_tradeoff
+
+    from ppg_lerobot.visualize import plot_force_tradeoff
+
+    def trials(finals: dict[int, float], force: float) -> list[dict]:
+        return [
+            {"seed": s, "revealed_cm2": [0.0, a], "peak_force_n": [force] * 19 + [10 * force]}
+            for s, a in finals.items()
+        ]
+
+    reference = trials({1: 100.0, 2: 200.0, 3: 300.0}, 100.0)
+    gentle = {300.0: trials({1: 90.0, 2: 180.0, 3: 270.0}, 30.0), 50.0: trials({1: 50.0, 2: 100.0, 4: 1.0}, 5.0)}
+    tight, loose = force_tradeoff(reference, gentle)  # by budget, and on the seeds both ran
+    assert (tight["budget_n"], tight["trials"], tight["mean_cm2"]) == (50.0, 2, pytest.approx(-75.0))
+    assert loose["area_kept"] == pytest.approx(0.9) and loose["mean_cm2"] == pytest.approx(-20.0)
+    # the 95th percentile of 19 pushes at F and one at 10 F, interpolated: F + 0.05 * 9 F
+    assert loose["reference_peak_force_n"]["p95"] == pytest.approx(145.0)
+    assert loose["p95_lowered_by"] == pytest.approx(0.7)
+    result = {"setting": "dracaena/base", "seeds": [1, 3], "budgets": [tight, loose]}
+    picture = cv2.imread(str(plot_force_tradeoff(tmp_path / "tradeoff.png", result)))
+    assert picture is not None and picture.std() > 0
+    with pytest.raises(ValueError, match="share no seed"):
+        force_tradeoff(reference, {10.0: trials({9: 1.0}, 1.0)})
+
+
 @pytest.fixture(scope="module")
 def tiny_vines_checkpoints(labelled_vines, tmp_path_factory) -> list[Path]:
     """Untrained narrow SRPNets for vines, with and without image inputs, as complete checkpoints: the
