@@ -51,6 +51,20 @@ class Dynamics:
                 raise ValueError(f"The {name} factor must be in (0, 1], got {value}")
 
 
+JOIN_POLL_S = 0.1
+STOP_JOIN_S = 5.0
+# A motion may take this long per metre of its path plus a fixed margin before it counts as hung: the
+# slowest push runs at 0.1 of franky's velocity factor 0.2 (about 0.04 m/s)
+MOTION_S_PER_M, MOTION_MARGIN_S = 50.0, 30.0
+
+
+def motion_deadline_s(points: np.ndarray) -> float:
+    """The longest a motion through ``points`` may run before it counts as hung: generous (over a
+    minute for a push, about ten times what it takes); the way to the first point is in the margin."""
+    path = float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1))) if len(points) > 1 else 0.0
+    return MOTION_MARGIN_S + MOTION_S_PER_M * path
+
+
 @dataclass
 class MotionReport:
     duration_s: float
@@ -236,7 +250,8 @@ class FrankaArm:
 
         motion.register_callback(on_state)
         start = time.monotonic()
-        self._robot.move(motion)
+        self._robot.move(motion, asynchronous=True)
+        self._join(motion_deadline_s(points))
         duration = time.monotonic() - start
         trace = self.calibration.tip_of(np.stack(measured)) if measured else self.tip()[None]
         errors = np.array([np.min(np.linalg.norm(trace - p, axis=1)) for p in points])
@@ -249,6 +264,31 @@ class FrankaArm:
                 f"{final * 1000:.1f} mm): out of reach, blocked, or stopped by a reflex"
             )
         return MotionReport(duration, errors, trace)
+
+    def run_push(self, waypoints: np.ndarray, speed_factor: float, tolerance_m: float | None = None) -> MotionReport:
+        """A push's waypoints (above its start, at the insertion level, above its end) as the robot runs
+        them, in one blocking motion: down and along at ``speed_factor`` of the dynamics, up, home. The
+        report's errors are the waypoints' and then home's."""
+        slow = [speed_factor] * (len(waypoints) - 2)
+        points = np.vstack([waypoints, self.calibration.home])
+        return self.move_tip_through(points, [1.0, *slow, 1.0, 1.0], tolerance_m=tolerance_m)
+
+    def _join(self, deadline_s: float) -> None:
+        """Wait for the motion in short joins (so that Ctrl+C and SIGTERM get through); one still running
+        after ``deadline_s`` is stopped and is a fault: an arm that does not converge (franky-sim does
+        this near its singularities) would otherwise hang the caller."""
+        waited = time.monotonic()
+        while not self._robot.join_motion(JOIN_POLL_S):
+            if time.monotonic() - waited > deadline_s:
+                self._robot.stop()
+                try:  # the stopped motion ends with franky's preemption error: take it, or the next move gets it
+                    self._robot.join_motion(STOP_JOIN_S)
+                except (import_franky().Exception, RuntimeError):
+                    pass
+                raise ArmFault(
+                    f"The motion did not finish within {deadline_s:.0f} s and was stopped: the arm does not "
+                    "converge there (near a singularity or a joint limit)"
+                )
 
     def recover(self, clearance_z: float, cause: BaseException) -> str:
         """Clear the arm's errors (reconnecting when the connection died) and retract the tool tip

@@ -150,11 +150,7 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
 
     def execute(self, push: Push) -> MotionReport:
         """The primitive of a feasible push, from home and back home, as one blocking motion."""
-        waypoints = self.calibration.primitive(push, self.setup)
-        slow = self.config.push_speed_factor
-        points = np.vstack([waypoints, self.calibration.home])
-        # above start, insert (slow), push (slow), retract, home
-        return self.arm.move_tip_through(points, [1.0, slow, slow, 1.0, 1.0])
+        return self.arm.run_push(self.calibration.primitive(push, self.setup), self.config.push_speed_factor)
 
     def _run(self, push: Push | None, motion):
         """Run a motion; on a fault recover, retract, check that the arm tracks again, and raise an error

@@ -143,9 +143,14 @@ def check_reach(calibration, host, *flags):
 @pytest.mark.slow
 def test_reach_check_passes_the_vines_example(franky_sim):
     host, _ = franky_sim
-    passed = check_reach(CALIBRATIONS / "franky_sim_vines.json", host)
+    # fewer random pushes than the default 8 on the edge and 20 inside: the same code, less time
+    passed = check_reach(CALIBRATIONS / "franky_sim_vines.json", host, "--edge_pushes=2", "--interior_pushes=3")
     print(passed.stdout)
     assert passed.returncode == 0, passed.stdout[-3000:] + passed.stderr[-3000:]
-    assert "The envelope passes: 8 corner pushes" in passed.stdout  # 4 corners, 2 edges, 1 insertion level
+    # 4 corners x 2 edges, 4 sides of the ring, at the vines' 1 insertion level
+    assert "The envelope passes: 8 corner pushes, 4 edge sweeps, 2 edge pushes, 3 interior pushes" in passed.stdout
     rows = [line for line in passed.stdout.splitlines() if line.startswith("  (")]
     assert len(rows) == 8 and all(" path " in row and " settled " in row and "manipulability" in row for row in rows)
+    # the sweeps pass all 76 starts of the ring (the corners on two sides each), each push 2 waypoints
+    assert "4 edge sweeps (80 places): worst sweep along" in passed.stdout
+    assert "2 edge pushes (4 places)" in passed.stdout and "3 interior pushes (6 places)" in passed.stdout

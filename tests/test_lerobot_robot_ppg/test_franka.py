@@ -15,10 +15,21 @@ import franky
 import numpy as np
 import pytest
 from conftest import CALIBRATIONS, replay_setup
-from lerobot_robot_ppg import PPGFrankaRobot, PPGFrankaRobotConfig, ReplayRGBDCameraConfig
+from lerobot_robot_ppg import PPGFrankaRobot, PPGFrankaRobotConfig, ReplayRGBDCameraConfig, franka_arm
 from lerobot_robot_ppg.arm_health import JointLimits, swing_problem
 from lerobot_robot_ppg.ppg_franka import PushFailed
-from lerobot_robot_ppg.reach import CornerReading, ReachLimits, corner_pushes, refusal, shrunk
+from lerobot_robot_ppg.reach import (
+    CornerReading,
+    MotionReading,
+    ReachLimits,
+    corner_pushes,
+    edge_pushes,
+    edge_sweeps,
+    interior_pushes,
+    on_outer_ring,
+    refusal,
+    shrunk,
+)
 
 from ppg_lerobot.actions import ACTION_NAMES, Push
 from ppg_lerobot.arm import (
@@ -151,6 +162,40 @@ def test_reach_check_visits_every_corner_at_every_level_and_shrinks_the_failing_
     np.testing.assert_allclose(smaller.high, [0.28, 0.28, 0.75])
 
 
+@pytest.mark.parametrize("plant, ring", [("vines", 76), ("dracaena", 108)])
+def test_reach_check_pushes_from_every_start_on_the_rings_edge_and_inside_it(plant, ring):
+    calibration = ArmCalibration.load(CALIBRATIONS / f"franky_sim_{plant}.json")
+    setup = calibration.restrict(plant_setup(plant))
+    space = setup.action_space
+    pushes = edge_pushes(calibration)
+    assert len(pushes) == ring * len(space.z_levels)  # 20 x 20 and 29 x 27 cells: their outer rings
+    starts = {(round(p.x, 3), round(p.y, 3), p.z) for p in pushes}
+    assert len(starts) == len(pushes)  # every start of the ring once per level
+    for push in pushes:
+        assert space.is_feasible(push) and push.length == pytest.approx(space.cell)
+        assert min(abs(push.x - space.grid_x[[0, -1]]).min(), abs(push.y - space.grid_y[[0, -1]]).min()) < 1e-9
+        assert math.isclose(math.sin(push.theta) * math.cos(push.theta), 0.0, abs_tol=1e-9)  # along an edge
+        calibration.primitive(push, setup)  # inside the envelope
+    sweeps = edge_sweeps(calibration)
+    assert len(sweeps) == 4 * len(space.z_levels)
+    swept = {(round(x, 3), round(y, 3), z) for _, places in sweeps for x, y, z in places}
+    assert swept == starts  # every start of the ring, at every level
+    for _, places in sweeps:  # one cell at a time, along an edge, the way the plant pushes
+        steps = np.diff(places, axis=0)
+        np.testing.assert_allclose(np.linalg.norm(steps, axis=1), space.cell)
+        assert all(space.theta_allowed(math.atan2(dy, dx) % (2 * math.pi)) for dx, dy, _ in steps)
+    inside = interior_pushes(calibration, 30, np.random.default_rng(1))
+    assert inside == interior_pushes(calibration, 30, np.random.default_rng(1))
+    assert inside != interior_pushes(calibration, 30, np.random.default_rng(2))
+    assert len(inside) == 30 and all(space.is_feasible(p) for p in inside)
+    assert not on_outer_ring(space, np.array([[p.x, p.y] for p in inside])).any()
+    places = np.array([[0.1, 0.0, 0.3], [0.12, 0.0, 0.3]])
+    slow = MotionReading("push", places, np.array([0.0002, 0.0039]))
+    assert slow.tracking_problem(ReachLimits()) == "tracks at 3.90 mm at (+0.120, +0.000, 0.300) (limit 1.0 mm)"
+    np.testing.assert_allclose(slow.point, places[1])  # where it tracked worst: the side to shrink
+    assert MotionReading("push", places, np.full(2, 0.0004)).tracking_problem(ReachLimits()) is None
+
+
 def test_envelope_restricts_the_action_space_to_whole_cells():
     calibration = ArmCalibration.load(CALIBRATIONS / "franky_sim_dracaena.json")
     narrow = ArmCalibration(
@@ -267,7 +312,7 @@ def freeze_mid_push(robot, server) -> None:
 
 
 @pytest.mark.slow
-def test_a_fault_mid_push_recovers_checks_tracking_and_pushes_again(tmp_path, franky_sim):
+def test_a_fault_mid_push_recovers_checks_tracking_and_pushes_again(tmp_path, franky_sim, monkeypatch):
     host, server = franky_sim
     robot, _ = make_robot(tmp_path, "dracaena", host)
     robot.connect()
@@ -286,6 +331,13 @@ def test_a_fault_mid_push_recovers_checks_tracking_and_pushes_again(tmp_path, fr
         assert np.all(errors < WAYPOINT_TOLERANCE_M), errors
         print(f"after recovery: push {again}, waypoint errors (mm) {np.round(errors * 1000, 3).tolist()}")
     assert robot.push_index == 2
+    # a motion that runs past its deadline (as one that never converges would) is stopped and recovered
+    with monkeypatch.context() as patched:
+        patched.setattr(franka_arm, "MOTION_S_PER_M", 0.0)
+        patched.setattr(franka_arm, "MOTION_MARGIN_S", 0.5)
+        with pytest.raises(PushFailed, match=r"did not finish within 0 s and was stopped.*recovered"):
+            robot.send_action(push.to_action())
+    assert Push.from_action(robot.send_action(push.to_action())) == push and robot.push_index == 3
     robot.disconnect()
 
 
