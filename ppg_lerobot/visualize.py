@@ -183,7 +183,7 @@ def plot_force_tradeoff(path: str | Path, result: dict) -> Path:
     ax.set_xlabel("95th-percentile peak contact force per push (N)")
     ax.set_ylabel("area revealed after the trial (cm$^2$)")
     first, last = result["seeds"]
-    ax.set_title(f"PPG w/ SRPNet under a force budget: {result['setting']}, seeds {first}-{last}", fontsize=9)
+    ax.set_title(f"PPG w/ SRPNet under a force budget\n{result['setting']}, seeds {first}-{last}", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="lower right")
     return save_figure(fig, path)
