@@ -211,24 +211,30 @@ C_T_RGB = (255, 150, 0)
 PREDICTED_RGB = (255, 230, 0)
 
 
-def predicted_overlay(rgb: np.ndarray, probability: np.ndarray, threshold: float) -> np.ndarray:
-    """The predicted probability of revealing as a yellow tint (full at ``threshold``, the planner's), with
-    the threshold's contour in white."""
-    alpha = 0.75 * np.clip(probability / threshold, 0.0, 1.0)[..., None]
+def predicted_overlay(rgb: np.ndarray, probability: np.ndarray, threshold: float, seen: np.ndarray) -> np.ndarray:
+    """The predicted probability of revealing new space, outside ``seen`` (C_t before the push, which no
+    push can reveal again), as a yellow tint (full at ``threshold``, the planner's), with the threshold's
+    contour in white."""
+    new = np.where(seen, 0.0, probability)
+    alpha = 0.75 * np.clip(new / threshold, 0.0, 1.0)[..., None]
     out = (1 - alpha) * rgb.astype(np.float32) + alpha * np.array(PREDICTED_RGB, dtype=np.float32)
     out = np.ascontiguousarray(out.clip(0, 255).astype(np.uint8))
-    contours, _ = cv2.findContours(
-        (probability >= threshold).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
-    )
+    contours, _ = cv2.findContours((new >= threshold).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     cv2.drawContours(out, contours, -1, (255, 255, 255), 2)
     return out
 
 
+def revealed_before(step) -> np.ndarray:
+    """C_t before a trial step's push: C_t after it grew by what the push revealed."""
+    return step.revealed_so_far & ~step.newly_revealed
+
+
 def revealed_so_far_overlay(rgb: np.ndarray, revealed: np.ndarray) -> np.ndarray:
-    """C_t tinted orange; everything still hidden dimmed."""
-    out = tinted(rgb, revealed, C_T_RGB, 0.55).astype(np.float32)
-    out[~revealed] *= 0.4
-    return out.astype(np.uint8)
+    """C_t over the scene: a light orange tint inside its outline, the rest as it is."""
+    out = np.ascontiguousarray(tinted(rgb, revealed, C_T_RGB, 0.3))
+    contours, _ = cv2.findContours(revealed.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    cv2.drawContours(out, contours, -1, C_T_RGB, 2)
+    return out
 
 
 def save_trial_strip(
@@ -240,9 +246,9 @@ def save_trial_strip(
     tile_px: int = 240,
 ) -> Path:
     """One trial, a row per push: the scene before with the push arrow (black where it has no depth: the
-    sensor model's holes); the model's predicted reveal for
-    that push (yellow, when given; white: ``threshold``); the scene after with what the push revealed
-    (red); and C_t, the space revealed so far (orange). ``steps``: ``ppg_lerobot.trials.TrialStep`` s;
+    sensor model's holes); the model's predicted reveal of new space for that push, outside C_t (yellow,
+    when given; white outline: ``threshold``); the scene after with what the push revealed (red); and
+    C_t, the space revealed so far, over the scene (orange outline). ``steps``: ``ppg_lerobot.trials.TrialStep`` s;
     ``wmap``: their workspace map."""
 
     def tile(image: np.ndarray, text: str) -> np.ndarray:
@@ -257,7 +263,9 @@ def save_trial_strip(
         row = [tile(draw_push(seen, start, end), f"push {k + 1}")]
         if predicted is not None:
             image = (
-                step.before.rgb if predicted[k] is None else predicted_overlay(step.before.rgb, predicted[k], threshold)
+                step.before.rgb
+                if predicted[k] is None
+                else predicted_overlay(step.before.rgb, predicted[k], threshold, revealed_before(step))
             )
             row.append(tile(draw_push(image, start, end), "predicted"))
         row.append(tile(tinted(step.after.rgb, step.newly_revealed, REVEALED_RGB), f"+{step.revealed_cm2:.0f} cm2"))
@@ -288,7 +296,8 @@ def save_trial_rerun(
         recording.log("before/rgb", rr.Image(step.before.rgb))
         recording.log("before/push", rr.Arrows2D(origins=[[c0, r0]], vectors=[[c1 - c0, r1 - r0]]))
         if predicted is not None and predicted[k] is not None:
-            recording.log("predicted", rr.Image(predicted_overlay(step.before.rgb, predicted[k], threshold)))
+            overlay = predicted_overlay(step.before.rgb, predicted[k], threshold, revealed_before(step))
+            recording.log("predicted", rr.Image(overlay))
         recording.log("after/revealed", rr.Image(tinted(step.after.rgb, step.newly_revealed, REVEALED_RGB)))
         recording.log("C_t", rr.Image(revealed_so_far_overlay(step.after.rgb, step.revealed_so_far)))
         recording.log("revealed_cm2", rr.Scalars(total))

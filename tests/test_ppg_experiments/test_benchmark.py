@@ -197,6 +197,21 @@ def test_the_gentle_trade_off_pairs_each_budget_with_the_planner_without_one(tmp
         force_tradeoff(reference, {10.0: trials({9: 1.0}, 1.0)})
 
 
+def test_the_trial_strip_paints_only_new_space_as_predicted_and_outlines_c_t():
+    from ppg_lerobot.visualize import C_T_RGB, PREDICTED_RGB, predicted_overlay, revealed_so_far_overlay
+
+    scene = np.full((40, 40, 3), 100, np.uint8)
+    seen = np.zeros((40, 40), bool)
+    seen[:, :20] = True  # C_t before the push: the left half
+    probability = np.full((40, 40), 0.9)  # the model predicts the whole board
+    painted = predicted_overlay(scene, probability, 0.5, seen).astype(int)
+    assert (painted[5:35, 2:18] == 100).all()  # nothing painted inside C_t
+    assert np.abs(painted[20, 30] - PREDICTED_RGB).sum() < np.abs(painted[20, 30] - 100).sum()  # new space is
+    overlay = revealed_so_far_overlay(scene, seen).astype(int)
+    assert (overlay[20, 30] == 100).all()  # the scene outside C_t as it is
+    assert (overlay[20, 10] != 100).any() and (overlay[20, 10] != C_T_RGB).any()  # a light tint inside it
+
+
 @pytest.fixture(scope="module")
 def tiny_vines_checkpoints(labelled_vines, tmp_path_factory) -> list[Path]:
     """Untrained narrow SRPNets for vines, with and without image inputs, as complete checkpoints: the
