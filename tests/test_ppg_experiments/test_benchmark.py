@@ -197,6 +197,25 @@ def test_the_gentle_trade_off_pairs_each_budget_with_the_planner_without_one(tmp
         force_tradeoff(reference, {10.0: trials({9: 1.0}, 1.0)})
 
 
+def test_the_gentle_trade_off_tables_are_the_committed_runs():
+    pretrained = PROJECT / "policies" / "lerobot_policy_srpnet" / "pretrained"
+    text = (pretrained / "README.md").read_text().replace("**", "")
+    for seeds in ("val", "test"):
+        result = json.loads((pretrained / f"gentle_tradeoff_{seeds}.json").read_text())
+        name = {"val": "validation", "test": "test"}[seeds]
+        for row in result["budgets"]:
+            low, high = row["ci95_cm2"]
+            line = (
+                f"| {name} | {row['budget_n']:g} | {row['ours_cm2']:.1f} | {row['area_kept'] * 100:.0f} % | "
+                f"{row['mean_cm2']:+.1f} [{low:+.1f}, {high:+.1f}] | {row['peak_force_n']['p95']:.0f} | "
+                f"{row['p95_lowered_by'] * 100:.0f} % |"
+            )
+            assert line in text, line
+        reference = result["budgets"][0]
+        none = f"| {name} | none | {reference['theirs_cm2']:.1f} | | | {reference['reference_peak_force_n']['p95']:.0f} | |"
+        assert none in text, none
+
+
 def test_the_trial_strip_paints_only_new_space_as_predicted_and_outlines_c_t():
     from ppg_lerobot.visualize import C_T_RGB, PREDICTED_RGB, predicted_overlay, revealed_so_far_overlay
 
