@@ -41,6 +41,10 @@ def trials_of(work: Path, method: str, args, budget: float | None = None) -> lis
     return run_benchmark(cfg)["trials"]["exploration"]
 
 
+def by_budget(trial: dict, budget: float) -> dict:
+    return {**trial, "key": f"{SRPNET_GENTLE}_{budget:g}"}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--setting", default="dracaena/base")
@@ -65,6 +69,10 @@ def main() -> None:
             "seeds": [args.seed, args.seed + args.trials - 1],
             "machine": machine_description(),
             "budgets": force_tradeoff(reference, gentle),
+            # the trials, as a ppg-benchmark run holds them (each budget its own method key), so that
+            # every figure above can be derived again
+            "config": {"setting": args.setting, "seed": args.seed, "trials": args.trials, "budgets": args.budgets},
+            "trials": {"exploration": reference + [by_budget(t, b) for b, ts in gentle.items() for t in ts]},
         }
         args.output.parent.mkdir(parents=True, exist_ok=True)
         args.output.write_text(json.dumps(result, indent=1) + "\n")

@@ -427,13 +427,16 @@ class RecordingArm:
     def state(self):  # at rest: the plugin waits for that on connecting
         return type("State", (), {"q": np.zeros(7)})()
 
-    def move(self, motion):
+    def move(self, motion, asynchronous=False):  # done at once, whether asked to wait or not
         for waypoint in motion.waypoints:
             self.pose = waypoint.target.pose.end_effector_pose
             self.targets.append(np.asarray(self.pose.matrix))
             for callback in RecordingMotion.callbacks:
                 callback(type("State", (), {"O_T_EE": self.pose})(), None, None, None, None)
         RecordingMotion.callbacks.clear()
+
+    def join_motion(self, timeout=None):
+        return True
 
 
 class RecordingMotion(franky.CartesianWaypointMotion):
