@@ -213,15 +213,11 @@ PREDICTED_RGB = (255, 230, 0)
 
 def predicted_overlay(rgb: np.ndarray, probability: np.ndarray, threshold: float, seen: np.ndarray) -> np.ndarray:
     """The predicted probability of revealing new space, outside ``seen`` (C_t before the push, which no
-    push can reveal again), as a yellow tint (full at ``threshold``, the planner's), with the threshold's
-    contour in white."""
+    push can reveal again), as a yellow tint, full at ``threshold`` (the planner's)."""
     new = np.where(seen, 0.0, probability)
-    alpha = 0.75 * np.clip(new / threshold, 0.0, 1.0)[..., None]
+    alpha = 0.8 * np.clip(new / threshold, 0.0, 1.0)[..., None]
     out = (1 - alpha) * rgb.astype(np.float32) + alpha * np.array(PREDICTED_RGB, dtype=np.float32)
-    out = np.ascontiguousarray(out.clip(0, 255).astype(np.uint8))
-    contours, _ = cv2.findContours((new >= threshold).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    cv2.drawContours(out, contours, -1, (255, 255, 255), 2)
-    return out
+    return out.clip(0, 255).astype(np.uint8)
 
 
 def revealed_before(step) -> np.ndarray:
@@ -229,12 +225,10 @@ def revealed_before(step) -> np.ndarray:
     return step.revealed_so_far & ~step.newly_revealed
 
 
-def revealed_so_far_overlay(rgb: np.ndarray, revealed: np.ndarray) -> np.ndarray:
-    """C_t over the scene: a light orange tint inside its outline, the rest as it is."""
-    out = np.ascontiguousarray(tinted(rgb, revealed, C_T_RGB, 0.3))
-    contours, _ = cv2.findContours(revealed.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    cv2.drawContours(out, contours, -1, C_T_RGB, 2)
-    return out
+def revealed_so_far_overlay(rgb: np.ndarray, revealed: np.ndarray, at_start: np.ndarray) -> np.ndarray:
+    """What the trial's pushes revealed so far (C_t less what was in view at the start) tinted orange
+    over the scene."""
+    return tinted(rgb, revealed & ~at_start, C_T_RGB, 0.7)
 
 
 def save_trial_strip(
@@ -247,8 +241,8 @@ def save_trial_strip(
 ) -> Path:
     """One trial, a row per push: the scene before with the push arrow (black where it has no depth: the
     sensor model's holes); the model's predicted reveal of new space for that push, outside C_t (yellow,
-    when given; white outline: ``threshold``); the scene after with what the push revealed (red); and
-    C_t, the space revealed so far, over the scene (orange outline). ``steps``: ``ppg_lerobot.trials.TrialStep`` s;
+    full at ``threshold``, when given); the scene after with what the push revealed (red); and what the
+    trial's pushes revealed so far (C_t less what was in view at the start, orange). ``steps``: ``ppg_lerobot.trials.TrialStep`` s;
     ``wmap``: their workspace map."""
 
     def tile(image: np.ndarray, text: str) -> np.ndarray:
@@ -269,7 +263,10 @@ def save_trial_strip(
             )
             row.append(tile(draw_push(image, start, end), "predicted"))
         row.append(tile(tinted(step.after.rgb, step.newly_revealed, REVEALED_RGB), f"+{step.revealed_cm2:.0f} cm2"))
-        row.append(tile(revealed_so_far_overlay(step.after.rgb, step.revealed_so_far), f"C_t, {total:.0f} cm2"))
+        at_start = revealed_before(steps[0])
+        row.append(
+            tile(revealed_so_far_overlay(step.after.rgb, step.revealed_so_far, at_start), f"C_t, {total:.0f} cm2")
+        )
         rows.append(row)
     return write_grid(rows, path)
 
@@ -299,7 +296,9 @@ def save_trial_rerun(
             overlay = predicted_overlay(step.before.rgb, predicted[k], threshold, revealed_before(step))
             recording.log("predicted", rr.Image(overlay))
         recording.log("after/revealed", rr.Image(tinted(step.after.rgb, step.newly_revealed, REVEALED_RGB)))
-        recording.log("C_t", rr.Image(revealed_so_far_overlay(step.after.rgb, step.revealed_so_far)))
+        recording.log(
+            "C_t", rr.Image(revealed_so_far_overlay(step.after.rgb, step.revealed_so_far, revealed_before(steps[0])))
+        )
         recording.log("revealed_cm2", rr.Scalars(total))
     recording.flush()
     return path

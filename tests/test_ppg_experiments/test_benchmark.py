@@ -216,19 +216,21 @@ def test_the_gentle_trade_off_tables_are_the_committed_runs():
         assert none in text, none
 
 
-def test_the_trial_strip_paints_only_new_space_as_predicted_and_outlines_c_t():
-    from ppg_lerobot.visualize import C_T_RGB, PREDICTED_RGB, predicted_overlay, revealed_so_far_overlay
+def test_the_trial_strip_paints_only_new_space_as_predicted_and_what_the_pushes_revealed():
+    from ppg_lerobot.visualize import PREDICTED_RGB, predicted_overlay, revealed_so_far_overlay
 
     scene = np.full((40, 40, 3), 100, np.uint8)
     seen = np.zeros((40, 40), bool)
     seen[:, :20] = True  # C_t before the push: the left half
     probability = np.full((40, 40), 0.9)  # the model predicts the whole board
     painted = predicted_overlay(scene, probability, 0.5, seen).astype(int)
-    assert (painted[5:35, 2:18] == 100).all()  # nothing painted inside C_t
+    assert (painted[:, :20] == 100).all()  # nothing painted inside C_t
     assert np.abs(painted[20, 30] - PREDICTED_RGB).sum() < np.abs(painted[20, 30] - 100).sum()  # new space is
-    overlay = revealed_so_far_overlay(scene, seen).astype(int)
-    assert (overlay[20, 30] == 100).all()  # the scene outside C_t as it is
-    assert (overlay[20, 10] != 100).any() and (overlay[20, 10] != C_T_RGB).any()  # a light tint inside it
+    at_start = np.zeros((40, 40), bool)
+    at_start[:, :10] = True  # in view before the trial's first push
+    overlay = revealed_so_far_overlay(scene, seen, at_start).astype(int)
+    assert (overlay[:, :10] == 100).all() and (overlay[:, 20:] == 100).all()  # neither is the pushes'
+    assert (overlay[:, 10:20] != 100).any(axis=-1).all()  # what the pushes revealed is tinted
 
 
 @pytest.fixture(scope="module")
