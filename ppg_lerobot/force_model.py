@@ -44,6 +44,19 @@ def closest_approach(pushes: np.ndarray, anchor: tuple[float, float] | None) -> 
     return np.linalg.norm(start + along[:, None] * direction, axis=1)
 
 
+def cells_of(
+    pushes: np.ndarray,
+    z_levels: tuple[float, ...],
+    radius_edges_m: tuple[float, ...],
+    anchor: tuple[float, float] | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(level, band) of each push (N, 5): its nearest insertion level and its band of closest approach."""
+    pushes = np.atleast_2d(np.asarray(pushes, dtype=np.float64))
+    level = np.abs(pushes[:, 2:3] - np.asarray(z_levels)[None]).argmin(axis=1)
+    band = np.searchsorted(radius_edges_m, closest_approach(pushes, anchor), side="right") - 1
+    return level, band
+
+
 @dataclass(frozen=True)
 class ForceModel:
     plant: str
@@ -56,9 +69,7 @@ class ForceModel:
 
     def predict(self, pushes: np.ndarray) -> np.ndarray:
         """(N,) predicted peak contact force (N) of pushes (N, 5)."""
-        pushes = np.atleast_2d(np.asarray(pushes, dtype=np.float64))
-        level = np.abs(pushes[:, 2:3] - np.asarray(self.z_levels)[None]).argmin(axis=1)
-        band = np.searchsorted(self.radius_edges_m, closest_approach(pushes, self.anchor), side="right") - 1
+        level, band = cells_of(pushes, self.z_levels, self.radius_edges_m, self.anchor)
         return np.asarray(self.force_n)[level, band]
 
     def save(self, path: str | Path) -> None:
@@ -95,8 +106,7 @@ def fit_force_model(
     anchor = plant_anchor(setup)
     edges = radius_edges_m if anchor is not None else (0.0,)
     levels = tuple(float(z) for z in setup.action_space.z_levels)
-    level = np.abs(pushes[:, 2:3] - np.asarray(levels)[None]).argmin(axis=1)
-    band = np.searchsorted(edges, closest_approach(pushes, anchor), side="right") - 1
+    level, band = cells_of(pushes, levels, edges, anchor)
     table = []
     for i in range(len(levels)):
         row = [

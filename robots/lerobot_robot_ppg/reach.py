@@ -32,7 +32,7 @@ from tqdm import tqdm
 from ppg_lerobot.actions import ActionSpace, Push
 from ppg_lerobot.arm import ArmCalibration, Envelope
 from ppg_lerobot.cli import user_errors_exit_cleanly
-from ppg_lerobot.plants import plant_setup
+from ppg_lerobot.plants import PlantSetup, plant_setup
 
 from .franka_arm import ArmFault, Dynamics, FrankaArm, import_franky
 
@@ -106,10 +106,15 @@ class CornerReading:
         )
 
 
+def allowed_setup(calibration: ArmCalibration) -> PlantSetup:
+    """The calibration's plant with the push region its envelope leaves."""
+    return calibration.restrict(plant_setup(calibration.plant))
+
+
 def corner_pushes(calibration: ArmCalibration) -> list[tuple[np.ndarray, np.ndarray]]:
     """(start, end) of the pushes that end at a corner of the push region, one along each edge, at every
     insertion level: the farthest the arm goes at each level."""
-    setup = calibration.restrict(plant_setup(calibration.plant))
+    setup = allowed_setup(calibration)
     region, length = setup.action_space.region, setup.action_space.max_length
     pushes = []
     for z in setup.action_space.z_levels:
@@ -175,7 +180,7 @@ def edge_sweeps(calibration: ArmCalibration) -> list[tuple[str, np.ndarray]]:
     """At every insertion level, along each side of the outer ring, every grid start on it in order: the
     one-cell pushes along the edge, one after another (each way the plant pushes: the vines go up the
     sides)."""
-    space = calibration.restrict(plant_setup(calibration.plant)).action_space
+    space = allowed_setup(calibration).action_space
     xs, ys = space.grid_x, space.grid_y
     sides = [  # (name, the ring's starts along it, the direction they go in)
         (f"y = {ys[0]:+.3f}", [(x, ys[0]) for x in xs], 0.0),
@@ -195,7 +200,7 @@ def edge_sweeps(calibration: ArmCalibration) -> list[tuple[str, np.ndarray]]:
 def edge_pushes(calibration: ArmCalibration) -> list[Push]:
     """At every insertion level, from every start on the outer ring, a one-cell push along the edge to
     the next start (the other way where the plant does not push that way, as the vines never push down)."""
-    space = calibration.restrict(plant_setup(calibration.plant)).action_space
+    space = allowed_setup(calibration).action_space
     starts = space.grid_starts()
     starts = starts[on_outer_ring(space, starts)]
     pushes = []
@@ -217,15 +222,14 @@ def sampled(pushes: list[Push], count: int, rng: np.random.Generator) -> list[Pu
 
 def interior_pushes(calibration: ArmCalibration, count: int, rng: np.random.Generator) -> list[Push]:
     """``count`` random grid pushes (each its feasible full length) from starts inside the ring."""
-    space = calibration.restrict(plant_setup(calibration.plant)).action_space
+    space = allowed_setup(calibration).action_space
     grid = space.grid()
     grid = grid[~on_outer_ring(space, grid[:, :2])]
     return [Push.from_array(grid[i]) for i in rng.integers(len(grid), size=count)]
 
 
-def push_motion(calibration: ArmCalibration, push: Push) -> tuple[str, np.ndarray]:
+def push_motion(calibration: ArmCalibration, setup: PlantSetup, push: Push) -> tuple[str, np.ndarray]:
     """A push's name and its waypoints (above the start, the start, the end, above the end)."""
-    setup = calibration.restrict(plant_setup(calibration.plant))
     what = f"push ({push.x:+.3f}, {push.y:+.3f}, {push.z:.3f}) at {math.degrees(push.theta):.0f} deg, {push.length * 100:.0f} cm"
     return what, calibration.primitive(push, setup)
 
@@ -271,7 +275,8 @@ def reach_motions(calibration: ArmCalibration, cfg: ReachCheckConfig) -> dict[st
         "interior pushes": interior_pushes(calibration, cfg.interior_pushes, rng),
     }
     motions = {"edge sweeps": [(name, sweep_motion(calibration, places)) for name, places in sweeps]}
-    motions.update({kind: [push_motion(calibration, p) for p in found] for kind, found in pushes.items()})
+    setup = allowed_setup(calibration)
+    motions.update({kind: [push_motion(calibration, setup, p) for p in found] for kind, found in pushes.items()})
     return motions
 
 
@@ -427,6 +432,4 @@ def main(cfg: ReachCheckConfig) -> None:
     if cfg.shrink:
         Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
         calibration.save(cfg.output)
-        print(
-            f"Wrote {cfg.output}; its push region: {calibration.restrict(plant_setup(calibration.plant)).action_space.region}"
-        )
+        print(f"Wrote {cfg.output}; its push region: {allowed_setup(calibration).action_space.region}")
