@@ -22,12 +22,18 @@ logger = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class TrainSettings:
-    steps: int = 2000
+    steps: int = 2000  # the cap, with early stopping
     batch_size: int = 32
     lr: float = 1e-3
     weight_decay: float = 1e-8
     eval_every: int = 200
     seed: int = 0
+    # Early stopping: stop after this many validations in a row without a better val AP; 0 never stops early
+    patience: int = 0
+
+    def __post_init__(self):
+        if self.patience < 0:
+            raise ValueError(f"train.patience must be 0 (no early stopping) or more validations, got {self.patience}")
 
 
 @dataclass
@@ -37,6 +43,19 @@ class TrainResult:
     train_seconds: float
     samples_per_second: float
     history: list[dict] = field(default_factory=list)
+    steps_run: int = 0
+    stopped_early: bool = False
+
+    @property
+    def plateaued(self) -> bool:
+        return plateaued(self.history, self.best_step)
+
+
+def plateaued(history: list[dict], best_step: int) -> bool:
+    """A run plateaued when its best val AP came before the last quarter of its validations: later ones
+    did not improve on it, so more steps would not have either (by this rule)."""
+    steps = [h["step"] for h in history]
+    return best_step in steps and steps.index(best_step) < 0.75 * len(steps)
 
 
 def predict_split(predict: Callable[[Crops], torch.Tensor], crops: Crops, expand, batch_size: int = 32) -> np.ndarray:
@@ -87,7 +106,7 @@ def train(
     best = TrainResult(-1.0, 0, 0.0, 0.0)
     best_state = None
     order = torch.randperm(n, generator=generator)
-    cursor, seen, train_time = 0, 0, 0.0
+    cursor, seen, train_time, since_best = 0, 0, 0.0, 0
     progress = tqdm(range(1, settings.steps + 1), desc=desc, unit="step")
     for step in progress:
         start = time.perf_counter()
@@ -107,9 +126,16 @@ def train(
             val_ap = split_average_precision(predict_split(policy.predict_revealed, val_crops, expand), val_crops)
             best.history.append({"step": step, "loss": loss.item(), "val_ap": val_ap, **parts})
             progress.set_postfix(loss=f"{loss.item():.3f}", val_ap=f"{val_ap:.3f}")
+            since_best += 1
             if val_ap > best.best_val_ap:
-                best.best_val_ap, best.best_step = val_ap, step
+                best.best_val_ap, best.best_step, since_best = val_ap, step, 0
                 best_state = copy.deepcopy(policy.state_dict())
+            if settings.patience and since_best >= settings.patience and step < settings.steps:
+                logger.info("%s: no better val AP in %d validations, stopped at step %d", desc, since_best, step)
+                best.stopped_early = True
+                break
+    best.steps_run = step
+    progress.close()
     policy.load_state_dict(best_state)
     policy.eval()
     best.train_seconds = train_time

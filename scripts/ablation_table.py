@@ -10,19 +10,16 @@ python scripts/ablation_table.py                   # the committed ones: pretrai
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from lerobot_policy_srpnet import PRETRAINED_DIR
-from ppg_experiments.ablation import ABLATIONS, ablation_table
+from ppg_experiments.ablation import ABLATIONS, ablation_table, by_column
+from ppg_experiments.generated_blocks import update_page
+from ppg_experiments.table1_campaign import RESULTS_DIR as CAMPAIGN_RUNS
+from ppg_experiments.table1_campaign import TAG, campaign_block
 
-RULE_ORDER = ("vines_all", "vines_5cm", "dracaena")
 COMMITTED_RUNS = PRETRAINED_DIR / "table1"  # the runs behind pretrained/README.md's Table 1
-
-
-def column_order(summary: dict) -> tuple:
-    """The paper's column order (vines_all, vines_5cm, Dracaena), each rule's network sizes by name."""
-    rule, preset = summary["rule"], summary["settings"]["model"].get("preset") or ""
-    return (RULE_ORDER.index(rule) if rule in RULE_ORDER else len(RULE_ORDER), rule, preset)
 
 
 def print_per_run_table(summaries: dict[str, list[dict]], heading: str, has: str, cell) -> None:
@@ -52,7 +49,26 @@ def paper_threshold_cell(result: dict) -> str:
     )
 
 
-def main() -> None:
+def campaign(parser, cells: list[dict], page: Path | None, check: bool) -> int:
+    """The campaign's Table 1, printed or in ``page``'s generated block."""
+    block = campaign_block(cells)
+    if not page:
+        print(block)
+        return 0
+    try:
+        up_to_date = update_page(page, block, TAG, check=check)
+    except (ValueError, FileNotFoundError) as err:
+        parser.exit(2, f"error: {err}\n")
+    print(f"{page}: Table 1 ({len(cells)} cells) {'up to date' if up_to_date else 'written'}")
+    if check and not up_to_date:
+        print(
+            f"{page}'s Table 1 differs from the committed cells: run scripts/ablation_table.py --campaign --page={page}"
+        )
+        return 1
+    return 0
+
+
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument(
         "runs",
@@ -60,18 +76,21 @@ def main() -> None:
         type=Path,
         help="ppg-srpnet-ablation output directories or their results.json files (default: the committed ones)",
     )
+    parser.add_argument(
+        "--campaign", action="store_true", help="the cells of ppg-table1-campaign (committed ones by default)"
+    )
+    parser.add_argument("--page", type=Path, help="with --campaign: write the table into this page's block")
+    parser.add_argument("--check", action="store_true", help="with --page: only compare; exit 1 when it differs")
     args = parser.parse_args()
-    runs = args.runs or sorted(COMMITTED_RUNS.glob("*.json"))
-    summaries: dict[str, list[dict]] = {}
-    for run in runs:
-        path = run / "results.json" if run.is_dir() else run
+    default = sorted((CAMPAIGN_RUNS if args.campaign else COMMITTED_RUNS).glob("*.json"))
+    runs = args.runs or default
+    paths = [run / "results.json" if run.is_dir() else run for run in runs]
+    for path in paths:
         if not path.is_file():
             parser.exit(2, f"error: {path} does not exist (give ppg-srpnet-ablation output directories)\n")
-        summary = json.loads(path.read_text())
-        preset = summary["settings"]["model"].get("preset")
-        column = f"{summary['rule']} ({preset})" if preset else summary["rule"]  # one column per rule and size
-        summaries.setdefault(column, []).append(summary)
-    summaries = dict(sorted(summaries.items(), key=lambda item: column_order(item[1][0])))
+    if args.campaign:
+        return campaign(parser, [json.loads(path.read_text()) for path in paths], args.page, args.check)
+    summaries = by_column([json.loads(path.read_text()) for path in paths])
     print(ablation_table(summaries))
     print_per_run_table(summaries, "val AP / best step / train s", "val_ap", val_ap_cell)
     print()
@@ -85,7 +104,8 @@ def main() -> None:
     for rule, runs in summaries.items():
         for summary in runs:
             print(f"{rule}: decoding the splits took {summary['decode_seconds']:.0f} s; settings {summary['settings']}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

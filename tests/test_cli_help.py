@@ -25,6 +25,7 @@ COMMANDS = [
     ("ppg-srpnet-ablation",),
     ("ppg-publish-policy",),
     ("ppg-benchmark",),
+    ("ppg-table1-campaign",),
     ("ppg-franka-calibrate",),
     ("ppg-franka-check-reach",),
     ("ppg-camera-capture",),

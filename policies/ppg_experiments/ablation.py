@@ -44,6 +44,19 @@ ABLATIONS: dict[str, tuple[str, dict]] = {
     "no_jitter": ("No colour jitter", {"color_jitter": 0.0}),
 }
 
+# The paper's Table 1 (test AP, %), by label rule and variant
+PAPER_TABLE1: dict[str, dict[str, float]] = {
+    "vines_all": dict(
+        full=46.3, no_action=30.2, no_height=46.9, no_rgb=33.4, no_image=28.4, no_flip=44.1, no_jitter=41.0
+    ),
+    "vines_5cm": dict(
+        full=54.4, no_action=43.5, no_height=49.1, no_rgb=46.4, no_image=35.2, no_flip=52.7, no_jitter=51.4
+    ),
+    "dracaena": dict(
+        full=44.2, no_action=28.4, no_height=40.6, no_rgb=28.7, no_image=10.5, no_flip=34.6, no_jitter=30.7
+    ),
+}
+
 
 @dataclass
 class AblationConfig:
@@ -103,6 +116,9 @@ def run_ablation(cfg: AblationConfig) -> dict:
             "val_ap": fit.best_val_ap,
             "test_ap": test_ap,
             "best_step": fit.best_step,
+            "steps_run": fit.steps_run,
+            "stopped_early": fit.stopped_early,
+            "plateaued": fit.plateaued,
             "val_f1_threshold": threshold,
             "val_at_paper_threshold": at_paper_threshold,
             "dtype": precision_name(policy.config.compute_dtype),
@@ -147,32 +163,71 @@ def _figure_pushes(crops, count: int) -> list[int]:
     return sorted(ranked[:: max(1, len(ranked) // count)][:count].tolist())
 
 
+RULE_ORDER = ("vines_all", "vines_5cm", "dracaena")  # the paper's columns
+
+
+def by_column(summaries: list[dict]) -> dict[str, list[dict]]:
+    """Runs grouped into Table 1's columns, one per label rule and network size, in the paper's order."""
+    columns: dict[str, list[dict]] = {}
+    for summary in summaries:
+        preset = summary["settings"]["model"].get("preset")
+        columns.setdefault(f"{summary['rule']} ({preset})" if preset else summary["rule"], []).append(summary)
+
+    def order(item):
+        rule, preset = item[1][0]["rule"], item[1][0]["settings"]["model"].get("preset") or ""
+        return (RULE_ORDER.index(rule) if rule in RULE_ORDER else len(RULE_ORDER), rule, preset)
+
+    return dict(sorted(columns.items(), key=order))
+
+
 def test_aps(runs: list[dict], name: str) -> list[float]:
     """The test AP (%) of one variant in each run (training seed) that trained it."""
     return [100 * run["results"][name]["test_ap"] for run in runs if name in run["results"]]
 
 
-def ap_cell(values: list[float]) -> str:
+def ap_cell(values: list[float], rate: float | None = None) -> str:
+    """Mean ± standard deviation over seeds, and with the test positive rate (%) that mean's multiple of it."""
     if not values:
         return "—"
-    if len(values) == 1:
-        return f"{values[0]:.1f}"
-    return f"{np.mean(values):.1f} ± {np.std(values, ddof=1):.1f}"
+    cell = f"{values[0]:.1f}" if len(values) == 1 else f"{np.mean(values):.1f} ± {np.std(values, ddof=1):.1f}"
+    return f"{cell} ({np.mean(values) / rate:.0f}x)" if rate else cell
 
 
-def ablation_table(summaries: dict[str, dict | list[dict]]) -> str:
+def test_rate(runs: list[dict]) -> float | None:
+    """The test split's positive pixel rate (%) of a rule's runs, the AP of a model that knows nothing."""
+    rates = {round(100 * r["test_positive_rate"], 6) for r in runs if "test_positive_rate" in r}
+    if len(rates) > 1:
+        raise ValueError(f"The runs of one column have different test splits (positive rates {sorted(rates)})")
+    return rates.pop() if rates else None
+
+
+def ablation_table(summaries: dict[str, dict | list[dict]], with_paper: bool = False) -> str:
     """The paper's Table 1 as markdown: test AP (%) per variant (rows) and label rule (columns). A rule
     may carry several runs (training seeds): its cells are then mean ± standard deviation over them, and
     a line per rule says whether the full model beats no-action and no-image beyond the seed spread (its
     worst seed above their best)."""
     runs = {rule: value if isinstance(value, list) else [value] for rule, value in summaries.items()}
     rules = list(runs)
-    lines = ["| Method | " + " | ".join(rules) + " |", "|---|" + "---|" * len(rules)]
+    rates = {rule: test_rate(runs[rule]) for rule in rules}
+    paper = {rule: PAPER_TABLE1.get(runs[rule][0]["rule"]) if with_paper else None for rule in rules}
+    heads = [f"{rule} | paper" if paper[rule] else rule for rule in rules]
+    lines = ["| Method | " + " | ".join(heads) + " |", "|---|" + "---|" * sum(1 + bool(p) for p in paper.values())]
     for name, (label, _) in ABLATIONS.items():
-        lines.append(f"| {label} | " + " | ".join(ap_cell(test_aps(runs[rule], name)) for rule in rules) + " |")
+        cells = []
+        for rule in rules:
+            cells.append(ap_cell(test_aps(runs[rule], name), rates[rule]))
+            cells += [f"{paper[rule][name]:.1f}"] if paper[rule] else []
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if any(rates.values()):
+        cells = [
+            f"{rates[rule]:.2f}" + (" | not given" if paper[rule] else "") if rates[rule] else "—" for rule in rules
+        ]
+        lines.append("| Test positive rate | " + " | ".join(cells) + " |")
     lines.append("")
     lines.append(
-        "Test AP in %, at the checkpoint of best validation AP; pushes (train/val/test): "
+        "Test AP in %, at the checkpoint of best validation AP (mean ± standard deviation where a column has "
+        "several seeds; in brackets its multiple of the test positive rate, the AP of a model that knows nothing); "
+        "pushes (train/val/test): "
         + "; ".join(
             f"{rule} {r[0]['pushes']['train']}/{r[0]['pushes']['val']}/{r[0]['pushes']['test']}"
             for rule, r in runs.items()

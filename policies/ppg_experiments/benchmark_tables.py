@@ -24,19 +24,19 @@ from .benchmark import (
     TILING,
 )
 from .benchmark_stats import final_areas, paired_differences
+from .generated_blocks import update_page
 from .results_markdown import differences_table
 
-# The README's blocks of tables, by name, and the committed run (in the policy's pretrained/) behind each
-COMMITTED_RUNS = {"": "benchmark_results.json", "dracaena-revisit": "benchmark_dracaena_revisit.json"}
+# The generated blocks of tables by name: the committed run behind each (in the policy's pretrained/), the
+# page it sits in (from the repository root), and whether it gives the paired differences too
+BLOCKS: dict[str, tuple[str, str, bool]] = {
+    "": ("benchmark_results.json", "docs/benchmark.md", True),
+    "dracaena-revisit": ("benchmark_dracaena_revisit.json", "docs/benchmark.md", True),
+    "headline": ("benchmark_results.json", "README.md", False),  # the areas alone
+}
 
 
-def markers(block: str = "") -> tuple[str, str]:
-    """The lines that open and close a README block of tables (``block`` "" is the main one)."""
-    name = f" {block}" if block else ""
-    return f"<!-- benchmark-tables{name}: begin -->", f"<!-- benchmark-tables{name}: end -->"
-
-
-BEGIN, END = markers()
+TAG = "benchmark-tables"
 COLUMNS = {
     SRPNET: "PPG w/ SRPNet",
     SRPNET_EXPECTED: "PPG w/ SRPNet, expected area",
@@ -93,27 +93,16 @@ def run_description(summary: dict) -> str:
     )
 
 
-def readme_block(summary: dict, block: str = "") -> str:
-    begin, end = markers(block)
-    differences = summary.get("paired_differences") or paired_differences(summary["trials"], COMPARED_WITH)
-    lines = [begin, "", run_description(summary), "", *areas_table(summary), "", *differences_table(differences), end]
+def readme_block(summary: dict, with_differences: bool = True) -> str:
+    lines = [run_description(summary), "", *areas_table(summary)]
+    if with_differences:
+        differences = summary.get("paired_differences") or paired_differences(summary["trials"], COMPARED_WITH)
+        lines += ["", *differences_table(differences)]
     return "\n".join(lines)
 
 
-def with_block(readme: str, text: str, block: str = "") -> str:
-    """``readme`` with the text between ``block``'s markers (inclusive) replaced by ``text``."""
-    begin, end = markers(block)
-    start, stop = readme.find(begin), readme.find(end)
-    if start < 0 or stop < start:
-        raise ValueError(f"The README has no benchmark tables block: add the lines {begin!r} and {end!r} where they go")
-    return readme[:start] + text + readme[stop + len(end) :]
-
-
 def update_readme(readme_path: Path, summary: dict, check: bool = False, block: str = "") -> bool:
-    """Write the tables into the README's ``block`` (or, with ``check``, only compare); True when it was
+    """Write the tables into the page's ``block`` (or, with ``check``, only compare); True when it was
     up to date."""
-    readme = readme_path.read_text()
-    updated = with_block(readme, readme_block(summary, block), block)
-    if not check and updated != readme:
-        readme_path.write_text(updated)
-    return updated == readme
+    with_differences = BLOCKS[block][2] if block in BLOCKS else True
+    return update_page(readme_path, readme_block(summary, with_differences), TAG, block, check)

@@ -133,3 +133,9 @@ def test_table_1_over_training_seeds_gives_mean_and_spread_and_says_what_separat
     assert "| SRPNet (full) | 32.0 ± 2.8 |" in split
     single = ablation_table({"dracaena": run(0, 0.4, 0.3, 0.2)})
     assert "| SRPNet (full) | 40.0 |" in single and "training seeds" not in single
+    # beside the paper's figures, with the test positive rate and each AP's multiple of it
+    rated = ablation_table(
+        {"dracaena": {**run(0, 0.4, 0.3, 0.2), "rule": "dracaena", "test_positive_rate": 0.008}}, True
+    )
+    assert "| Method | dracaena | paper |" in rated and "| SRPNet (full) | 40.0 (50x) | 44.2 |" in rated
+    assert "| Test positive rate | 0.80 | not given |" in rated and "| No height map | — | 40.6 |" in rated

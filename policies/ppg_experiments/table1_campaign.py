@@ -1,0 +1,227 @@
+"""``ppg-table1-campaign``: Table 1 over several sessions. It verifies (or regenerates) the paper-size
+datasets, then trains only the cells whose committed result file is missing, one ``ppg-srpnet-ablation``
+run per label rule x variant x training seed, each to a plateau (early stopping on val AP under a cap), and
+writes each cell's result into ``pretrained/table1/campaign/`` the moment it finishes, ready to commit.
+
+    ppg-table1-campaign                                    # every missing cell, a cell per core
+    ppg-table1-campaign --rules='[dracaena]' --dry_run=true   # which cells are there and which are missing
+    ppg-table1-campaign --stop_after_min=120               # start no new cell after two hours
+
+A killed campaign leaves no result file half-written (each is written whole, then renamed into place); the
+cell it cut is trained again next time.
+"""
+
+import json
+import logging
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import draccus
+from lerobot_policy_srpnet import PRETRAINED_DIR
+from ppg_datasets.dataset_plans import PLANS
+
+from ppg_lerobot.cli import user_errors_exit_cleanly
+from ppg_lerobot.training import TrainSettings
+
+from .ablation import ABLATIONS, ablation_table, by_column
+from .experiment import ModelArgs
+
+logger = logging.getLogger(__name__)
+
+PLAN = "paper"
+MAIN_VARIANTS = ("full", "no_action", "no_image")  # the rows that need several seeds to compare
+RESULTS_DIR = PRETRAINED_DIR / "table1" / "campaign"  # committed, one file per cell
+TAG = "table1-campaign"  # the generated block of docs/training.md (scripts/ablation_table.py --campaign)
+
+
+@dataclass
+class CampaignConfig:
+    rules: list[str] = field(default_factory=lambda: [r for p in PLANS[PLAN] for r in p.rules])
+    # The network size validation favoured per rule: the 200 px crop for the vines (pretrained/README.md)
+    presets: dict[str, str] = field(
+        default_factory=lambda: {"vines_all": "cpu_200px", "vines_5cm": "cpu_200px", "dracaena": "cpu"}
+    )
+    seeds: int = 3  # training seeds 0.. of full, no action and no image
+    other_seeds: int = 1  # of the other ablations (no RGB, no height, no flips, no jitter)
+    # Every cell trains so, to a plateau: stopped after `patience` validations without a better val AP,
+    # at most `steps`; the seed is the cell's
+    train: TrainSettings = field(default_factory=lambda: TrainSettings(steps=6000, eval_every=200, patience=5))
+    model: ModelArgs = field(default_factory=ModelArgs)  # overrides on top of the rule's preset (tests: tiny)
+    jobs: int = 0  # cells trained at a time, one thread each; 0: one per core
+    stop_after_min: float = 0.0  # start no new cell after this many minutes; 0: no limit
+    verify_datasets: bool = True  # run ppg-regenerate-datasets first (verifies, or makes what is missing)
+    data_root: str | None = None  # default: $HF_LEROBOT_HOME/ppg_lerobot, where ppg-regenerate-datasets puts them
+    results_dir: str | None = None  # default: policies/lerobot_policy_srpnet/pretrained/table1/campaign
+    work_dir: str = "outputs/table1"  # each cell's run (checkpoint, log)
+    bin_dir: str | None = None  # where ppg-srpnet-ablation is; default: beside this Python
+    dry_run: bool = False  # only list the cells, done and missing
+
+    def __post_init__(self):
+        known = [r for p in PLANS[PLAN] for r in p.rules]
+        if unknown := sorted(set(self.rules) - set(known)):
+            raise ValueError(f"Unknown rules {unknown}: give some of {known}")
+        if missing := sorted(set(self.rules) - set(self.presets)):
+            raise ValueError(f"No network size for {missing}: add --presets='{{{missing[0]}: cpu}}'")
+        if self.seeds < 1 or self.other_seeds < 0 or self.train.patience < 1:
+            raise ValueError("Give --seeds >= 1, --other_seeds >= 0 and --train.patience >= 1 (a plateau to stop at)")
+
+    def cell_settings(self, cell: "Cell") -> dict:
+        """What a cell is trained with, as ppg-srpnet-ablation records it in results.json's ``settings``."""
+        model = {**self.model.overrides(), "preset": cell.preset}
+        return {"train": asdict(replace(self.train, seed=cell.seed)), "model": model}
+
+
+@dataclass(frozen=True)
+class Cell:
+    rule: str
+    variant: str
+    seed: int
+    preset: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.rule}_{self.preset}_{self.variant}_seed{self.seed}"
+
+
+def planned_cells(cfg: CampaignConfig) -> list[Cell]:
+    """Every cell of the table: full, no action and no image first, every seed of them (the comparison
+    the seeds are for), then the other ablations."""
+    cells = []
+    for variant in ABLATIONS:
+        seeds = cfg.seeds if variant in MAIN_VARIANTS else cfg.other_seeds
+        cells += [Cell(r, variant, s, cfg.presets[r]) for s in range(seeds) for r in cfg.rules]
+    return sorted(cells, key=lambda c: (c.variant not in MAIN_VARIANTS, c.seed))
+
+
+def is_done(cell: Cell, results_dir: Path, cfg: CampaignConfig) -> bool:
+    """The cell's committed result exists and was trained as this campaign trains."""
+    path = results_dir / f"{cell.name}.json"
+    return path.is_file() and json.loads(path.read_text())["settings"] == cfg.cell_settings(cell)
+
+
+def write_whole(path: Path, text: str) -> None:
+    """``text`` at ``path``, or nothing there: written beside it, then renamed into place."""
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(text)
+    os.replace(partial, path)
+
+
+def dataset_of(rule: str) -> str:
+    return next(p.labelled_name(PLAN, rule) for p in PLANS[PLAN] if rule in p.rules)
+
+
+def train_cell(cell: Cell, cfg: CampaignConfig, data_root: Path, results_dir: Path, bin_dir: Path) -> dict:
+    """One ppg-srpnet-ablation run of one variant; its results.json, with the wall time, into results_dir."""
+    out = Path(cfg.work_dir) / cell.name
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").unlink(missing_ok=True)  # a killed run's leftovers are not this run's
+    dataset = dataset_of(cell.rule)
+    settings = cfg.cell_settings(cell)
+    flags = [f"--{group}.{k}={json.dumps(v)}" for group, values in settings.items() for k, v in values.items()]
+    command = [
+        str(bin_dir / "ppg-srpnet-ablation"),
+        f"--dataset.root={data_root / dataset}",
+        f"--dataset.repo_id=ppg_lerobot/{dataset}",
+        f"--output_dir={out}",
+        f"--variants=[{cell.variant}]",
+        *flags,
+        "--threads=1",
+        "--figure_pushes=0",
+    ]
+    start = time.perf_counter()
+    with open(out.with_suffix(".log"), "w") as log:
+        done = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"{cell.name}: ppg-srpnet-ablation exited {done.returncode}; see {out.with_suffix('.log')}")
+    summary = json.loads((out / "results.json").read_text())
+    summary["campaign"] = {"cell": asdict(cell), "wall_seconds": time.perf_counter() - start}
+    write_whole(results_dir / f"{cell.name}.json", json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def cell_line(cell: Cell, summary: dict) -> str:
+    result = summary["results"][cell.variant]
+    return (
+        f"{cell.name}: val AP {100 * result['val_ap']:.1f}, test AP {100 * result['test_ap']:.1f}, "
+        f"best step {result['best_step']} of {result['steps_run']}, "
+        f"{'plateaued' if result['plateaued'] else 'not plateaued'}, {summary['campaign']['wall_seconds'] / 60:.1f} min"
+    )
+
+
+def campaign_block(summaries: list[dict]) -> str:
+    """Table 1 from the campaign's cells, beside the paper's, then a row per cell: how it trained."""
+    if not summaries:
+        return "No cell of the campaign is committed yet: run `ppg-table1-campaign`."
+    lines = [ablation_table(by_column(summaries), with_paper=True), "Each cell's run:", ""]
+    lines += [
+        "| cell | steps | best step | val AP | test AP | plateaued | wall (min) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for summary in summaries:
+        cell = Cell(**summary["campaign"]["cell"])
+        result = summary["results"][cell.variant]
+        lines.append(
+            f"| {cell.name} | {result['steps_run']} | {result['best_step']} | {100 * result['val_ap']:.1f} | "
+            f"{100 * result['test_ap']:.1f} | {'yes' if result['plateaued'] else 'no'} | "
+            f"{summary['campaign']['wall_seconds'] / 60:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def run_campaign(cfg: CampaignConfig) -> list[Cell]:
+    """Train the missing cells; the cells left missing (none when the table is complete)."""
+    results_dir = Path(cfg.results_dir) if cfg.results_dir else RESULTS_DIR
+    home = Path(os.environ.get("HF_LEROBOT_HOME", Path.home() / ".cache" / "huggingface" / "lerobot"))
+    data_root = Path(cfg.data_root) if cfg.data_root else home / "ppg_lerobot"
+    bin_dir = Path(cfg.bin_dir) if cfg.bin_dir else Path(sys.executable).parent
+    cells = planned_cells(cfg)
+    missing = [c for c in cells if not is_done(c, results_dir, cfg)]
+    print(f"Table 1: {len(cells) - len(missing)} of {len(cells)} cells done; {len(missing)} to train")
+    if cfg.dry_run:
+        for cell in cells:
+            print(f"  {cell.name}: {'missing' if cell in missing else 'done'}")
+        return missing
+    if not missing:
+        return []
+    if cfg.verify_datasets:
+        plants = sorted({p.plant for p in PLANS[PLAN] for c in missing if c.rule in p.rules})
+        regenerate = [str(bin_dir / "ppg-regenerate-datasets"), f"--plants=[{', '.join(plants)}]"]
+        if cfg.data_root:
+            regenerate.append(f"--root={data_root}")
+        subprocess.run(regenerate, check=True)
+    results_dir.mkdir(parents=True, exist_ok=True)
+    start, jobs = time.monotonic(), cfg.jobs or os.cpu_count() or 1
+    queue, running, finished = list(missing), {}, 0
+    with ThreadPoolExecutor(jobs) as pool:
+        while queue or running:
+            out_of_time = cfg.stop_after_min and time.monotonic() - start > 60 * cfg.stop_after_min
+            while queue and len(running) < jobs and not out_of_time:
+                cell = queue.pop(0)
+                print(f"[{finished + len(running) + 1}/{len(missing)}] {cell.name}: training", flush=True)
+                running[pool.submit(train_cell, cell, cfg, data_root, results_dir, bin_dir)] = cell
+            if not running:
+                break
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                cell, finished = running.pop(future), finished + 1
+                print(f"[{finished}/{len(missing)}] {cell_line(cell, future.result())}", flush=True)
+    left = [c for c in missing if not is_done(c, results_dir, cfg)]
+    if left:
+        print(f"{len(left)} cells left for the next run (--stop_after_min={cfg.stop_after_min:g})")
+    return left
+
+
+@user_errors_exit_cleanly
+@draccus.wrap()
+def main(cfg: CampaignConfig) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
+    run_campaign(cfg)
+
+
+if __name__ == "__main__":
+    main()
