@@ -251,7 +251,7 @@ class ArmCalibration:
     def load(cls, path: str | Path) -> ArmCalibration:
         path = Path(path)
         if not path.is_file():
-            raise FileNotFoundError(f"Arm calibration file {path} does not exist; see robots/README.md")
+            raise FileNotFoundError(f"Arm calibration file {path} does not exist; see docs/franka.md")
         try:
             return cls.from_dict(json.loads(path.read_text()))
         except json.JSONDecodeError as err:

@@ -3,7 +3,7 @@ arm reports), manipulability, and joint swings out of proportion to a tool move.
 
 A motion started while franky-sim's arm still coasts after a lost connection swings its joints into
 another configuration (a commanded joint outside its range), while the tool tip still reaches its
-targets; later motions then miss by centimetres (robots/README.md, "Recovering from a fault").
+targets; later motions then miss by centimetres (docs/franka.md, "Recovering from a fault").
 """
 
 from __future__ import annotations

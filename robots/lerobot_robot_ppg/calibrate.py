@@ -1,4 +1,4 @@
-"""Calibration commands of the Franka set-up (see robots/README.md for the procedure).
+"""Calibration commands of the Franka set-up (see docs/franka.md for the procedure).
 
 - ``ppg-franka-calibrate``: workspace frame <-> robot base, from the tool tip touching marks of known
   workspace coordinates on the board (vines) or the ground (Dracaena); writes the calibration file.

@@ -17,7 +17,7 @@ class PPGFrankaRobotConfig(PPGRobotConfig):
     """A Franka arm (franky-control) with an RGB-D camera: one action is one push, as on ``ppg_sim``.
 
     ``calibration_path`` is the set-up's calibration file (``ppg_lerobot.arm``): workspace frame <-> robot
-    base, the safety envelope, the home position and the camera pose. See robots/README.md.
+    base, the safety envelope, the home position and the camera pose. See docs/franka.md.
     """
 
     robot_ip: str = "172.16.0.2"
@@ -41,7 +41,7 @@ class PPGFrankaRobotConfig(PPGRobotConfig):
     def __post_init__(self):
         super().__post_init__()
         if not self.calibration_path:
-            raise ValueError("The Franka robot needs --robot.calibration_path=<calibration JSON>; see robots/README.md")
+            raise ValueError("The Franka robot needs --robot.calibration_path=<calibration JSON>; see docs/franka.md")
         plant_setup(self.plant, self.excluded_rect)
         if not 0.0 < self.push_speed_factor <= 1.0:
             raise ValueError(f"push_speed_factor must be in (0, 1], got {self.push_speed_factor}")

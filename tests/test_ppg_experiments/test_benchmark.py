@@ -22,7 +22,7 @@ def test_the_committed_checkpoints_load_for_both_plants():
         assert sum(p.numel() for p in policy.parameters()) * 4 < 20e6
 
 
-def test_the_readme_benchmark_tables_are_the_committed_run():
+def test_the_docs_benchmark_tables_are_the_committed_runs():
     from lerobot_policy_srpnet import PRETRAINED_DIR
 
     committed = json.loads((PRETRAINED_DIR / "benchmark_results.json").read_text())
@@ -31,9 +31,9 @@ def test_the_readme_benchmark_tables_are_the_committed_run():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-def readme_command(start: str) -> list[str]:
-    """The README's fenced shell command that starts with ``start``, as argv (continuation lines joined)."""
-    text = (PROJECT / "README.md").read_text()
+def docs_command(start: str) -> list[str]:
+    """docs/benchmark.md's fenced shell command that starts with ``start``, as argv (continuation lines joined)."""
+    text = (PROJECT / "docs" / "benchmark.md").read_text()
     at = text.index(start)
     lines = []
     for line in text[at:].splitlines():
@@ -43,12 +43,12 @@ def readme_command(start: str) -> list[str]:
     return shlex.split(" ".join(lines))
 
 
-def test_the_readme_benchmark_command_reproduces_the_committed_run():
+def test_the_docs_benchmark_command_reproduces_the_committed_run():
     import draccus
     from lerobot_policy_srpnet import PRETRAINED_DIR
     from ppg_experiments.benchmark import BenchmarkConfig
 
-    argv = readme_command("ppg-benchmark --output_dir=outputs/benchmark_paper")
+    argv = docs_command("ppg-benchmark --output_dir=outputs/benchmark_paper")
     config = draccus.encode(draccus.parse(BenchmarkConfig, args=argv[1:]))
     committed = json.loads((PRETRAINED_DIR / "benchmark_results.json").read_text())["config"]
     committed.setdefault("revisit_discount", 1.0)  # the run predates the discount: every method planned with 1
@@ -331,7 +331,7 @@ def test_ppg_benchmark_writes_the_tables_and_curves(tmp_path, tiny_vines_checkpo
     readme = tmp_path / "README.md"
     readme.write_text("# x\n\n<!-- benchmark-tables: begin -->\nold\n<!-- benchmark-tables: end -->\n\nrest\n")
     script = str(PROJECT / "scripts" / "benchmark_tables.py")
-    tables = ["python", script, f"--results={out / 'results.json'}", f"--readme={readme}"]
+    tables = ["python", script, f"--results={out / 'results.json'}", f"--page={readme}"]
     assert run_command(*tables, "--check").returncode == 1  # out of date
     assert run_command(*tables).returncode == 0 and run_command(*tables, "--check").returncode == 0
     written = readme.read_text()

@@ -1,5 +1,5 @@
-"""The figures that README prose quotes come from committed results: every ``mean [low, high]`` in README.md
-or pretrained/README.md is one that the committed ppg-benchmark runs give: a method's final area, or a
+"""The figures that the docs' prose quotes come from committed results: every ``mean [low, high]`` in
+README.md, docs/ or pretrained/README.md is one that the committed ppg-benchmark runs give: a method's final area, or a
 paired difference within a run or between two runs on their common seeds (as
 scripts/compare_benchmark_runs.py pairs them)."""
 
@@ -52,13 +52,24 @@ def derivable_differences() -> set[tuple[float, float, float]]:
     return found
 
 
-@pytest.mark.parametrize("readme", ["README.md", "policies/lerobot_policy_srpnet/pretrained/README.md"])
-def test_every_figure_with_a_ci_quoted_in_prose_comes_from_a_committed_run(readme):
-    prose = GENERATED.sub("", (PROJECT / readme).read_text())  # the generated blocks are checked elsewhere
-    quoted = {tuple(float(v) for v in match) for match in QUOTED.findall(prose)}
-    assert quoted, f"no paired differences quoted in {readme}?"
-    unknown = sorted(quoted - derivable_differences())
-    assert not unknown, f"{readme} quotes figures no committed run gives: {unknown}"
+PAGES = ["README.md", *sorted(f"docs/{p.name}" for p in (PROJECT / "docs").glob("*.md"))]
+PAGES.append("policies/lerobot_policy_srpnet/pretrained/README.md")
+
+
+def quoted_figures(page: str) -> set[tuple[float, float, float]]:
+    prose = GENERATED.sub("", (PROJECT / page).read_text())  # the generated blocks are checked elsewhere
+    return {tuple(float(v) for v in match) for match in QUOTED.findall(prose)}
+
+
+def test_the_pages_that_discuss_results_quote_figures():
+    for page in ("docs/benchmark.md", "policies/lerobot_policy_srpnet/pretrained/README.md"):
+        assert quoted_figures(page), f"no paired differences quoted in {page}? (the pattern may have gone stale)"
+
+
+@pytest.mark.parametrize("page", PAGES)
+def test_every_figure_with_a_ci_quoted_in_prose_comes_from_a_committed_run(page):
+    unknown = sorted(quoted_figures(page) - derivable_differences())
+    assert not unknown, f"{page} quotes figures no committed run gives: {unknown}"
 
 
 PRETRAINED_README = PRETRAINED_DIR / "README.md"

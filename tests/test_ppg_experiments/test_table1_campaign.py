@@ -99,3 +99,8 @@ def test_the_campaign_trains_each_missing_cell_once_and_writes_its_result_whole(
     assert "| SRPNet (full) |" in written and "| 46.3 |" in written  # ours beside the paper's
     assert all(f"| vines_all_cpu_200px_{v}_seed0 |" in written for v in ("full", "no_action", "no_image"))
 
+
+def test_the_training_docs_table_1_is_the_committed_cells():
+    script = PROJECT / "scripts" / "ablation_table.py"
+    result = run_command("python", str(script), "--campaign", f"--page={PROJECT / 'docs' / 'training.md'}", "--check")
+    assert result.returncode == 0, result.stdout + result.stderr
