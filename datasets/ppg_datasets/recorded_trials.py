@@ -72,7 +72,7 @@ def warn_incomplete(incomplete: list[dict], root: Path) -> None:
         logger.warning(
             "WARNING: the trial on scene seed %g (frames %d-%d of %s) has %d pushes and no end-of-trial frame: "
             "the recording stopped before it finished. Its pushes are labelled. Next time end episodes by trials "
-            "(README: press n when ppg_random_push logs a trial done, or record with ppg-regenerate-datasets)",
+            "(docs/recording.md: press n when ppg_random_push logs a trial done, or record with ppg-regenerate-datasets)",
             trial["scene_seed"],
             trial["source_frames"][0],
             trial["source_frames"][1] - 1,

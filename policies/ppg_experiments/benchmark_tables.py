@@ -1,8 +1,8 @@
-"""The README's benchmark tables, generated from a ``ppg-benchmark`` results.json (the committed one is
+"""The docs' benchmark tables, generated from a ``ppg-benchmark`` results.json (the committed one is
 ``policies/lerobot_policy_srpnet/pretrained/benchmark_results.json``), so that the tables and the run
 behind them cannot drift apart.
 
-    python scripts/benchmark_tables.py --results=<results.json> --readme=README.md [--check]
+    python scripts/benchmark_tables.py --results=<results.json> --page=docs/benchmark.md [--check]
 """
 
 from __future__ import annotations
