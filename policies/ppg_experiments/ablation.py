@@ -243,7 +243,8 @@ def ablation_table(summaries: dict[str, dict | list[dict]], with_paper: bool = F
             values = test_aps(rule_runs, other)
             if values:
                 beyond = min(full) > max(values)
-                verdicts.append(f"full {'beats' if beyond else 'does not beat'} {other} beyond the seed spread")
+                counts = "" if len(values) == len(full) else f" ({len(full)} seeds against {len(values)})"
+                verdicts.append(f"full {'beats' if beyond else 'does not beat'} {other} beyond the seed spread{counts}")
         lines.append(f"{rule}: {len(seeds)} training seeds {seeds}; " + "; ".join(verdicts))
     return "\n".join(lines) + "\n"
 

@@ -130,6 +130,10 @@ def test_table_1_over_training_seeds_gives_mean_and_spread_and_says_what_separat
     rest = {**run(0, 0, 0, 0), "results": {"no_flip": {"test_ap": 0.25}}}  # seed 0's other variants, run apart
     split = ablation_table({"vines_all": [run(0, 0.30, 0.20, 0.10), rest, run(1, 0.34, 0.27, 0.12)]})
     assert "2 training seeds [0, 1]" in split and "| No left/right flips | 25.0 |" in split
+    uneven = ablation_table(
+        {"vines_all": [run(0, 0.30, 0.20, 0.10), {**run(1, 0.34, 0, 0), "results": {"full": {"test_ap": 0.34}}}]}
+    )
+    assert "full beats no_action beyond the seed spread (2 seeds against 1)" in uneven
     assert "| SRPNet (full) | 32.0 ± 2.8 |" in split
     single = ablation_table({"dracaena": run(0, 0.4, 0.3, 0.2)})
     assert "| SRPNet (full) | 40.0 |" in single and "training seeds" not in single
