@@ -331,7 +331,8 @@ def here() -> str:
     return f"{machine['cpu']} {machine['cpu_flags']}"
 
 
-def _default_root() -> Path:
+def default_root() -> Path:
+    """Where the paper-size datasets go: LeRobot's default home, under the project's repo owner."""
     from lerobot.utils.constants import HF_LEROBOT_HOME
 
     return Path(HF_LEROBOT_HOME) / REPO_OWNER
@@ -344,7 +345,7 @@ def main(cfg: RegenerateConfig) -> None:
     if cfg.workers < 0:
         raise ValueError(f"--workers must be 0 (one per core) or more, got {cfg.workers}")
     signal.signal(signal.SIGTERM, _interrupt)  # as Ctrl-C: the jobs' commands are stopped too
-    root = Path(cfg.root) if cfg.root else _default_root()
+    root = Path(cfg.root) if cfg.root else default_root()
     manifest_path = Path(cfg.manifest) if cfg.manifest else MANIFESTS / f"{cfg.plan}.json"
     manifest = load_manifest(manifest_path)
     regeneration = Regeneration(cfg, root, Path(cfg.bin_dir) if cfg.bin_dir else Path(sys.executable).parent)

@@ -24,6 +24,7 @@ from pathlib import Path
 import draccus
 from lerobot_policy_srpnet import PRETRAINED_DIR
 from ppg_datasets.dataset_plans import PLANS
+from ppg_datasets.regenerate import default_root
 
 from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.training import TrainSettings
@@ -176,8 +177,7 @@ def campaign_block(summaries: list[dict]) -> str:
 def run_campaign(cfg: CampaignConfig) -> list[Cell]:
     """Train the missing cells; the cells left missing (none when the table is complete)."""
     results_dir = Path(cfg.results_dir) if cfg.results_dir else RESULTS_DIR
-    home = Path(os.environ.get("HF_LEROBOT_HOME", Path.home() / ".cache" / "huggingface" / "lerobot"))
-    data_root = Path(cfg.data_root) if cfg.data_root else home / "ppg_lerobot"
+    data_root = Path(cfg.data_root) if cfg.data_root else default_root()
     bin_dir = Path(cfg.bin_dir) if cfg.bin_dir else Path(sys.executable).parent
     cells = planned_cells(cfg)
     missing = [c for c in cells if not is_done(c, results_dir, cfg)]
