@@ -200,20 +200,25 @@ class NetworkScorer:
         return decoder.crop_maps(decoder.encode(images))
 
 
+def common_crop_size(models: list[RevealScorer], what: str) -> int:
+    """The one crop size that models scoring the same crops share."""
+    sizes = {model.crop_size for model in models}
+    if len(sizes) != 1:
+        raise ValueError(f"{what} models of one crop size; got sizes {sorted(sizes)}")
+    return sizes.pop()
+
+
 class BlendedScorer:
     """The weighted sum of several models' scores over the same crops, e.g. SRPNet shrunk toward its
     image-blind model: the argmax over hundreds of pushes finds one model's over-predictions (the
     optimizer's curse), which a second model with other errors tempers."""
 
     def __init__(self, models: list[RevealScorer], weights: list[float]):
-        sizes = {model.crop_size for model in models}
-        if len(sizes) != 1 or len(weights) != len(models):
-            raise ValueError(
-                f"Blend models of one crop size with one weight each; got sizes {sorted(sizes)}, {weights}"
-            )
+        if len(weights) != len(models):
+            raise ValueError(f"Blend models with one weight each; got {len(models)} models and weights {weights}")
         if min(weights) < 0 or sum(weights) <= 0:
             raise ValueError(f"Blend weights must be non-negative, not all 0; got {weights}")
-        self.models, self.weights, self.crop_size = models, weights, sizes.pop()
+        self.models, self.weights, self.crop_size = models, weights, common_crop_size(models, "Blend")
 
     def prepare(self, state: MapState) -> list:
         return [model.prepare(state) for model in self.models]
@@ -221,6 +226,30 @@ class BlendedScorer:
     def count(self, prepared: list, actions: torch.Tensor, counted: torch.Tensor) -> torch.Tensor:
         parts = zip(self.models, prepared, self.weights, strict=True)
         return sum(weight * model.count(p, actions, counted) for model, p, weight in parts if weight)
+
+
+class EnsembleScorer:
+    """Pessimism against the optimizer's curse: the members' mean score minus ``pessimism`` standard
+    deviations of their scores (at least 0). Members trained apart (other seeds, other resamples) agree
+    where the data taught them and disagree where one over-predicts, and the argmax over hundreds of
+    pushes seeks exactly those; a lower bound stops it winning by one member's error."""
+
+    def __init__(self, models: list[RevealScorer], pessimism: float = 1.0):
+        if len(models) < 2:
+            raise ValueError(f"An ensemble needs at least 2 members to disagree, got {len(models)}")
+        if not pessimism >= 0:
+            raise ValueError(f"pessimism must be 0 or more (0: the members' mean), got {pessimism}")
+        self.models, self.pessimism, self.crop_size = models, pessimism, common_crop_size(models, "Ensemble")
+
+    def prepare(self, state: MapState) -> list:
+        return [model.prepare(state) for model in self.models]
+
+    def count(self, prepared: list, actions: torch.Tensor, counted: torch.Tensor) -> torch.Tensor:
+        scores = torch.stack(
+            [m.count(p, actions, counted).double() for m, p in zip(self.models, prepared, strict=True)]
+        )
+        lower = scores.mean(dim=0) - self.pessimism * scores.std(dim=0, correction=1)
+        return lower.clamp(min=0.0)
 
 
 @dataclass

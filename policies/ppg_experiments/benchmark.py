@@ -28,7 +28,7 @@ from ppg_lerobot.baselines import baseline_chooser, baseline_names
 from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.planner import PushChooser, RevisitDiscount
 from ppg_lerobot.plants import get_plant, plant_setup
-from ppg_lerobot.scorers import BlendedScorer
+from ppg_lerobot.scorers import BlendedScorer, EnsembleScorer
 from ppg_lerobot.sim import SimConfig
 from ppg_lerobot.trials import Setting, TrialRunner, TrialStep
 from ppg_lerobot.visualize import plot_calibration, plot_revealed_curves, save_trial_rerun, save_trial_strip
@@ -52,6 +52,7 @@ SRPNET_EXPECTED = "srpnet_expected"  # the same network, a push scored by its ex
 SRPNET_PRIOR = "srpnet_prior"  # its scores blended with the image-blind SRPNet's (prior_weight of them)
 SRPNET_FEEDBACK = "srpnet_feedback"  # its revisit discount learned from the trial (revisit_from_trial)
 SRPNET_GENTLE = "srpnet_gentle"  # no push predicted to press the plant harder than force_budget_n
+SRPNET_ENSEMBLE = "srpnet_ensemble"  # its scores' lower bound over it and ensemble_checkpoints (pessimism)
 # srpnet and srpnet_no_image score a push by the paper's thresholded count; srpnet_expected by the sum
 # of the predicted probabilities (SRPNetConfig.scoring)
 SCORING_OF = {
@@ -61,13 +62,17 @@ SCORING_OF = {
     SRPNET_PRIOR: "count",
     SRPNET_FEEDBACK: "count",
     SRPNET_GENTLE: "count",
+    SRPNET_ENSEMBLE: "count",
 }
 # the full SRPNet's checkpoint, planned otherwise
-SRPNET_VARIANTS = (SRPNET_EXPECTED, SRPNET_PRIOR, SRPNET_FEEDBACK, SRPNET_GENTLE)
+SRPNET_VARIANTS = (SRPNET_EXPECTED, SRPNET_PRIOR, SRPNET_FEEDBACK, SRPNET_GENTLE, SRPNET_ENSEMBLE)
 BENCHMARK_METHODS = (SRPNET, *SRPNET_VARIANTS, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
-CANDIDATES = (SRPNET_FEEDBACK, SRPNET_GENTLE)  # run on request
+CANDIDATES = (SRPNET_FEEDBACK, SRPNET_GENTLE, SRPNET_ENSEMBLE)  # run on request
 DEFAULT_METHODS = tuple(m for m in BENCHMARK_METHODS if m not in CANDIDATES)
-SINGLE_STEP_METHODS = DEFAULT_METHODS  # a first push has no trial to learn from: feedback is srpnet there
+SINGLE_STEP_METHODS = (
+    *DEFAULT_METHODS,
+    SRPNET_ENSEMBLE,
+)  # a first push has no trial to learn from: feedback is srpnet there
 EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, *SRPNET_VARIANTS)  # Fig. 5
 TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, *SRPNET_VARIANTS)  # Fig. 6: no tiling
 # The paired differences reported (same seeds): SRPNet minus each of these
@@ -77,6 +82,7 @@ COMPARED_WITH = {
     SRPNET_PRIOR: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
     SRPNET_FEEDBACK: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
     SRPNET_GENTLE: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
+    SRPNET_ENSEMBLE: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
 }
 
 
@@ -115,6 +121,10 @@ class BenchmarkConfig:
     # srpnet_gentle: the force budget (N) its planner keeps under, by the plant's force model; 300 N kept
     # the most area of 80-1000 N on the Dracaena's validation seeds (pretrained/gentle_tradeoff_val.json)
     force_budget_n: float = 300.0
+    # srpnet_ensemble: more SRPNets of a plant (other training seeds or resamples), planned with its
+    # SRPNet as one ensemble scored by the members' mean less ensemble_pessimism standard deviations
+    ensemble_checkpoints: list[str] = field(default_factory=list)
+    ensemble_pessimism: float = 1.0
     seed: int = 90000  # first scene seed; trial i uses seed + i on every method (training used < 10000)
     workers: int = 2  # processes; each runs torch on one thread
     # What every scene shares (--sim.size for smaller scenes, camera, timeline, the sensor model); the
@@ -234,10 +244,31 @@ class MethodBook:
             chooser = policy.push_chooser(SRPNET, blend)
             chooser.name += f", {cfg.prior_weight:g} image-blind"
             return chooser
+        if method == SRPNET_ENSEMBLE:
+            members = [policy, *self.ensemble_members(plant)]
+            ensemble = EnsembleScorer([m.reveal_model() for m in members], cfg.ensemble_pessimism)
+            chooser = policy.push_chooser(SRPNET, ensemble)
+            chooser.name += f", ensemble of {len(members)} less {cfg.ensemble_pessimism:g} sd"
+            return chooser
         chooser = policy.push_chooser(SRPNET)
         if method == SRPNET_EXPECTED:
             chooser.name += ", expected area"
         return chooser
+
+    def ensemble_members(self, plant: str) -> list:
+        """The ensemble's other SRPNets of ``plant``, planned as its SRPNet is."""
+        members = []
+        for path in self.cfg.ensemble_checkpoints:
+            member = load_policy(Path(path))
+            if member.config.plant == plant:
+                member.config.planner, member.config.scoring = self.cfg.planner, SCORING_OF[SRPNET_ENSEMBLE]
+                members.append(member)
+        if not members:
+            raise ValueError(
+                f"srpnet_ensemble on {plant} needs more SRPNets of it: --ensemble_checkpoints=[<dir>, ...] "
+                "(other training seeds of its SRPNet)"
+            )
+        return members
 
     def policy(self, plant: str, method: str):
         """The method's SRPNet, with the benchmark's planner settings (loaded once)."""
@@ -254,7 +285,11 @@ class MethodBook:
         revisit = revisit_of(cfg, policy.config.revisit)
         policy.config.revisit_discount, policy.config.revisit_radius_m = revisit.factor, revisit.radius_m
         policy.config.revisit_from_trial = revisit.from_trial or method == SRPNET_FEEDBACK
-        if method in (SRPNET_EXPECTED, SRPNET_PRIOR):  # the scale was fitted to the checkpoint's own count scores
+        if method in (
+            SRPNET_EXPECTED,
+            SRPNET_PRIOR,
+            SRPNET_ENSEMBLE,
+        ):  # the scale was fitted to the checkpoint's own count scores
             policy.config.predicted_area_scale = 1.0
         if method == SRPNET_GENTLE:
             policy.config.force_budget_n = cfg.force_budget_n

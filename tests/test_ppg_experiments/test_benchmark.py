@@ -113,6 +113,33 @@ def test_the_prior_method_blends_srpnet_with_its_image_blind_model_under_the_rev
     assert DRACAENA.action_space.is_feasible(push) and chooser.last_plan.score > 0
 
 
+def test_the_ensemble_method_plans_its_srpnet_with_the_other_members_under_pessimism():
+    from ppg_experiments.benchmark import BenchmarkConfig, MethodBook
+
+    from ppg_lerobot.geometry import MapImages
+    from ppg_lerobot.plants.dracaena import DRACAENA
+    from ppg_lerobot.scorers import EnsembleScorer
+
+    members = [str(project_checkpoint("dracaena_fast"))]
+    book = MethodBook(BenchmarkConfig(ensemble_checkpoints=members, ensemble_pessimism=0.5, networks="standard"))
+    chooser = book.get("dracaena", "srpnet_ensemble")
+    ensemble = chooser.scorer.model
+    assert isinstance(ensemble, EnsembleScorer) and ensemble.pessimism == 0.5 and len(ensemble.models) == 2
+    assert "ensemble of 2 less 0.5 sd" in chooser.name
+    assert chooser.predicted_scale == 1.0  # the members' own counts, not one member's calibration
+    shape = DRACAENA.workspace_map.shape
+    rng = np.random.default_rng(0)
+    maps = MapImages(
+        rng.integers(0, 255, (*shape, 3), dtype=np.uint8), np.full(shape, 0.3, np.float32), np.ones(shape, bool)
+    )
+    chooser.reset(rng)
+    assert DRACAENA.action_space.is_feasible(chooser.choose(maps, np.zeros(shape, bool)))
+    with pytest.raises(ValueError, match="--ensemble_checkpoints"):
+        MethodBook(BenchmarkConfig()).get("vines", "srpnet_ensemble")
+    with pytest.raises(ValueError, match="--ensemble_checkpoints"):  # members of another plant do not count
+        book.get("vines", "srpnet_ensemble")
+
+
 def test_the_feedback_method_learns_its_revisit_discount_and_only_it_does():
     from ppg_experiments import benchmark
     from ppg_experiments.average_precision import load_policy

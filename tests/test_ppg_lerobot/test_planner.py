@@ -18,7 +18,15 @@ from ppg_lerobot.plants.dracaena import DRACAENA
 from ppg_lerobot.plants.vines import VINES
 from ppg_lerobot.precision import bf16_is_fast
 from ppg_lerobot.revealed_space import RevealedSpace
-from ppg_lerobot.scorers import BlendedScorer, CropScorer, MapState, NetworkScorer, PreparedMap, PushScorer
+from ppg_lerobot.scorers import (
+    BlendedScorer,
+    CropScorer,
+    EnsembleScorer,
+    MapState,
+    NetworkScorer,
+    PreparedMap,
+    PushScorer,
+)
 from ppg_lerobot.search import CEMSettings, GridIndex, cem, exhaustive
 
 
@@ -275,6 +283,26 @@ def test_a_blend_scores_the_weighted_sum_of_its_models():
     assert np.allclose(blended, 0.75 * alone[0] + 0.25 * alone[1]) and alone[0].any() and alone[1].any()
     with pytest.raises(ValueError, match="one crop size"):
         BlendedScorer([sees, CropScorer(VINES, square_predictor, 100)], [0.5, 0.5])
+
+
+def test_an_ensemble_scores_its_members_mean_less_their_disagreement():
+    state = vines_state((150, 170, 250, 270))
+    nothing_yet = np.zeros(VINES.workspace_map.shape, dtype=bool)
+    sees = CropScorer(VINES, square_predictor, 200)
+    blind = CropScorer(VINES, lambda crops: torch.full(crops.rgb[:, 0].shape, 0.6), 200)
+    pushes = VINES.action_space.grid()[::50]
+    a, b = (PushScorer(VINES, model)(state, pushes, nothing_yet) for model in (sees, blind))
+    agreed = PushScorer(VINES, EnsembleScorer([sees, sees], pessimism=1.0))(state, pushes, nothing_yet)
+    assert np.allclose(agreed, a)  # members that agree: no discount
+    mean = PushScorer(VINES, EnsembleScorer([sees, blind], pessimism=0.0))(state, pushes, nothing_yet)
+    assert np.allclose(mean, (a + b) / 2)
+    lower = PushScorer(VINES, EnsembleScorer([sees, blind], pessimism=1.0))(state, pushes, nothing_yet)
+    expected = np.maximum((a + b) / 2 - np.abs(a - b) / np.sqrt(2), 0)  # sd of two values: |a - b| / sqrt 2
+    assert np.allclose(lower, expected) and (lower < mean).any() and (a != b).any()
+    with pytest.raises(ValueError, match="at least 2"):
+        EnsembleScorer([sees])
+    with pytest.raises(ValueError, match="one crop size"):
+        EnsembleScorer([sees, CropScorer(VINES, square_predictor, 100)])
 
 
 def maps_with_board(board_cols: slice) -> MapImages:
