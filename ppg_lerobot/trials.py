@@ -94,6 +94,9 @@ class TrialResult:
     peak_force_n: list[float] = field(default_factory=list)
     work_mj: list[float] = field(default_factory=list)
     peak_bend_deg: list[float] = field(default_factory=list)
+    reflexes: list[bool] = field(
+        default_factory=list
+    )  # stopped by the arm's contact limit (SimConfig.tool_force_limit_n)
 
 
 @dataclass
@@ -153,6 +156,7 @@ class TrialRunner:
             trial.peak_force_n.append(round(load.peak_force_n, 3))
             trial.work_mj.append(round(load.work_mj, 3))
             trial.peak_bend_deg.append(round(load.peak_bend_deg, 3))
+            trial.reflexes.append(result.reflex)
             observation = sim.observe(with_exact_maps=True)
             before, maps = maps, observation.maps
             cm2 = seen.observe(maps)

@@ -161,6 +161,7 @@ PLANT_LOADS = (
     ("work_mj", "work on the plant (mJ)"),
     ("peak_bend_deg", "largest bend (deg)"),
 )
+REFLEXES = ("reflexes", "stopped at the arm's contact limit")
 
 
 def plant_loads(trials: dict[str, list[dict]]) -> list[dict]:
@@ -172,13 +173,15 @@ def plant_loads(trials: dict[str, list[dict]]) -> list[dict]:
         for t in records:
             if not t.get("peak_force_n"):
                 continue
-            found = pushes.setdefault((t["setting"], t["method"]), {name: [] for name, _ in PLANT_LOADS})
+            found = pushes.setdefault((t["setting"], t["method"]), {name: [] for name, _ in (*PLANT_LOADS, REFLEXES)})
             for name, _ in PLANT_LOADS:
                 found[name] += t[name]
+            found["reflexes"] += t.get("reflexes", [])  # trials before the contact limit had none
         for (setting, method), values in pushes.items():
             row = {"experiment": experiment, "setting": setting, "method": method, "pushes": len(values["work_mj"])}
             for name, _ in PLANT_LOADS:
                 row[name] = {"mean": fmean(values[name]), "p95": float(np.percentile(values[name], 95))}
+            row["reflexes"] = sum(values["reflexes"])
             rows.append(row)
     return rows
 

@@ -10,6 +10,7 @@ from ppg_lerobot.evaluation import mean_ci
 from .benchmark_stats import (
     FRUITLESS_CM2,
     PLANT_LOADS,
+    REFLEXES,
     calibration,
     curves,
     difference_cell,
@@ -67,15 +68,16 @@ def fruitless_table(rows: list[dict]) -> list[str]:
 
 
 def plant_load_table(rows: list[dict]) -> list[str]:
-    heads = " | ".join(label for _, label in PLANT_LOADS)
+    heads = " | ".join(label for _, label in (*PLANT_LOADS, REFLEXES))
     lines = [
         "### What a push does to the plant: mean / 95th percentile over pushes",
         "",
         f"| experiment | setting | method | pushes | {heads} |",
-        "|---|---|---|---|" + "---|" * len(PLANT_LOADS),
+        "|---|---|---|---|" + "---|" * (len(PLANT_LOADS) + 1),
     ]
     for r in sorted(rows, key=lambda r: (r["experiment"], r["setting"], r["peak_force_n"]["p95"])):
         cells = " | ".join(f"{r[name]['mean']:.1f} / {r[name]['p95']:.1f}" for name, _ in PLANT_LOADS)
+        cells += f" | {r.get('reflexes', 0)}"
         lines.append(f"| {r['experiment']} | {r['setting']} | {r['method']} | {r['pushes']} | {cells} |")
     return [*lines, ""]
 

@@ -45,6 +45,10 @@ class SimConfig:
     # The camera's errors (depth noise and holes, colour jitter), on by default wherever a scene is
     # built (recording, lerobot-eval, ppg-benchmark); --*.sim.sensor.enabled=false gives the exact frames.
     sensor: SensorConfig = field(default_factory=SensorConfig)
+    # The arm's contact limit (N): a push whose tool presses the plant harder stops where it is and
+    # retracts straight up, as a Franka does in a reflex at its collision thresholds (the calibration's
+    # contact_limits). None: the tool presses as hard as the push needs, as in the recordings.
+    tool_force_limit_n: float | None = None
 
     def __post_init__(self):
         check_sim_config(self)
@@ -58,3 +62,7 @@ def check_sim_config(config: SimConfig) -> None:
         raise ValueError("Camera images must be at least 16 x 16 pixels")
     if config.size is not None and config.size < 1:
         raise ValueError(f"size must be at least 1, got {config.size}")
+    if config.tool_force_limit_n is not None and not config.tool_force_limit_n > 0:
+        raise ValueError(
+            f"tool_force_limit_n must be a positive force in N (None: no limit), got {config.tool_force_limit_n}"
+        )

@@ -42,13 +42,14 @@ class PlantLoadMeter:
     def start(self, data: mujoco.MjData, tool_position: np.ndarray) -> None:
         self.rest = data.qpos[self.hinge_qpos].copy()
         self.last_tool = np.asarray(tool_position, dtype=np.float64).copy()
-        self.peak_force = self.work = self.peak_bend = 0.0
+        self.peak_force = self.work = self.peak_bend = self.force_n = 0.0
 
     def after_step(self, data: mujoco.MjData, tool_position: np.ndarray, world_from_workspace: np.ndarray) -> None:
         force = self._force_on_plant(data)  # world frame
+        self.force_n = float(np.linalg.norm(force))
         step = world_from_workspace[:3, :3] @ (np.asarray(tool_position) - self.last_tool)
         self.last_tool = np.asarray(tool_position, dtype=np.float64).copy()
-        self.peak_force = max(self.peak_force, float(np.linalg.norm(force)))
+        self.peak_force = max(self.peak_force, self.force_n)
         self.work += max(0.0, float(force @ step))  # what the plant gives back as it springs is not undone
         if self.hinge_qpos.size:
             self.peak_bend = max(self.peak_bend, float(np.abs(data.qpos[self.hinge_qpos] - self.rest).max()))

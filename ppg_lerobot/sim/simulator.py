@@ -83,6 +83,25 @@ class PushResult:
     tool_min: np.ndarray  # bounding box of every tool position commanded during the push (workspace)
     tool_max: np.ndarray
     load: PlantLoad  # what the push did to the plant: peak contact force, work, largest bend
+    reflex: bool = False  # stopped where the tool pressed harder than the config's tool_force_limit_n
+
+
+@dataclass
+class ToolMove:
+    """One push's progress through its phases: the physics steps taken of all it plans, the plant's
+    wobble on its way, the trees it woke, the tool's extent, and whether a reflex stopped it."""
+
+    steps_total: int
+    wobble_from: np.ndarray
+    wobble_to: np.ndarray
+    held: np.ndarray
+    steps: int = 0
+    reflex: bool = False
+    tool_min: np.ndarray | None = None
+    tool_max: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.wobble_now = self.wobble_to  # where a push that wobbles nothing leaves the plant
 
 
 @dataclass
@@ -283,25 +302,46 @@ class PlantSim:
         self._load.start(self.data, self.tool_position)
         wobble_from = self._wobble
         wobble_to = self._next_wobble() if self._plant_mocap is not None else wobble_from
-        steps_total = sum(max(1, round(duration / self.model.opt.timestep)) for *_, duration in phases)
-        steps = 0
-        held = np.zeros(self.model.ntree, dtype=bool)
-        tool_min, tool_max = waypoints.min(axis=0), waypoints.max(axis=0)
-        for a, b, duration in phases:
-            n = max(1, round(duration / self.model.opt.timestep))
-            for i in range(n):
-                s = 0.5 - 0.5 * math.cos(math.pi * (i + 1) / n)  # smooth start and stop
-                self._set_tool(a + (b - a) * s)
-                tool_min, tool_max = np.minimum(tool_min, self.tool_position), np.maximum(tool_max, self.tool_position)
-                if self._plant_mocap is not None:
-                    self._move_plant(wobble_from + (wobble_to - wobble_from) * (steps + i + 1) / steps_total)
-                mujoco.mj_step(self.model, self.data)
-                held |= self._hold_newly_woken(held)
-                self._load.after_step(self.data, self.tool_position, self.scene.world_from_workspace)
-            steps += n
-        self._wobble = wobble_to
-        steps += self._settle(held)
-        return PushResult(executed, steps, self.awake_trees(), tool_min, tool_max, self._load.result())
+        move = ToolMove(self._steps_of(phases), wobble_from, wobble_to, np.zeros(self.model.ntree, dtype=bool))
+        move.tool_min, move.tool_max = waypoints.min(axis=0), waypoints.max(axis=0)
+        limit = self.config.tool_force_limit_n
+        for a, b, duration in phases[:-1]:  # down, then along, unless the arm's contact limit stops it
+            if self._move_tool(move, a, b, duration, limit):
+                break
+        if move.reflex:  # the retract, straight up from where the tool stopped
+            up = np.array([*self.tool_position[:2], waypoints[3][2]])
+            self._move_tool(move, self.tool_position.copy(), up, timeline.retract_s, None)
+        else:
+            self._move_tool(move, *phases[-1], None)
+        self._wobble = move.wobble_now if move.reflex else wobble_to  # a push that ran whole reached wobble_to
+        steps = move.steps + self._settle(move.held)
+        return PushResult(
+            executed, steps, self.awake_trees(), move.tool_min, move.tool_max, self._load.result(), move.reflex
+        )
+
+    def _steps_of(self, phases: list) -> int:
+        return sum(max(1, round(duration / self.model.opt.timestep)) for *_, duration in phases)
+
+    def _move_tool(self, move: ToolMove, a: np.ndarray, b: np.ndarray, duration: float, limit: float | None) -> bool:
+        """Move the tool from ``a`` to ``b`` in ``duration``, stepping the physics; True where it stopped
+        because the tool pressed the plant harder than ``limit`` (N)."""
+        n = max(1, round(duration / self.model.opt.timestep))
+        for i in range(n):
+            s = 0.5 - 0.5 * math.cos(math.pi * (i + 1) / n)  # smooth start and stop
+            self._set_tool(a + (b - a) * s)
+            move.tool_min = np.minimum(move.tool_min, self.tool_position)
+            move.tool_max = np.maximum(move.tool_max, self.tool_position)
+            move.steps += 1
+            if self._plant_mocap is not None:
+                move.wobble_now = move.wobble_from + (move.wobble_to - move.wobble_from) * move.steps / move.steps_total
+                self._move_plant(move.wobble_now)
+            mujoco.mj_step(self.model, self.data)
+            move.held |= self._hold_newly_woken(move.held)
+            self._load.after_step(self.data, self.tool_position, self.scene.world_from_workspace)
+            if limit is not None and self._load.force_n > limit:
+                move.reflex = True
+                return True
+        return False
 
     def _settle(self, held: np.ndarray) -> int:
         """Keep the trees the push woke (``held``) awake until each has been calm for calm_s (at most

@@ -105,6 +105,13 @@ class PPGSimRobot(NothingToCalibrate, Robot):
         result = self.sim.push(push)
         self.push_index += 1
         log_clipping(push, result.executed)
+        if result.reflex:
+            logger.warning(
+                "Push %s stopped at the contact limit (%.0f N > --robot.sim.tool_force_limit_n=%g N) and retracted",
+                [round(float(v), 3) for v in result.executed.to_array()],
+                result.load.peak_force_n,
+                self.sim.config.tool_force_limit_n,
+            )
         return result.executed.to_action()
 
     @check_if_not_connected

@@ -53,6 +53,7 @@ def test_the_docs_benchmark_command_reproduces_the_committed_run():
     committed = json.loads((PRETRAINED_DIR / "benchmark_results.json").read_text())["config"]
     committed.setdefault("revisit_discount", 1.0)  # the run predates the discount: every method planned with 1
     committed.setdefault("networks", "standard")  # and the fast networks: it planned with the standard ones
+    committed["sim"].setdefault("tool_force_limit_n", None)  # and the arm's contact limit: the tool had none
     differing = {k: (config.get(k), v) for k, v in committed.items() if config.get(k) != v}
     assert differing == {}, differing
     defaults = draccus.encode(BenchmarkConfig())

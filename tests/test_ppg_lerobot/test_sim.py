@@ -140,6 +140,37 @@ def test_each_push_reports_the_force_work_and_bend_it_put_on_the_plant(sim_name,
     assert sim.push(push).load == first
 
 
+def test_the_arms_contact_limit_stops_a_push_that_presses_too_hard_and_leaves_gentle_ones_alone():
+    from ppg_lerobot.actions import sample_grid_pushes
+    from ppg_lerobot.sim import PlantSim, SimConfig
+
+    sim = PlantSim(SimConfig(plant="dracaena", seed=5001, camera_width=64, camera_height=64))
+    start = sim.snapshot()
+    tried = []
+    for push in sample_grid_pushes(sim.setup.action_space, np.random.default_rng(0), 8):
+        sim.restore(start)
+        tried.append((sim.push(push), push))
+    hard, hard_push = max(tried, key=lambda t: t[0].load.peak_force_n)
+    limit = 25.0
+    gentle, gentle_push = max(
+        (t for t in tried if t[0].load.peak_force_n < limit), key=lambda t: t[0].load.peak_force_n
+    )
+    assert hard.load.peak_force_n > 4 * limit and 0 < gentle.load.peak_force_n < limit and not hard.reflex
+    sim.config.tool_force_limit_n = limit
+    sim.restore(start)
+    stopped = sim.push(hard_push)
+    assert stopped.reflex and stopped.load.peak_force_n < hard.load.peak_force_n / 2
+    assert stopped.physics_steps < hard.physics_steps or stopped.load.work_mj < hard.load.work_mj
+    # it retracts straight up from where it stopped, short of the push's end
+    assert sim.tool_position[2] == pytest.approx(sim.setup.clearance_z)
+    assert np.linalg.norm(sim.tool_position[:2] - np.asarray(hard_push.end)) > 0.01
+    sim.restore(start)
+    again = sim.push(gentle_push)  # under the limit: the push as it was
+    assert not again.reflex and again.load == gentle.load and again.physics_steps == gentle.physics_steps
+    with pytest.raises(ValueError, match="tool_force_limit_n"):
+        SimConfig(plant="dracaena", tool_force_limit_n=0)
+
+
 def test_a_push_reveals_board_along_its_path(vines_sim):
     before = vines_sim.observe()
     # push horizontally through the leafiest column of the middle band
