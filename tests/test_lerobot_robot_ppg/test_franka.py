@@ -158,17 +158,17 @@ def test_reach_check_visits_every_corner_at_every_level_and_shrinks_the_failing_
     message = refusal("lab.json", [failing, failing, unsettled])
     assert "does not track: (+0.290, -0.270, 0.225), (+0.290, +0.270, 0.225). Shrink it" in message
     smaller = shrunk(calibration.envelope, [failing], 0.02)
-    np.testing.assert_allclose(smaller.low, [-0.3, -0.26, 0.2])
+    np.testing.assert_allclose(smaller.low, [-0.22, -0.26, 0.2])
     np.testing.assert_allclose(smaller.high, [0.28, 0.28, 0.75])
 
 
-@pytest.mark.parametrize("plant, ring", [("vines", 76), ("dracaena", 108)])
+@pytest.mark.parametrize("plant, ring", [("vines", 76), ("dracaena", 100)])
 def test_reach_check_pushes_from_every_start_on_the_rings_edge_and_inside_it(plant, ring):
     calibration = ArmCalibration.load(CALIBRATIONS / f"franky_sim_{plant}.json")
     setup = calibration.restrict(plant_setup(plant))
     space = setup.action_space
     pushes = edge_pushes(calibration)
-    assert len(pushes) == ring * len(space.z_levels)  # 20 x 20 and 29 x 27 cells: their outer rings
+    assert len(pushes) == ring * len(space.z_levels)  # 20 x 20 and 25 x 27 cells: their outer rings
     starts = {(round(p.x, 3), round(p.y, 3), p.z) for p in pushes}
     assert len(starts) == len(pushes)  # every start of the ring once per level
     for push in pushes:
