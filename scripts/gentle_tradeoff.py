@@ -17,7 +17,8 @@ import sys
 from pathlib import Path
 
 from ppg_datasets.manifest import machine_description
-from ppg_experiments.benchmark import SRPNET, SRPNET_GENTLE, BenchmarkConfig, run_benchmark
+from ppg_experiments.benchmark import SRPNET, BenchmarkConfig, run_benchmark
+from ppg_experiments.benchmark_methods import SRPNET_GENTLE
 from ppg_experiments.benchmark_stats import force_tradeoff
 
 from ppg_lerobot.visualize import plot_force_tradeoff

@@ -34,6 +34,22 @@ from ppg_lerobot.trials import Setting, TrialRunner, TrialStep
 from ppg_lerobot.visualize import plot_calibration, plot_revealed_curves, save_trial_rerun, save_trial_strip
 
 from .average_precision import load_policy
+from .benchmark_log import TRIALS_FILE, finished_trials, job_key
+from .benchmark_methods import (
+    BENCHMARK_METHODS,
+    COMPARED_WITH,
+    DEFAULT_METHODS,
+    EXPLORATION_METHODS,
+    SCORING_OF,
+    SINGLE_STEP_METHODS,
+    SRPNET_ENSEMBLE,
+    SRPNET_EXPECTED,
+    SRPNET_FEEDBACK,
+    SRPNET_GENTLE,
+    SRPNET_PRIOR,
+    SRPNET_VARIANTS,
+    TARGETED_METHODS,
+)
 from .benchmark_stats import (
     calibration,
     calibration_points,
@@ -46,44 +62,6 @@ from .checkpoints import SRPNET, SRPNET_NO_IMAGE, checkpoint_paths, fast_network
 from .results_markdown import results_table
 
 logger = logging.getLogger(__name__)
-
-SPAGHETTI, TILING, RANDOM = "spaghetti", "tiling", "random"
-SRPNET_EXPECTED = "srpnet_expected"  # the same network, a push scored by its expected new area
-SRPNET_PRIOR = "srpnet_prior"  # its scores blended with the image-blind SRPNet's (prior_weight of them)
-SRPNET_FEEDBACK = "srpnet_feedback"  # its revisit discount learned from the trial (revisit_from_trial)
-SRPNET_GENTLE = "srpnet_gentle"  # no push predicted to press the plant harder than force_budget_n
-SRPNET_ENSEMBLE = "srpnet_ensemble"  # its scores' lower bound over it and ensemble_checkpoints (pessimism)
-# srpnet and srpnet_no_image score a push by the paper's thresholded count; srpnet_expected by the sum
-# of the predicted probabilities (SRPNetConfig.scoring)
-SCORING_OF = {
-    SRPNET: "count",
-    SRPNET_NO_IMAGE: "count",
-    SRPNET_EXPECTED: "expected",
-    SRPNET_PRIOR: "count",
-    SRPNET_FEEDBACK: "count",
-    SRPNET_GENTLE: "count",
-    SRPNET_ENSEMBLE: "count",
-}
-# the full SRPNet's checkpoint, planned otherwise
-SRPNET_VARIANTS = (SRPNET_EXPECTED, SRPNET_PRIOR, SRPNET_FEEDBACK, SRPNET_GENTLE, SRPNET_ENSEMBLE)
-BENCHMARK_METHODS = (SRPNET, *SRPNET_VARIANTS, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
-CANDIDATES = (SRPNET_FEEDBACK, SRPNET_GENTLE, SRPNET_ENSEMBLE)  # run on request
-DEFAULT_METHODS = tuple(m for m in BENCHMARK_METHODS if m not in CANDIDATES)
-SINGLE_STEP_METHODS = (
-    *DEFAULT_METHODS,
-    SRPNET_ENSEMBLE,
-)  # a first push has no trial to learn from: feedback is srpnet there
-EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, *SRPNET_VARIANTS)  # Fig. 5
-TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, *SRPNET_VARIANTS)  # Fig. 6: no tiling
-# The paired differences reported (same seeds): SRPNet minus each of these
-COMPARED_WITH = {
-    SRPNET: (SRPNET_NO_IMAGE, SPAGHETTI, TILING),
-    SRPNET_EXPECTED: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
-    SRPNET_PRIOR: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
-    SRPNET_FEEDBACK: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
-    SRPNET_GENTLE: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
-    SRPNET_ENSEMBLE: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
-}
 
 
 @dataclass
@@ -326,54 +304,6 @@ def run_trial(book: MethodBook, runner: TrialRunner, job: Job) -> tuple[dict, Tr
 
 def _run(job: Job) -> tuple[str, dict, TrialPictures | None]:
     return job.experiment, *run_trial(*_worker, job)
-
-
-TRIALS_FILE, CONFIG_FILE = "trials.jsonl", "benchmark_config.json"
-# What may change between a run and its resumption without changing any trial
-RESUMABLE_FIELDS = ("output_dir", "workers", "trial_strip", "overwrite")
-
-
-def job_key(experiment: str, setting: str, method: str, seed: int, steps: int) -> tuple:
-    return experiment, setting, method, seed, steps
-
-
-def read_trials_log(log: Path) -> list[dict]:
-    """The trials a run's ``trials.jsonl`` holds; a line cut short by a kill is left out, with a warning."""
-    records = []
-    for number, line in enumerate(log.read_text().splitlines(), 1):
-        try:
-            records.append(json.loads(line))
-        except json.JSONDecodeError:
-            logger.warning(
-                "%s line %d was cut short (the run was killed while writing it): its trial is left out, and a resumed run runs it again",
-                log,
-                number,
-            )
-    return records
-
-
-def finished_trials(out: Path, cfg: BenchmarkConfig) -> list[dict]:
-    """The trials an earlier run into ``out`` finished, checked to come from the same configuration; a
-    line cut short by a kill is dropped (its trial runs again) and the log rewritten without it."""
-    log, saved = out / TRIALS_FILE, out / CONFIG_FILE
-    config = {k: v for k, v in asdict(cfg).items() if k not in RESUMABLE_FIELDS}
-    config["fast_networks"] = fast_networks(cfg.networks)  # what auto chose: the CPU of a resumed run may differ
-    if cfg.overwrite or not log.is_file():
-        saved.write_text(json.dumps(config, indent=1))
-        log.write_text("")
-        return []
-    if saved.is_file():
-        earlier = json.loads(saved.read_text())
-        differs = sorted(k for k in set(config) | set(earlier) if config.get(k) != earlier.get(k))
-        if differs:
-            raise ValueError(
-                f"{out} holds trials of another configuration (it differs in {differs}); "
-                "pass another --output_dir, or --overwrite=true to start again"
-            )
-    records = read_trials_log(log)
-    log.write_text("".join(json.dumps(r) + "\n" for r in records))
-    saved.write_text(json.dumps(config, indent=1))
-    return records
 
 
 def spread_plants(jobs: list[Job], workers: int) -> list[Job]:

@@ -11,20 +11,19 @@ from pathlib import Path
 
 from ppg_lerobot.evaluation import mean_ci
 
-from .benchmark import (
+from .benchmark_methods import (
     COMPARED_WITH,
     RANDOM,
     SPAGHETTI,
-    SRPNET,
     SRPNET_ENSEMBLE,
     SRPNET_EXPECTED,
     SRPNET_FEEDBACK,
     SRPNET_GENTLE,
-    SRPNET_NO_IMAGE,
     SRPNET_PRIOR,
     TILING,
 )
 from .benchmark_stats import final_areas, paired_differences
+from .checkpoints import SRPNET, SRPNET_NO_IMAGE
 from .generated_blocks import update_page
 from .results_markdown import differences_table
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .benchmark import read_trials_log
+from .benchmark_log import read_trials_log
 from .benchmark_stats import difference_cell, final_by_seed, paired_difference
 
 

@@ -10,10 +10,11 @@ from ..lazy import lazy_exports
 from .config import PushTimeline, SimConfig
 
 if TYPE_CHECKING:
-    from .simulator import GroundTruth, PlantSim, PushResult, SceneObservation
+    from .records import GroundTruth, PushResult, SceneObservation
+    from .simulator import PlantSim
 
 __all__ = ["GroundTruth", "PlantSim", "PushResult", "PushTimeline", "SceneObservation", "SimConfig"]
 
 __getattr__ = lazy_exports(
-    __name__, dict.fromkeys(("GroundTruth", "PlantSim", "PushResult", "SceneObservation"), ".simulator")
+    __name__, {"PlantSim": ".simulator", **dict.fromkeys(("GroundTruth", "PushResult", "SceneObservation"), ".records")}
 )
