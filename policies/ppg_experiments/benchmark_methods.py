@@ -25,10 +25,8 @@ SRPNET_VARIANTS = (SRPNET_EXPECTED, SRPNET_PRIOR, SRPNET_FEEDBACK, SRPNET_GENTLE
 BENCHMARK_METHODS = (SRPNET, *SRPNET_VARIANTS, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
 CANDIDATES = (SRPNET_FEEDBACK, SRPNET_GENTLE, SRPNET_ENSEMBLE)  # run on request
 DEFAULT_METHODS = tuple(m for m in BENCHMARK_METHODS if m not in CANDIDATES)
-SINGLE_STEP_METHODS = (
-    *DEFAULT_METHODS,
-    SRPNET_ENSEMBLE,
-)  # a first push has no trial to learn from: feedback is srpnet there
+# a first push has no trial to learn from: feedback is srpnet there; a force budget binds from the first
+SINGLE_STEP_METHODS = (*DEFAULT_METHODS, SRPNET_GENTLE, SRPNET_ENSEMBLE)
 EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, *SRPNET_VARIANTS)  # Fig. 5
 TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, *SRPNET_VARIANTS)  # Fig. 6: no tiling
 # The paired differences reported (same seeds): SRPNet minus each of these

@@ -158,6 +158,8 @@ def test_the_feedback_method_learns_its_revisit_discount_and_only_it_does():
     assert {j.method for j in jobs if j.experiment == "single_step"} == {"srpnet"}
     assert {j.method for j in jobs if j.experiment != "single_step"} == {"srpnet", "srpnet_feedback"}
     assert "srpnet_feedback" not in BenchmarkConfig().methods  # a candidate, run on request
+    gentle = benchmark.jobs_of(BenchmarkConfig(methods=["srpnet_gentle"], settings=[], targeted_trials=0))
+    assert {j.experiment for j in gentle} == {"single_step"}  # the force budget binds on a first push too
     # the checkpoint's calibration holds for its own scores, not for a variant's
     own_scale = load_policy(book.checkpoint("vines", "srpnet")).config.predicted_area_scale
     assert paper.predicted_scale == own_scale == feedback.predicted_scale
