@@ -120,6 +120,8 @@ def main() -> None:
     by_angle = {side: mean_by_angle(records[side], angles) for side in records}
     print("revealed a push by angle (Table S1's shape), today | with the change, mean [95% CI] cm^2:")
     for angle in by_angle["today"]:
+        if not by_angle["today"][angle]:  # an angle no seeded push drew
+            continue
         cells = [mean_ci(by_angle[side][angle]) for side in ("today", "new")]
         shown = " | ".join(f"{c.mean:.1f} [{c.low:.1f}, {c.high:.1f}]" for c in cells)
         print(f"  {angle:5.0f} deg ({len(by_angle['today'][angle])} pushes): {shown}")

@@ -6,7 +6,7 @@ Seeded random grid pushes on one plant, each followed by an observation (as a re
 cProfile; every function's own time is put into one of the categories below and reported per push, and
 MuJoCo's own timers split the stepping into its stages. A new plant's build and presettle are timed apart.
 
-    python scripts/profile_sim.py --plant vines --pushes 10
+    python scripts/profile_sim.py --plant vines --pushes 10 [--integrator euler]
 """
 
 import argparse
@@ -38,14 +38,14 @@ def category(file: str, name: str) -> str:
     return next((label for label, match in CATEGORIES if match(file, name)), "numpy and the rest")
 
 
-def scene_seconds(plant: str, seed: int) -> tuple[float, float]:
-    """Seconds to make the plant of ``seed``: built and settled, then from the settled-scene cache."""
+def scene_seconds(config: SimConfig) -> tuple[float, float]:
+    """Seconds to make the plant of ``config``: built and settled, then from the settled-scene cache."""
     with tempfile.TemporaryDirectory() as cache:
         os.environ[CACHE_ENV] = cache
         times = []
         for _ in range(2):
             start = time.perf_counter()
-            PlantSim(SimConfig(plant=plant, seed=seed)).close()
+            PlantSim(config).close()
             times.append(time.perf_counter() - start)
     del os.environ[CACHE_ENV]
     return times[0], times[1]
@@ -56,9 +56,13 @@ def main() -> None:
     parser.add_argument("--plant", default="vines")
     parser.add_argument("--pushes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=60000)
+    parser.add_argument(
+        "--integrator", default=None, help="MuJoCo's integrator (SimConfig.integrator); default the scene's"
+    )
     args = parser.parse_args()
-    built, cached = scene_seconds(args.plant, args.seed)
-    sim = PlantSim(SimConfig(plant=args.plant, seed=args.seed))
+    config = SimConfig(plant=args.plant, seed=args.seed, integrator=args.integrator)
+    built, cached = scene_seconds(config)
+    sim = PlantSim(config)
     pushes = sample_grid_pushes(sim.setup.action_space, np.random.default_rng(0), args.pushes)
     steps, timers = 0, mujoco_timers(sim)
     profiler = cProfile.Profile()

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import matplotlib
@@ -40,12 +40,17 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--n-vines", type=int, default=None)
     parser.add_argument("--seed", type=int, default=1000, help="first scene seed")
     parser.add_argument("--output", type=Path, default=Path("outputs/sim_statistics"))
+    parser.add_argument(
+        "--integrator", default=None, help="MuJoCo's integrator (SimConfig.integrator); default the scene's"
+    )
     args = parser.parse_args(argv)
-    config = SimConfig(plant="vines", variant=args.variant, seed=args.seed, size=args.n_vines)
+    config = SimConfig(
+        plant="vines", variant=args.variant, seed=args.seed, size=args.n_vines, integrator=args.integrator
+    )
     setup = plant_setup("vines")
 
     pushes = random_push_study(
-        SimConfig(plant="vines", variant=args.variant, seed=args.seed + 10_000, size=args.n_vines),
+        replace(config, seed=args.seed + 10_000),
         args.scenes,
         args.pushes_per_scene,
         seed=args.seed,
@@ -59,7 +64,7 @@ def main(argv: list[str] | None = None) -> dict:
     cis = {w: {k: mean_ci([getattr(r, k) for r in rs]) for k in keys} for w, rs in drift.items()}
 
     lines = [
-        f"# Simulated vines ({args.variant}): drift and revealed area",
+        f"# Simulated vines ({args.variant}, integrator {args.integrator or 'the scene default'}): drift and revealed area",
         "",
         f"Drift over {args.drift_scenes} scenes (cm^2 revealed inside the region of interest, mean [95% CI]), "
         f"from a freshly settled scene and from the scene after {args.warmup_pushes} random pushes. The null "
@@ -94,6 +99,7 @@ def main(argv: list[str] | None = None) -> dict:
         "poke_share_of_random_push": {w: ci["poke_cm2"].mean / random_mean.mean for w, ci in cis.items()},
         "by_angle": {str(a): asdict(ci) for a, ci in by_angle.items()},
         "random_push_mean_cm2": random_mean.mean,
+        "integrator": args.integrator,
     }
     (args.output / "statistics.json").write_text(json.dumps(summary, indent=2))
 

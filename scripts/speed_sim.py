@@ -4,10 +4,12 @@ sleeping in the same process.
 
     python scripts/speed_sim.py --pushes 20 [--baseline-pushes 5] [--profile]
     python scripts/speed_sim.py --against HEAD~3 --pushes 10 --rounds 3
+    python scripts/speed_sim.py --integrator euler --pushes 10 --rounds 3
 
 ``--against REV`` times the same seeded pushes with the code of git revision ``REV`` (checked out into a
 temporary worktree) and with the working tree, alternating in fresh processes round by round, so that both
-see the same machine load; it reports each side's median and the ratio.
+see the same machine load; it reports each side's median and the ratio. ``--integrator NAME`` does the same
+for today's MuJoCo integrator against NAME (``SimConfig.integrator``), in this process.
 """
 
 from __future__ import annotations
@@ -93,6 +95,27 @@ def against(revision: str, pushes: int, rounds: int, seed: int) -> None:
             subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(old)], check=False)
 
 
+def with_integrator(integrator: str, pushes: int, rounds: int, seed: int) -> None:
+    """Today's integrator against ``integrator`` on the same seeded pushes, alternating round by round in
+    this process, so that both see the same machine load."""
+    print(f"| scene | today: push, observe, total (s) | {integrator}: push, observe, total (s) | speed-up |")
+    print("|---|---|---|---|")
+    for name, config in SCENES.items():
+        found: dict[str, list] = {"today": [], integrator: []}
+        for k in range(rounds):
+            for side in found:
+                side_config = replace(config, seed=seed + k, integrator=None if side == "today" else integrator)
+                found[side] += time_pushes(side_config, pushes, seed=seed + k, progress=False)
+        cells = {
+            side: (np.median([t.push_s for t in t_]), np.median([t.observe_s for t in t_]))
+            for side, t_ in found.items()
+        }
+        totals = {side: float(np.median([t.total_s for t in t_])) for side, t_ in found.items()}
+        shown = [f"{c[0]:.3f}, {c[1]:.3f}, {totals[side]:.3f}" for side, c in cells.items()]
+        speedup = totals["today"] / totals[integrator]
+        print(f"| {name} ({rounds * pushes} pushes each) | {shown[0]} | {shown[1]} | {speedup:.2f}x |", flush=True)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--pushes", type=int, default=20)
@@ -100,8 +123,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--profile", action="store_true", help="print where the time of the first scene's run goes")
     parser.add_argument("--against", default=None, help="a git revision to time the working tree against")
-    parser.add_argument("--rounds", type=int, default=3, help="with --against: alternating rounds per plant")
+    parser.add_argument("--integrator", default=None, help="a MuJoCo integrator to time today's against")
+    parser.add_argument("--rounds", type=int, default=3, help="with --against or --integrator: rounds per plant")
     args = parser.parse_args(argv)
+    if args.integrator:
+        with_integrator(args.integrator, args.pushes, args.rounds, args.seed)
+        return
     if args.against:
         against(args.against, args.pushes, args.rounds, args.seed)
         return

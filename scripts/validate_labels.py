@@ -30,21 +30,29 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seed", type=int, default=2000)
     parser.add_argument("--output", type=Path, default=Path("outputs/label_validation"))
     parser.add_argument("--exact", action="store_true", help="the simulator's exact frames, no sensor model")
+    parser.add_argument(
+        "--integrator", default=None, help="MuJoCo's integrator (SimConfig.integrator); default the scene's"
+    )
     args = parser.parse_args(argv)
     sensor = SensorConfig(enabled=not args.exact)
 
     scenes = lambda n: max(1, -(-n // PUSHES_PER_SCENE))  # noqa: E731
     vines = label_truth_study(
-        SimConfig(plant="vines", seed=args.seed, sensor=sensor), scenes(args.vines_pushes), PUSHES_PER_SCENE
+        SimConfig(plant="vines", seed=args.seed, sensor=sensor, integrator=args.integrator),
+        scenes(args.vines_pushes),
+        PUSHES_PER_SCENE,
     )
     dracaena = label_truth_study(
-        SimConfig(plant="dracaena", seed=args.seed, sensor=sensor), scenes(args.dracaena_pushes), PUSHES_PER_SCENE
+        SimConfig(plant="dracaena", seed=args.seed, sensor=sensor, integrator=args.integrator),
+        scenes(args.dracaena_pushes),
+        PUSHES_PER_SCENE,
     )
     ious = [c.iou for c in vines if c.iou is not None]
     ious_5cm = [c.iou_5cm for c in vines if c.iou_5cm is not None]
     ok = [c.translation_error_mm <= 5.0 and c.rotation_error_deg <= 1.0 for c in dracaena]
     summary = {
         "sensor": asdict(sensor),
+        "integrator": args.integrator,
         "vines_all_iou_mean": float(np.mean(ious)),
         "vines_all_iou_min": float(np.min(ious)),
         "vines_pushes_compared": len(ious),

@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 from ..plants import get_plant, plant_setup
 from .sensor import SensorConfig
 
+INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")  # MuJoCo's, as mjtIntegrator names them
+
 
 @dataclass
 class PushTimeline:
@@ -49,6 +51,10 @@ class SimConfig:
     # retracts straight up, as a Franka does in a reflex at its collision thresholds (the calibration's
     # contact_limits). None: the tool presses as hard as the push needs, as in the recordings.
     tool_force_limit_n: float | None = None
+    # MuJoCo's integrator (euler | implicitfast | implicit | rk4); None: the scene's own, implicitfast.
+    # euler is 1.5x faster on the vines and reveals the same within noise (docs/simulator.md), but the
+    # committed datasets and benchmarks were made with implicitfast.
+    integrator: str | None = None
 
     def __post_init__(self):
         check_sim_config(self)
@@ -62,6 +68,10 @@ def check_sim_config(config: SimConfig) -> None:
         raise ValueError("Camera images must be at least 16 x 16 pixels")
     if config.size is not None and config.size < 1:
         raise ValueError(f"size must be at least 1, got {config.size}")
+    if config.integrator is not None and config.integrator.lower() not in INTEGRATORS:
+        raise ValueError(
+            f"Unknown integrator {config.integrator!r}; choose one of {list(INTEGRATORS)} or leave it unset"
+        )
     if config.tool_force_limit_n is not None and not config.tool_force_limit_n > 0:
         raise ValueError(
             f"tool_force_limit_n must be a positive force in N (None: no limit), got {config.tool_force_limit_n}"

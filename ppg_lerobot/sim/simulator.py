@@ -109,6 +109,8 @@ class PlantSim:
         if cached is None:
             self.scene = build_scene(self.config, seed)
             self.model = mujoco.MjModel.from_xml_string(self.scene.xml)
+            if self.config.integrator is not None:
+                self.model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{self.config.integrator.upper()}")
         else:
             self.scene, self.model, self._settled = cached
         scene = self.scene

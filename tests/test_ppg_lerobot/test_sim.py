@@ -309,3 +309,23 @@ def test_null_rollout_barely_changes_the_scene():
 def test_timing_study_reports_each_push():
     timings = time_pushes(replace(SMALL_VINES, size=6), n_pushes=2, progress=False)
     assert len(timings) == 2 and all(t.push_s > 0 and t.observe_s > 0 for t in timings)
+
+
+def test_an_integrator_chosen_in_the_config_steps_the_scene_and_keys_its_cache(tmp_path, monkeypatch):
+    import mujoco
+
+    from ppg_lerobot.sim import SimConfig
+    from ppg_lerobot.sim.scene_cache import CACHE_ENV, scene_key
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
+    small = dict(plant="vines", size=4, seed=3, camera_width=64, camera_height=64)
+    euler, default = SimConfig(**small, integrator="Euler"), SimConfig(**small)
+    sim = PlantSim(euler)
+    assert sim.model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    assert PlantSim(default).model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert scene_key(euler, 3) != scene_key(default, 3)  # a scene settled under one is not the other's
+    assert PlantSim(euler).model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER  # from the cache
+    push = Push(0.0, 0.1, 0.012, 0.0, 0.1)
+    assert sim.push(push).physics_steps > 0
+    with pytest.raises(ValueError, match="Unknown integrator 'verlet'"):
+        SimConfig(plant="vines", integrator="verlet")
