@@ -7,7 +7,12 @@ A LeRobot frame is one push: its observation is the scene before the push, its a
   ``scene_plant.pos``: the plant's fixed code (the table in ``ppg_lerobot.plants``);
   ``scene_variant.pos``: the simulated variant's fixed code (0 on a real robot);
   ``scene_seed.pos``: seed of the simulated plant (the trial counter on a real robot);
-  ``push_index.pos``: pushes executed on this plant since it was (re)set.
+  ``push_index.pos``: pushes executed on this plant since it was (re)set;
+  with the robot's ``record_push_load``, ``last_push_peak_force_n.pos``, ``last_push_work_mj.pos`` and
+  ``last_push_peak_bend_deg.pos``: what the push before this observation did to the plant (its peak
+  tool-plant contact force in N, the work the tool put in, in mJ, the largest bend of a plant joint in
+  degrees; 0 before a plant's first push). ``ppg-label`` gives each labelled push its own as
+  ``observation.push_load``.
 - Images: ``camera_rgb`` / ``camera_depth`` (raw RGB-D, depth in metres) and ``map_rgb`` / ``map_depth``
   (the workspace map; ``map_depth`` is the height published as depth below a virtual plane, and 0
   marks invalid pixels: no reading, or occluded by the robot).
@@ -34,6 +39,8 @@ SCENE_PLANT, SCENE_VARIANT, SCENE_SEED, PUSH_INDEX = (
 )
 SCENE_KEYS = (SCENE_PLANT, SCENE_VARIANT, SCENE_SEED, PUSH_INDEX)
 STATE_KEYS = TOOL_KEYS + SCENE_KEYS
+# What the previous push did to the plant (sim.plant_load.PlantLoad's fields), where a robot records it
+PUSH_LOAD_KEYS = ("last_push_peak_force_n.pos", "last_push_work_mj.pos", "last_push_peak_bend_deg.pos")
 CAMERA_RGB, CAMERA_DEPTH, MAP_RGB, MAP_DEPTH = "camera_rgb", "camera_depth", "map_rgb", "map_depth"
 
 # Keys of a dataset frame and a policy batch
@@ -48,6 +55,9 @@ REVEALED = f"{OBS_STR}.revealed"
 REVEALED_VALID = f"{OBS_STR}.revealed_valid"
 HEIGHT_DROP = f"{OBS_STR}.height_drop"
 LABEL_KEYS = (REVEALED, REVEALED_VALID, HEIGHT_DROP)
+# A labelled push's own load (peak force N, work mJ, peak bend deg), from its after-frame's PUSH_LOAD_KEYS
+PUSH_LOAD = f"{OBS_STR}.push_load"
+PUSH_LOAD_NAMES = ["peak_force_n", "work_mj", "peak_bend_deg"]
 
 
 @dataclass
@@ -59,6 +69,7 @@ class SceneState:
     variant_code: int
     scene_seed: int
     push_index: int
+    last_push_load: tuple[float, float, float] | None = None  # PUSH_LOAD_KEYS' values, where recorded
 
     def to_dict(self) -> dict[str, float]:
         values = (
@@ -68,11 +79,16 @@ class SceneState:
             self.scene_seed,
             self.push_index,
         )
-        return dict(zip(STATE_KEYS, (float(v) for v in values), strict=True))
+        state = dict(zip(STATE_KEYS, (float(v) for v in values), strict=True))
+        if self.last_push_load is not None:
+            state.update(zip(PUSH_LOAD_KEYS, (float(v) for v in self.last_push_load), strict=True))
+        return state
 
 
-def observation_features(wmap: WorkspaceMap, camera_height: int, camera_width: int, with_camera: bool = True) -> dict:
-    features: dict = dict.fromkeys(STATE_KEYS, float)
+def observation_features(
+    wmap: WorkspaceMap, camera_height: int, camera_width: int, with_camera: bool = True, with_push_load: bool = False
+) -> dict:
+    features: dict = dict.fromkeys(STATE_KEYS + (PUSH_LOAD_KEYS if with_push_load else ()), float)
     if with_camera:
         features[CAMERA_RGB] = (camera_height, camera_width, 3)
         features[CAMERA_DEPTH] = (camera_height, camera_width, 1)

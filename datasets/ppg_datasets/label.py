@@ -35,6 +35,8 @@ from ppg_lerobot.features import (
     LABEL_KEYS,
     MAP_DEPTH_KEY,
     MAP_RGB_KEY,
+    PUSH_LOAD,
+    PUSH_LOAD_NAMES,
     SCENE_SEED,
     STATE,
 )
@@ -109,7 +111,9 @@ def frame_maps(item: dict, setup: PlantSetup, where: str) -> MapImages:
     return MapImages(rgb=rgb, height=height, valid=valid)
 
 
-def target_features(source: dict, setup: PlantSetup, rule: LabelRule, keep_camera: bool, map_storage: str) -> dict:
+def target_features(
+    source: dict, setup: PlantSetup, rule: LabelRule, keep_camera: bool, map_storage: str, push_load: bool = False
+) -> dict:
     streams = [MAP_RGB_KEY, MAP_DEPTH_KEY]
     if keep_camera:
         streams += [k for k in (CAMERA_RGB_KEY, CAMERA_DEPTH_KEY) if k in source]
@@ -121,13 +125,15 @@ def target_features(source: dict, setup: PlantSetup, rule: LabelRule, keep_camer
             features[key]["dtype"] = map_storage
             features[key]["info"] = {"is_depth_map": bool((spec.get("info") or {}).get("is_depth_map", False))}
     features.update(label_features(setup.workspace_map.shape, rule.regresses_height_drop))
+    if push_load:
+        features[PUSH_LOAD] = {"dtype": "float32", "shape": (len(PUSH_LOAD_NAMES),), "names": PUSH_LOAD_NAMES}
     return features
 
 
 def _output_frame(item: dict, features: dict, label: Label) -> dict:
     frame = {}
     for key, spec in features.items():
-        if key in LABEL_KEYS:
+        if key in LABEL_KEYS or key == PUSH_LOAD:  # made here, not read from the recording
             continue
         value = item[key]
         if spec["dtype"] == "image" and spec["info"]["is_depth_map"]:
@@ -194,7 +200,9 @@ class LabelJob:
         setup = plant_of(log, columns[0][STATE])
         name = cfg.rule or setup.label_rule
         rule = check_rule(name, setup)
-        features = target_features(source.meta.features, setup, rule, cfg.keep_camera, cfg.map_storage)
+        features = target_features(
+            source.meta.features, setup, rule, cfg.keep_camera, cfg.map_storage, log.has_push_load
+        )
         return cls(source, root, log, columns, setup, name, rule, features)
 
     def origin(self, k: int, trial: RecordedTrial) -> dict:
@@ -320,7 +328,10 @@ def trial_frames(job: LabelJob, trial: RecordedTrial) -> list[tuple[dict, PushSt
         stats = PushStats(
             math.degrees(push.theta), setup.area_cm2(label.revealed), int(label.revealed.sum()), int(label.valid.sum())
         )
-        frames.append((_output_frame(before_item, job.features, label), stats))
+        frame = _output_frame(before_item, job.features, label)
+        if PUSH_LOAD in job.features:  # this push's load: what the after-frame says the push before it did
+            frame[PUSH_LOAD] = job.log.last_push_load(after_item[STATE].numpy())
+        frames.append((frame, stats))
     return frames
 
 

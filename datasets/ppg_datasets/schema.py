@@ -7,7 +7,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ppg_lerobot.actions import ACTION_NAMES, Push
-from ppg_lerobot.features import MAP_DEPTH_KEY, MAP_RGB_KEY, SCENE_PLANT, SCENE_VARIANT, STATE, STATE_KEYS
+from ppg_lerobot.features import (
+    MAP_DEPTH_KEY,
+    MAP_RGB_KEY,
+    PUSH_LOAD_KEYS,
+    SCENE_PLANT,
+    SCENE_VARIANT,
+    STATE,
+    STATE_KEYS,
+)
 from ppg_lerobot.plants import Plant, PlantSetup, plant_with_code
 
 
@@ -24,6 +32,15 @@ class InteractionLog:
 
     def value(self, state, key: str) -> float:
         return float(state[self.state_index[key]])
+
+    @property
+    def has_push_load(self) -> bool:
+        """Whether the robot recorded each push's load (its ``record_push_load``)."""
+        return all(k in self.state_index for k in PUSH_LOAD_KEYS)
+
+    def last_push_load(self, state) -> np.ndarray:
+        """What the push before ``state`` did to the plant: peak force (N), work (mJ), peak bend (deg)."""
+        return np.array([self.value(state, k) for k in PUSH_LOAD_KEYS], dtype=np.float32)
 
     def push(self, action) -> Push:
         return Push.from_array(np.asarray(action, dtype=np.float64))
@@ -50,7 +67,7 @@ def check_interaction_log(features: dict, what: str = "dataset") -> InteractionL
         problems.append(f"{MAP_DEPTH_KEY!r} is not flagged as a depth map (is_depth_map)")
     if problems:
         raise SchemaError(f"The {what} is not a ppg interaction log: " + "; ".join(problems))
-    return InteractionLog(features, {k: names.index(k) for k in STATE_KEYS})
+    return InteractionLog(features, {k: names.index(k) for k in (*STATE_KEYS, *PUSH_LOAD_KEYS) if k in names})
 
 
 def plant_of(log: InteractionLog, first_state) -> PlantSetup:

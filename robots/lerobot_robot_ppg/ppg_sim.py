@@ -22,6 +22,7 @@ from .devices import NothingToCalibrate, log_clipping
 from .stopping import stop_like_ctrl_c_on_sigterm
 
 logger = logging.getLogger(__name__)
+NO_LOAD = (0.0, 0.0, 0.0)  # before a plant's first push
 
 
 class PPGSimRobot(NothingToCalibrate, Robot):
@@ -39,12 +40,17 @@ class PPGSimRobot(NothingToCalibrate, Robot):
         self.sim: PlantSim | None = None
         self.trial = 0
         self.push_index = 0
+        self.last_push_load = NO_LOAD
 
     @property
     def observation_features(self) -> dict:
         sim = self.config.sim
         return observation_features(
-            self.setup.workspace_map, sim.camera_height, sim.camera_width, self.config.publish_camera
+            self.setup.workspace_map,
+            sim.camera_height,
+            sim.camera_width,
+            self.config.publish_camera,
+            self.config.record_push_load,
         )
 
     @property
@@ -60,7 +66,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
         if self.config.stop_on_sigterm:  # a killed recording keeps its finished episodes
             stop_like_ctrl_c_on_sigterm()
         self.sim = PlantSim(self.config.sim)
-        self.trial, self.push_index = 0, 0
+        self.trial, self.push_index, self.last_push_load = 0, 0, NO_LOAD
         logger.info("Simulated %s (%s) ready, seed %d", self.config.sim.plant, self.config.sim.variant, self.sim.seed)
 
     @property
@@ -75,7 +81,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
             first = self.config.sim.seed
             seed = first + self.trial if self.config.new_plant_each_trial else first
         self.sim.reset(seed)
-        self.push_index = 0
+        self.push_index, self.last_push_load = 0, NO_LOAD
 
     @check_if_not_connected
     def get_observation(self) -> dict:
@@ -86,6 +92,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
             variant_code=self.scene_codes[1],
             scene_seed=self.sim.seed,
             push_index=self.push_index,
+            last_push_load=self.last_push_load if self.config.record_push_load else None,
         )
         raw = (seen.camera_rgb, seen.camera_depth) if self.config.publish_camera else (None, None)
         return to_observation(seen.maps, self.setup.workspace_map, state, *raw)
@@ -104,6 +111,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
             return push.to_action()
         result = self.sim.push(push)
         self.push_index += 1
+        self.last_push_load = (result.load.peak_force_n, result.load.work_mj, result.load.peak_bend_deg)
         log_clipping(push, result.executed)
         if result.reflex:
             logger.warning(

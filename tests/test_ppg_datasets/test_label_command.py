@@ -362,3 +362,28 @@ def test_labels_made_in_worker_processes_are_those_made_in_one(recorded_vines, t
             assert torch.equal(a[i][key], b[i][key]), (i, key)
     with pytest.raises(ValueError, match="--workers must be 0"):
         label_dataset(LabelConfig("local/v", str(recorded_vines), str(tmp_path / "z"), workers=-1))
+
+
+def test_a_recorded_push_load_labels_each_push_with_what_it_did_to_the_plant(recorded_dracaena, tmp_path):
+    from conftest import lerobot_record
+
+    from ppg_lerobot.actions import Push
+    from ppg_lerobot.features import ACTION_KEY, PUSH_LOAD
+    from ppg_lerobot.sim import PlantSim, SimConfig
+
+    root = tmp_path / "rec"
+    recorded = lerobot_record(root, "--robot.record_push_load=true", plant="dracaena", pushes=3)
+    assert recorded.returncode == 0, recorded.stderr[-3000:]
+    summary = label_dataset(LabelConfig("local/d", str(root), str(tmp_path / "d")))
+    labelled = LeRobotDataset("x", root=tmp_path / "d")
+    assert labelled.meta.features[PUSH_LOAD]["names"] == ["peak_force_n", "work_mj", "peak_bend_deg"]
+    # each push's own load: the same pushes replayed on the same plant press it the same
+    sim = PlantSim(SimConfig(plant="dracaena", size=8, camera_width=64, camera_height=64))
+    for k in range(summary["pushes"]):
+        load = sim.push(Push.from_array(labelled[k][ACTION_KEY].numpy().astype(float))).load
+        expected = [load.peak_force_n, load.work_mj, load.peak_bend_deg]
+        assert labelled[k][PUSH_LOAD].numpy() == pytest.approx(expected, rel=1e-5, abs=1e-4)
+    assert max(float(labelled[k][PUSH_LOAD][0]) for k in range(summary["pushes"])) > 0  # a push touched it
+    # a recording without it labels as before
+    plain = label_dataset(LabelConfig("local/p", str(recorded_dracaena), str(tmp_path / "p")))
+    assert PUSH_LOAD not in LeRobotDataset("y", root=tmp_path / "p").meta.features and plain["pushes"] == 3
