@@ -12,7 +12,7 @@ from lerobot.optim import AdamConfig
 
 from ppg_lerobot.actions import ACTION_NAMES
 from ppg_lerobot.baselines import baseline_names
-from ppg_lerobot.features import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY
+from ppg_lerobot.features import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY, PUSH_LOAD
 from ppg_lerobot.force_model import ForceModel, default_force_model_path
 from ppg_lerobot.labels import check_rule, get_rule
 from ppg_lerobot.model import ModelInputs, check_crop_fits
@@ -286,7 +286,7 @@ class SRPNetConfig(PreTrainedConfig):
     def validate_features(self) -> None:
         """Check the workspace maps and the push are there, drop the labels from the inputs (they are
         targets, and LeRobot's normaliser cannot take bool masks), and infer and check the plant."""
-        for key in LABEL_KEYS:
+        for key in (*LABEL_KEYS, PUSH_LOAD):  # known only after the push: never an input
             self.input_features.pop(key, None)
         missing = [k for k in (MAP_RGB_KEY, MAP_DEPTH_KEY) if k not in self.input_features]
         if missing:

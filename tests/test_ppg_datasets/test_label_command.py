@@ -366,9 +366,11 @@ def test_labels_made_in_worker_processes_are_those_made_in_one(recorded_vines, t
 
 def test_a_recorded_push_load_labels_each_push_with_what_it_did_to_the_plant(recorded_dracaena, tmp_path):
     from conftest import lerobot_record
+    from lerobot.utils.feature_utils import dataset_to_policy_features
+    from lerobot_policy_srpnet import SRPNetConfig
 
     from ppg_lerobot.actions import Push
-    from ppg_lerobot.features import ACTION_KEY, PUSH_LOAD
+    from ppg_lerobot.features import ACTION_KEY, PUSH_LOAD, STATE, STATE_KEYS
     from ppg_lerobot.sim import PlantSim, SimConfig
 
     root = tmp_path / "rec"
@@ -377,6 +379,12 @@ def test_a_recorded_push_load_labels_each_push_with_what_it_did_to_the_plant(rec
     summary = label_dataset(LabelConfig("local/d", str(root), str(tmp_path / "d")))
     labelled = LeRobotDataset("x", root=tmp_path / "d")
     assert labelled.meta.features[PUSH_LOAD]["names"] == ["peak_force_n", "work_mj", "peak_bend_deg"]
+    assert labelled.meta.features[STATE]["names"] == list(STATE_KEYS)  # the scene before the push, as ever
+    policy = SRPNetConfig()
+    policy.input_features = dataset_to_policy_features(labelled.meta.features)
+    policy.output_features = {ACTION_KEY: policy.input_features.pop(ACTION_KEY)}
+    policy.validate_features()
+    assert PUSH_LOAD not in policy.input_features  # known only after the push
     # each push's own load: the same pushes replayed on the same plant press it the same
     sim = PlantSim(SimConfig(plant="dracaena", size=8, camera_width=64, camera_height=64))
     for k in range(summary["pushes"]):
