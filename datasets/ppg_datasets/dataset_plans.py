@@ -22,6 +22,8 @@ class PlantPlan:
     pushes_per_trial: int = 10
     size: int | None = None  # the plant's size override (vines, leaves): only for small test plans
     camera_px: int = 480
+    # Record each push's load (ppg_sim's record_push_load): the labelled datasets then carry it per push
+    record_push_load: bool = False
 
     def labelled_name(self, plan: str, rule: str) -> str:
         return f"{self.plant}_{plan}_{rule}"
@@ -34,7 +36,7 @@ PLANS: dict[str, tuple[PlantPlan, ...]] = {
     "paper": (
         # 45 trials a chunk: about 25 min of one core, so that a stopped run loses little
         PlantPlan("vines", ("vines_all", "vines_5cm"), (1000, 1045, 2000, 2045, 3000, 3045, 4000, 4045), trials=45),
-        PlantPlan("dracaena", ("dracaena",), (6000, 7000, 8000, 9000), trials=55),
+        PlantPlan("dracaena", ("dracaena",), (6000, 7000, 8000, 9000), trials=55, record_push_load=True),
     ),
     "sample": (
         PlantPlan("vines", ("vines_all",), (500,), trials=4),
@@ -68,6 +70,8 @@ class Job:
         a merge or a labelling was made from. Kept with the dataset and in the manifest."""
         if self.kind == "recording":
             plant = {k: v for k, v in asdict(self.plant).items() if k not in ("rules", "chunk_seeds")}
+            if not plant["record_push_load"]:  # recipes from before the option stay what they were
+                del plant["record_push_load"]
             return {
                 "kind": self.kind,
                 **plant,

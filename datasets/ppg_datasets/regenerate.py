@@ -147,6 +147,7 @@ class Regeneration:
                 f"--robot.sim.camera_height={p.camera_px}",
                 f"--robot.sim.sensor.enabled={str(SENSOR_MODEL).lower()}",
                 "--robot.publish_camera=false",
+                f"--robot.record_push_load={str(p.record_push_load).lower()}",
                 "--robot.stop_on_sigterm=true",
                 "--teleop.type=ppg_random_push",
                 f"--teleop.plant={p.plant}",
