@@ -1,7 +1,8 @@
 """The figures that the docs' prose quotes come from committed results: every ``mean [low, high]`` in
 README.md, docs/ or pretrained/README.md is one that the committed ppg-benchmark runs give: a method's final area, or a
 paired difference within a run or between two runs on their common seeds (as
-scripts/compare_benchmark_runs.py pairs them)."""
+scripts/compare_benchmark_runs.py pairs them); or one that a committed simulator comparison
+(scripts/compare_sim_physics.py --output) gives: either side's area a push, or their paired difference."""
 
 import itertools
 import json
@@ -52,6 +53,18 @@ def derivable_differences() -> set[tuple[float, float, float]]:
     return found
 
 
+def physics_comparisons() -> set[tuple[float, float, float]]:
+    """(mean, low, high) of each side and of the paired difference of every committed simulator comparison."""
+    found = set()
+    for path in sorted(PRETRAINED_DIR.glob("validation/sim_*.json")):
+        run = json.loads(path.read_text())
+        today, new = run["today"], run["new"]
+        for areas in (today, new, [b - a for a, b in zip(today, new, strict=True)]):
+            ci = mean_ci(areas)
+            found.add(tuple(round(v, 1) for v in (ci.mean, ci.low, ci.high)))
+    return found
+
+
 PAGES = ["README.md", *sorted(f"docs/{p.name}" for p in (PROJECT / "docs").glob("*.md"))]
 PAGES.append("policies/lerobot_policy_srpnet/pretrained/README.md")
 
@@ -68,7 +81,7 @@ def test_the_pages_that_discuss_results_quote_figures():
 
 @pytest.mark.parametrize("page", PAGES)
 def test_every_figure_with_a_ci_quoted_in_prose_comes_from_a_committed_run(page):
-    unknown = sorted(quoted_figures(page) - derivable_differences())
+    unknown = sorted(quoted_figures(page) - derivable_differences() - physics_comparisons())
     assert not unknown, f"{page} quotes figures no committed run gives: {unknown}"
 
 
