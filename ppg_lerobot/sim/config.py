@@ -52,8 +52,8 @@ class SimConfig:
     # contact_limits). None: the tool presses as hard as the push needs, as in the recordings.
     tool_force_limit_n: float | None = None
     # MuJoCo's integrator (euler | implicitfast | implicit | rk4); None: the scene's own, implicitfast.
-    # euler is faster and its pushes reveal the same within noise, but the benchmark's ranking moved under
-    # it with the checkpoints trained on implicitfast recordings (docs/simulator.md): opt-in only.
+    # euler is faster and a push reveals the same within noise, but vines drift more after pushes and the
+    # benchmark's ranking moved under it (docs/simulator.md): opt-in only.
     integrator: str | None = None
 
     def __post_init__(self):

@@ -54,6 +54,7 @@ def test_the_docs_benchmark_command_reproduces_the_committed_run():
     committed.setdefault("revisit_discount", 1.0)  # the run predates the discount: every method planned with 1
     committed.setdefault("networks", "standard")  # and the fast networks: it planned with the standard ones
     committed["sim"].setdefault("tool_force_limit_n", None)  # and the arm's contact limit: the tool had none
+    committed["sim"].setdefault("integrator", None)  # and the integrator option: the scenes' own
     differing = {k: (config.get(k), v) for k, v in committed.items() if config.get(k) != v}
     assert differing == {}, differing
     defaults = draccus.encode(BenchmarkConfig())
