@@ -39,8 +39,10 @@ SCENE_PLANT, SCENE_VARIANT, SCENE_SEED, PUSH_INDEX = (
 )
 SCENE_KEYS = (SCENE_PLANT, SCENE_VARIANT, SCENE_SEED, PUSH_INDEX)
 STATE_KEYS = TOOL_KEYS + SCENE_KEYS
-# What the previous push did to the plant (sim.plant_load.PlantLoad's fields), where a robot records it
-PUSH_LOAD_KEYS = ("last_push_peak_force_n.pos", "last_push_work_mj.pos", "last_push_peak_bend_deg.pos")
+# What a push did to the plant: sim.plant_load.PlantLoad's fields (peak force N, work mJ, peak bend deg);
+# a robot that records it observes the previous push's as PUSH_LOAD_KEYS
+PUSH_LOAD_NAMES = ("peak_force_n", "work_mj", "peak_bend_deg")
+PUSH_LOAD_KEYS = tuple(f"last_push_{name}.pos" for name in PUSH_LOAD_NAMES)
 CAMERA_RGB, CAMERA_DEPTH, MAP_RGB, MAP_DEPTH = "camera_rgb", "camera_depth", "map_rgb", "map_depth"
 
 # Keys of a dataset frame and a policy batch
@@ -55,9 +57,8 @@ REVEALED = f"{OBS_STR}.revealed"
 REVEALED_VALID = f"{OBS_STR}.revealed_valid"
 HEIGHT_DROP = f"{OBS_STR}.height_drop"
 LABEL_KEYS = (REVEALED, REVEALED_VALID, HEIGHT_DROP)
-# A labelled push's own load (peak force N, work mJ, peak bend deg), from its after-frame's PUSH_LOAD_KEYS
+# A labelled push's own load (PUSH_LOAD_NAMES), from its after-frame's PUSH_LOAD_KEYS
 PUSH_LOAD = f"{OBS_STR}.push_load"
-PUSH_LOAD_NAMES = ["peak_force_n", "work_mj", "peak_bend_deg"]
 
 
 @dataclass

@@ -42,7 +42,7 @@ def options_set(changes: dict[str, str]):
         for name, value in changes.items():
             current = getattr(model.opt, name)
             if name == "integrator":
-                value = getattr(mujoco.mjtIntegrator, f"mjINT_{value.upper()}")
+                value = simulator.integrator_code(value)
             setattr(model.opt, name, type(current)(value))
         return model
 

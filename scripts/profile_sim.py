@@ -22,6 +22,7 @@ import numpy as np
 from ppg_lerobot.actions import sample_grid_pushes
 from ppg_lerobot.sim import PlantSim, SimConfig
 from ppg_lerobot.sim.scene_cache import CACHE_ENV
+from ppg_lerobot.sim.studies import add_integrator_option
 
 # (category, predicate on (file, function name)); the first that matches takes a function's own time
 CATEGORIES = [
@@ -56,9 +57,7 @@ def main() -> None:
     parser.add_argument("--plant", default="vines")
     parser.add_argument("--pushes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=60000)
-    parser.add_argument(
-        "--integrator", default=None, help="MuJoCo's integrator (SimConfig.integrator); default the scene's"
-    )
+    add_integrator_option(parser)
     args = parser.parse_args()
     config = SimConfig(plant=args.plant, seed=args.seed, integrator=args.integrator)
     built, cached = scene_seconds(config)

@@ -27,7 +27,7 @@ import numpy as np
 from ppg_lerobot.evaluation import mean_ci
 from ppg_lerobot.plants import plant_setup
 from ppg_lerobot.sim import SimConfig
-from ppg_lerobot.sim.studies import drift_study, mean_by_angle, random_push_study
+from ppg_lerobot.sim.studies import add_integrator_option, drift_study, mean_by_angle, random_push_study
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -40,9 +40,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--n-vines", type=int, default=None)
     parser.add_argument("--seed", type=int, default=1000, help="first scene seed")
     parser.add_argument("--output", type=Path, default=Path("outputs/sim_statistics"))
-    parser.add_argument(
-        "--integrator", default=None, help="MuJoCo's integrator (SimConfig.integrator); default the scene's"
-    )
+    add_integrator_option(parser)
     args = parser.parse_args(argv)
     config = SimConfig(
         plant="vines", variant=args.variant, seed=args.seed, size=args.n_vines, integrator=args.integrator

@@ -68,6 +68,16 @@ def timed_in(tree: Path, plant: str, pushes: int, seed: int) -> list[list[float]
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def comparison_row(name: str, before: list, after: list) -> str:
+    """A table row of two sides' per-push [push, observe] seconds: each side's medians and the speed-up."""
+    shown, totals = [], []
+    for timings in (np.array(before), np.array(after)):
+        push, observe = np.median(timings, axis=0)
+        totals.append(float(np.median(np.sum(timings, axis=1))))
+        shown.append(f"{push:.3f}, {observe:.3f}, {totals[-1]:.3f}")
+    return f"| {name} | {shown[0]} | {shown[1]} | {totals[0] / totals[1]:.2f}x |"
+
+
 def against(revision: str, pushes: int, rounds: int, seed: int) -> None:
     """The working tree against ``revision``, alternating round by round in fresh processes."""
     with tempfile.TemporaryDirectory() as scratch:
@@ -83,13 +93,8 @@ def against(revision: str, pushes: int, rounds: int, seed: int) -> None:
                 for k in range(rounds):
                     for side, tree in (("old", old), ("new", REPO)):
                         found[side] += timed_in(tree, plant, pushes, seed + k)
-                cells = {side: np.median(np.array(t), axis=0) for side, t in found.items()}
-                totals = {side: float(np.median(np.sum(t, axis=1))) for side, t in found.items()}
-                shown = [f"{c[0]:.3f}, {c[1]:.3f}, {totals[side]:.3f}" for side, c in cells.items()]
-                speedup = totals["old"] / totals["new"]
                 print(
-                    f"| {plant} ({rounds * pushes} pushes each) | {shown[0]} | {shown[1]} | {speedup:.2f}x |",
-                    flush=True,
+                    comparison_row(f"{plant} ({rounds * pushes} pushes each)", found["old"], found["new"]), flush=True
                 )
         finally:
             subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(old)], check=False)
@@ -101,19 +106,13 @@ def with_integrator(integrator: str, pushes: int, rounds: int, seed: int) -> Non
     print(f"| scene | today: push, observe, total (s) | {integrator}: push, observe, total (s) | speed-up |")
     print("|---|---|---|---|")
     for name, config in SCENES.items():
-        found: dict[str, list] = {"today": [], integrator: []}
+        found: dict[str | None, list] = {None: [], integrator: []}  # None: the scene's own
         for k in range(rounds):
             for side in found:
-                side_config = replace(config, seed=seed + k, integrator=None if side == "today" else integrator)
-                found[side] += time_pushes(side_config, pushes, seed=seed + k, progress=False)
-        cells = {
-            side: (np.median([t.push_s for t in t_]), np.median([t.observe_s for t in t_]))
-            for side, t_ in found.items()
-        }
-        totals = {side: float(np.median([t.total_s for t in t_])) for side, t_ in found.items()}
-        shown = [f"{c[0]:.3f}, {c[1]:.3f}, {totals[side]:.3f}" for side, c in cells.items()]
-        speedup = totals["today"] / totals[integrator]
-        print(f"| {name} ({rounds * pushes} pushes each) | {shown[0]} | {shown[1]} | {speedup:.2f}x |", flush=True)
+                side_config = replace(config, seed=seed + k, integrator=side)
+                timings = time_pushes(side_config, pushes, seed=seed + k, progress=False)
+                found[side] += [[t.push_s, t.observe_s] for t in timings]
+        print(comparison_row(f"{name} ({rounds * pushes} pushes each)", found[None], found[integrator]), flush=True)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -18,7 +18,7 @@ import numpy as np
 
 from ppg_lerobot.sim import SimConfig
 from ppg_lerobot.sim.sensor import SensorConfig
-from ppg_lerobot.sim.studies import label_truth_study
+from ppg_lerobot.sim.studies import add_integrator_option, label_truth_study
 
 PUSHES_PER_SCENE = 6
 
@@ -30,9 +30,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seed", type=int, default=2000)
     parser.add_argument("--output", type=Path, default=Path("outputs/label_validation"))
     parser.add_argument("--exact", action="store_true", help="the simulator's exact frames, no sensor model")
-    parser.add_argument(
-        "--integrator", default=None, help="MuJoCo's integrator (SimConfig.integrator); default the scene's"
-    )
+    add_integrator_option(parser)
     args = parser.parse_args(argv)
     sensor = SensorConfig(enabled=not args.exact)
 

@@ -128,16 +128,16 @@ def target_features(
     features.update(label_features(setup.workspace_map.shape, rule.regresses_height_drop))
     if push_load:  # the state is the scene before the push; the load moves to the push it belongs to
         features[STATE].update(shape=(len(STATE_KEYS),), names=list(STATE_KEYS))
-        features[PUSH_LOAD] = {"dtype": "float32", "shape": (len(PUSH_LOAD_NAMES),), "names": PUSH_LOAD_NAMES}
+        features[PUSH_LOAD] = {"dtype": "float32", "shape": (len(PUSH_LOAD_NAMES),), "names": list(PUSH_LOAD_NAMES)}
     return features
 
 
-def _output_frame(item: dict, features: dict, label: Label, state_columns: list[int]) -> dict:
+def _output_frame(item: dict, features: dict, label: Label, state_columns: list[int] | None) -> dict:
     frame = {}
     for key, spec in features.items():
         if key in LABEL_KEYS or key == PUSH_LOAD:  # made here, not read from the recording
             continue
-        value = item[key][state_columns] if key == STATE else item[key]
+        value = item[key][state_columns] if key == STATE and state_columns is not None else item[key]
         if spec["dtype"] == "image" and spec["info"]["is_depth_map"]:
             frame[key] = np.round(_hwc(value) * MM_PER_M).astype(np.uint16)  # LeRobot reads uint16 as mm
         elif spec["dtype"] in ("video", "image"):
@@ -190,6 +190,8 @@ class LabelJob:
     rule_name: str
     rule: LabelRule
     features: dict  # of the labelled dataset
+    # where the labelled state's values are in the recording's; None: all of it (no push load to leave out)
+    state_columns: list[int] | None = None
 
     @classmethod
     def open(cls, cfg: LabelConfig) -> "LabelJob":
@@ -205,13 +207,8 @@ class LabelJob:
         features = target_features(
             source.meta.features, setup, rule, cfg.keep_camera, cfg.map_storage, log.has_push_load
         )
-        return cls(source, root, log, columns, setup, name, rule, features)
-
-    @property
-    def state_columns(self) -> list[int]:
-        """Where the labelled state's values are in the recording's (all of it, without a push load)."""
-        names = self.features[STATE]["names"]
-        return [self.log.state_index[k] for k in names] if PUSH_LOAD in self.features else list(range(len(names)))
+        state_columns = [log.state_index[k] for k in STATE_KEYS] if log.has_push_load else None
+        return cls(source, root, log, columns, setup, name, rule, features, state_columns)
 
     def origin(self, k: int, trial: RecordedTrial) -> dict:
         """Where labelled trial ``k`` came from in the source."""
@@ -337,7 +334,7 @@ def trial_frames(job: LabelJob, trial: RecordedTrial) -> list[tuple[dict, PushSt
             math.degrees(push.theta), setup.area_cm2(label.revealed), int(label.revealed.sum()), int(label.valid.sum())
         )
         frame = _output_frame(before_item, job.features, label, job.state_columns)
-        if PUSH_LOAD in job.features:  # this push's load: what the after-frame says the push before it did
+        if job.log.has_push_load:  # this push's load: what the after-frame says the push before it did
             frame[PUSH_LOAD] = job.log.last_push_load(after_item[STATE].numpy())
         frames.append((frame, stats))
     return frames

@@ -51,6 +51,11 @@ SLEEP_FLAG = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
 NEVER_SLEEP = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
 
 
+def integrator_code(name: str) -> int:
+    """MuJoCo's code of an integrator named as SimConfig.integrator takes it (euler, implicitfast, ...)."""
+    return int(getattr(mujoco.mjtIntegrator, f"mjINT_{name.upper()}"))
+
+
 def build_scene(config: SimConfig, seed: int) -> SceneModel:
     plant = get_plant(config.plant)
     return plant.build_scene(plant.scene_params(config.variant, config.size), seed)
@@ -110,7 +115,7 @@ class PlantSim:
             self.scene = build_scene(self.config, seed)
             self.model = mujoco.MjModel.from_xml_string(self.scene.xml)
             if self.config.integrator is not None:
-                self.model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{self.config.integrator.upper()}")
+                self.model.opt.integrator = integrator_code(self.config.integrator)
         else:
             self.scene, self.model, self._settled = cached
         scene = self.scene

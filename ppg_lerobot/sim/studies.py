@@ -20,6 +20,13 @@ from .config import SimConfig
 from .simulator import PlantSim, SceneObservation
 
 
+def add_integrator_option(parser) -> None:
+    """``--integrator`` for a study script: MuJoCo's integrator of its scenes (``SimConfig.integrator``)."""
+    parser.add_argument(
+        "--integrator", default=None, help="MuJoCo's integrator (SimConfig.integrator); default the scene's"
+    )
+
+
 def revealed_cm2(sim: PlantSim, before: SceneObservation, after: SceneObservation) -> float:
     label = reveal(sim.setup.label_rule, before.maps, after.maps, sim.setup.workspace_map)
     return sim.setup.area_cm2(label.revealed)

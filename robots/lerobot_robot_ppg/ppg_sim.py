@@ -8,6 +8,7 @@ from lerobot.utils.decorators import check_if_already_connected, check_if_not_co
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.features import (
+    PUSH_LOAD_NAMES,
     SceneState,
     action_features,
     is_state_command,
@@ -111,7 +112,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
             return push.to_action()
         result = self.sim.push(push)
         self.push_index += 1
-        self.last_push_load = (result.load.peak_force_n, result.load.work_mj, result.load.peak_bend_deg)
+        self.last_push_load = tuple(getattr(result.load, name) for name in PUSH_LOAD_NAMES)
         log_clipping(push, result.executed)
         if result.reflex:
             logger.warning(
