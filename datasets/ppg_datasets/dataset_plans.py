@@ -35,7 +35,13 @@ class PlantPlan:
 PLANS: dict[str, tuple[PlantPlan, ...]] = {
     "paper": (
         # 45 trials a chunk: about 25 min of one core, so that a stopped run loses little
-        PlantPlan("vines", ("vines_all", "vines_5cm"), (1000, 1045, 2000, 2045, 3000, 3045, 4000, 4045), trials=45),
+        PlantPlan(
+            "vines",
+            ("vines_all", "vines_5cm"),
+            (1000, 1045, 2000, 2045, 3000, 3045, 4000, 4045),
+            trials=45,
+            record_push_load=True,
+        ),
         PlantPlan("dracaena", ("dracaena",), (6000, 7000, 8000, 9000), trials=55, record_push_load=True),
     ),
     "sample": (
