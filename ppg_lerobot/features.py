@@ -43,6 +43,7 @@ STATE_KEYS = TOOL_KEYS + SCENE_KEYS
 # a robot that records it observes the previous push's as PUSH_LOAD_KEYS
 PUSH_LOAD_NAMES = ("peak_force_n", "work_mj", "peak_bend_deg")
 PUSH_LOAD_KEYS = tuple(f"last_push_{name}.pos" for name in PUSH_LOAD_NAMES)
+NO_PUSH_LOAD = (0.0, 0.0, 0.0)  # what a robot observes before a plant's first push
 CAMERA_RGB, CAMERA_DEPTH, MAP_RGB, MAP_DEPTH = "camera_rgb", "camera_depth", "map_rgb", "map_depth"
 
 # Keys of a dataset frame and a policy batch

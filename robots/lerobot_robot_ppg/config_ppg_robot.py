@@ -14,3 +14,7 @@ class PPGRobotConfig(RobotConfig):
     # finalizes and keeps every finished episode; Python's default ends the process at once and leaves a
     # recording that does not load. It installs a process-wide handler at connect (unless one is set).
     stop_on_sigterm: bool = False
+    # Also observe what the previous push did to the plant (last_push_*.pos: peak contact force, work, largest
+    # bend), so that a recording keeps each push's load; ppg-label then labels it per push. The simulator
+    # knows all three; the Franka estimates the first two from the force it feels (the bend is NaN).
+    record_push_load: bool = False

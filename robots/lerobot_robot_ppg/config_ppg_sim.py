@@ -24,8 +24,5 @@ class PPGSimRobotConfig(PPGRobotConfig):
     # --robot.sim.plant, .variant, .seed (the first plant), .size, .sensor.*, ...
     sim: SimConfig = field(default_factory=SimConfig)
     new_plant_each_trial: bool = True
-    # Also observe what the previous push did to the plant (peak contact force, work, largest bend:
-    # last_push_*.pos), so that a recording keeps each push's load; ppg-label then labels it per push.
-    record_push_load: bool = False
     # LeRobot expects robots to carry cameras; the simulator renders its own.
     cameras: dict[str, CameraConfig] = field(default_factory=dict)

@@ -70,6 +70,8 @@ class MotionReport:
     duration_s: float
     waypoint_errors_m: np.ndarray  # the measured tool tip's closest approach to each waypoint
     trace: np.ndarray  # (T, 3) measured tool-tip positions at 1 kHz, workspace frame
+    ee_positions: np.ndarray  # (T, 3) the end effector's positions then, base frame
+    external_force_n: np.ndarray  # (T, 3) the arm's estimate of the external force on it then, base frame
 
 
 def import_franky():
@@ -201,10 +203,12 @@ class FrankaArm:
             f"the arm tracked home and a {CHECK_PROBE_M * 1000:.0f} mm check motion within {tolerance_m * 1000:.1f} mm"
         )
 
+    def _ee_pose(self) -> np.ndarray:
+        return np.asarray(self._robot.current_cartesian_state.pose.end_effector_pose.matrix)
+
     def tip(self) -> np.ndarray:
         """The measured tool tip in the workspace frame."""
-        pose = self._robot.current_cartesian_state.pose.end_effector_pose
-        return self.calibration.tip_of(np.asarray(pose.matrix))
+        return self.calibration.tip_of(self._ee_pose())
 
     def move_tip_through(
         self,
@@ -237,10 +241,12 @@ class FrankaArm:
         ]
         motion = franky.CartesianWaypointMotion(waypoints)
         measured: list[np.ndarray] = []
+        forces: list[np.ndarray] = []
         reached = [0]  # targets reached so far, for on_waypoint
 
         def on_state(state, *_):
             measured.append(np.asarray(state.O_T_EE.matrix))
+            forces.append(np.asarray(state.O_F_ext_hat_K)[:3])
             hook = self.on_waypoint
             if hook is not None and reached[0] < len(points):
                 tip = self.calibration.tip_of(measured[-1][None])[0]
@@ -253,7 +259,8 @@ class FrankaArm:
         self._robot.move(motion, asynchronous=True)
         self._join(motion_deadline_s(points))
         duration = time.monotonic() - start
-        trace = self.calibration.tip_of(np.stack(measured)) if measured else self.tip()[None]
+        poses = np.stack(measured) if measured else self._ee_pose()[None]
+        trace = self.calibration.tip_of(poses)
         errors = np.array([np.min(np.linalg.norm(trace - p, axis=1)) for p in points])
         final = float(np.linalg.norm(self.tip() - points[-1]))
         worst = int(np.argmax(errors))
@@ -263,7 +270,8 @@ class FrankaArm:
                 f"{tolerance_m * 1000:.1f} mm (closest {errors[worst] * 1000:.1f} mm, final error "
                 f"{final * 1000:.1f} mm): out of reach, blocked, or stopped by a reflex"
             )
-        return MotionReport(duration, errors, trace)
+        external = np.stack(forces) if forces else np.zeros((1, 3))
+        return MotionReport(duration, errors, trace, poses[:, :3, 3], external)
 
     def run_push(self, waypoints: np.ndarray, speed_factor: float, tolerance_m: float | None = None) -> MotionReport:
         """A push's waypoints (above its start, at the insertion level, above its end) as the robot runs

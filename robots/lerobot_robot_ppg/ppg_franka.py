@@ -10,6 +10,7 @@ from lerobot.utils.decorators import check_if_already_connected, check_if_not_co
 from ppg_lerobot.actions import Push
 from ppg_lerobot.arm import ArmCalibration, UnsafeMotion
 from ppg_lerobot.features import (
+    NO_PUSH_LOAD,
     SceneState,
     action_features,
     is_state_command,
@@ -19,6 +20,7 @@ from ppg_lerobot.features import (
 from ppg_lerobot.geometry import CameraModel, board_lookup, capsule_footprint, make_workspace_maps
 from ppg_lerobot.plants import plant_setup
 
+from .arm_load import push_load_from_motion
 from .config_ppg_franka import PPGFrankaRobotConfig
 from .devices import NothingToCalibrate, log_clipping
 from .franka_arm import ArmFault, ArmUntrusted, Dynamics, FrankaArm, MotionReport, import_franky
@@ -63,11 +65,14 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
         self.trial = 0
         self.push_index = 0
         self.last_report: MotionReport | None = None
+        self.last_push_load = NO_PUSH_LOAD
 
     @property
     def observation_features(self) -> dict:
         wmap, camera = self.setup.workspace_map, self.camera
-        return observation_features(wmap, camera.height, camera.width, self.config.publish_camera)
+        return observation_features(
+            wmap, camera.height, camera.width, self.config.publish_camera, self.config.record_push_load
+        )
 
     @property
     def action_features(self) -> dict:
@@ -87,7 +92,7 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
             self._board = board_lookup(self.camera_model, self.setup.workspace_map)
         self.arm.connect()
         self._go_home()
-        self.trial, self.push_index = 0, 0
+        self.trial, self.push_index, self.last_push_load = 0, 0, NO_PUSH_LOAD
 
     def _go_home(self) -> None:
         """Up to clearance height where the tool is, then home: never sweeps through the plant."""
@@ -111,6 +116,7 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
             variant_code=REAL_PLANT_VARIANT_CODE,
             scene_seed=self.trial,
             push_index=self.push_index,
+            last_push_load=self.last_push_load if self.config.record_push_load else None,
         )
         raw = (frame.rgb, frame.depth) if self.config.publish_camera else (None, None)
         return to_observation(maps, self.setup.workspace_map, state, *raw)
@@ -126,17 +132,27 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
             self._run(None, self._go_home)
             if self.push_index:
                 self.trial += 1
-                self.push_index = 0
+                self.push_index, self.last_push_load = 0, NO_PUSH_LOAD
                 logger.info("Trial %d ended; reset the plant now if the next trial needs a fresh one", self.trial)
             return push.to_action()
         executed = self.setup.action_space.clip(push)
         log_clipping(push, executed)
         logger.info("Pushing %s", executed)
-        self.last_report = self._run(executed, lambda: self.execute(executed))
+        waypoints = self.calibration.primitive(executed, self.setup)
+        self.last_report = self._run(executed, lambda: self.execute(waypoints))
         self.push_index += 1
-        errors = ", ".join(f"{e * 1000:.2f}" for e in self.last_report.waypoint_errors_m)
-        logger.info("Push executed in %.2f s; waypoint errors %s mm", self.last_report.duration_s, errors)
-        worst = float(np.max(self.last_report.waypoint_errors_m))
+        report = self.last_report
+        self.last_push_load = push_load_from_motion(
+            report.trace, report.ee_positions, report.external_force_n, waypoints
+        )
+        errors = ", ".join(f"{e * 1000:.2f}" for e in report.waypoint_errors_m)
+        logger.info(
+            "Push executed in %.2f s; waypoint errors %s mm; felt up to %.1f N",
+            report.duration_s,
+            errors,
+            self.last_push_load[0],
+        )
+        worst = float(np.max(report.waypoint_errors_m))
         if worst > self.config.tracking_warning_m:
             logger.warning(
                 "The push %s tracked at %.2f mm, worse than %.1f mm (--robot.tracking_warning_m, the reach "
@@ -148,9 +164,9 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
             )
         return executed.to_action()
 
-    def execute(self, push: Push) -> MotionReport:
-        """The primitive of a feasible push, from home and back home, as one blocking motion."""
-        return self.arm.run_push(self.calibration.primitive(push, self.setup), self.config.push_speed_factor)
+    def execute(self, waypoints: np.ndarray) -> MotionReport:
+        """A feasible push's primitive (its waypoints), from home and back home, as one blocking motion."""
+        return self.arm.run_push(waypoints, self.config.push_speed_factor)
 
     def _run(self, push: Push | None, motion):
         """Run a motion; on a fault recover, retract, check that the arm tracks again, and raise an error

@@ -8,6 +8,7 @@ from lerobot.utils.decorators import check_if_already_connected, check_if_not_co
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.features import (
+    NO_PUSH_LOAD,
     PUSH_LOAD_NAMES,
     SceneState,
     action_features,
@@ -23,7 +24,6 @@ from .devices import NothingToCalibrate, log_clipping
 from .stopping import stop_like_ctrl_c_on_sigterm
 
 logger = logging.getLogger(__name__)
-NO_LOAD = (0.0, 0.0, 0.0)  # before a plant's first push
 
 
 class PPGSimRobot(NothingToCalibrate, Robot):
@@ -41,7 +41,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
         self.sim: PlantSim | None = None
         self.trial = 0
         self.push_index = 0
-        self.last_push_load = NO_LOAD
+        self.last_push_load = NO_PUSH_LOAD
 
     @property
     def observation_features(self) -> dict:
@@ -67,7 +67,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
         if self.config.stop_on_sigterm:  # a killed recording keeps its finished episodes
             stop_like_ctrl_c_on_sigterm()
         self.sim = PlantSim(self.config.sim)
-        self.trial, self.push_index, self.last_push_load = 0, 0, NO_LOAD
+        self.trial, self.push_index, self.last_push_load = 0, 0, NO_PUSH_LOAD
         logger.info("Simulated %s (%s) ready, seed %d", self.config.sim.plant, self.config.sim.variant, self.sim.seed)
 
     @property
@@ -82,7 +82,7 @@ class PPGSimRobot(NothingToCalibrate, Robot):
             first = self.config.sim.seed
             seed = first + self.trial if self.config.new_plant_each_trial else first
         self.sim.reset(seed)
-        self.push_index, self.last_push_load = 0, NO_LOAD
+        self.push_index, self.last_push_load = 0, NO_PUSH_LOAD
 
     @check_if_not_connected
     def get_observation(self) -> dict:

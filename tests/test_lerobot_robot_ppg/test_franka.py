@@ -2,6 +2,7 @@
 over the real libfranka protocol on loopback (the simulator is started by the tests)."""
 
 import dataclasses
+import itertools
 import json
 import logging
 import math
@@ -17,6 +18,7 @@ import pytest
 from conftest import CALIBRATIONS, replay_setup
 from lerobot_robot_ppg import PPGFrankaRobot, PPGFrankaRobotConfig, ReplayRGBDCameraConfig, franka_arm
 from lerobot_robot_ppg.arm_health import JointLimits, swing_problem
+from lerobot_robot_ppg.arm_load import push_load_from_motion
 from lerobot_robot_ppg.ppg_franka import PushFailed
 from lerobot_robot_ppg.reach import (
     CornerReading,
@@ -41,7 +43,7 @@ from ppg_lerobot.arm import (
     fit_rigid_transform,
     rms,
 )
-from ppg_lerobot.features import maps_from_observation
+from ppg_lerobot.features import PUSH_LOAD_KEYS, maps_from_observation
 from ppg_lerobot.plants import plant_setup
 
 FAST = {"velocity_factor": 0.5, "acceleration_factor": 0.3, "jerk_factor": 0.3}
@@ -117,6 +119,29 @@ def test_fit_rigid_transform_recovers_the_board_frame():
     assert np.linalg.norm((fitted - truth)[:3, :3] @ probe + (fitted - truth)[:3, 3]) < 0.002
     with pytest.raises(ValueError, match="collinear"):
         fit_rigid_transform(np.array([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0]]), touched[:3])
+
+
+def test_a_push_load_counts_only_the_push_and_the_force_beyond_the_estimates_offset():
+    """A straight-line motion home -> above the start -> inserted -> pushed 10 cm -> above the end -> home
+    at 1 kHz; the arm feels a constant offset, a 500 N spike on the way from home (not the push's), and
+    12 N against the tool along the push."""
+    calibration = ArmCalibration.load(CALIBRATIONS / "franky_sim_vines.json")
+    setup = calibration.restrict(plant_setup("vines"))
+    push = Push(0.0, 0.0, setup.action_space.z_levels[0], 0.0, 0.1)
+    waypoints = calibration.primitive(push, setup)
+    targets = np.vstack([calibration.home, waypoints, calibration.home])
+    trace = np.vstack([np.linspace(a, b, 400, endpoint=False) for a, b in itertools.pairwise(targets)])
+    ee = trace @ calibration.base_from_workspace[:3, :3].T  # any rigid frame: only differences count
+    offset = np.array([1.5, -2.0, 7.0])
+    force = np.tile(offset, (len(trace), 1))
+    force[150] += [500.0, 0.0, 0.0]  # on the way from home to above the start
+    along = ee[2 * 400 + 1] - ee[2 * 400]
+    force[2 * 400 : 3 * 400] -= 12.0 * along / np.linalg.norm(along)  # the plant pushes back while pushed
+    peak, work_mj, bend = push_load_from_motion(trace, ee, force, waypoints)
+    assert peak == pytest.approx(12.0)
+    assert work_mj == pytest.approx(12.0 * 0.1 * 1000, rel=0.01)  # 12 N over 10 cm
+    assert math.isnan(bend)  # a real arm cannot see the bend
+    assert push_load_from_motion(trace[:1], ee[:1], force[:1], waypoints)[:2] == (0.0, 0.0)
 
 
 def test_joint_limits_come_from_the_urdf_and_a_swing_is_named():
@@ -223,7 +248,7 @@ def test_envelope_restricts_the_action_space_to_whole_cells():
 @pytest.mark.parametrize("plant", ["vines", "dracaena"])
 def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant, caplog):
     host, _ = franky_sim
-    robot, sim_maps = make_robot(tmp_path, plant, host)
+    robot, sim_maps = make_robot(tmp_path, plant, host, record_push_load=True)
     with caplog.at_level(logging.INFO, logger="lerobot_robot_ppg.franka_arm"):
         robot.connect()
     try:
@@ -241,6 +266,10 @@ def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant,
             assert Push.from_action(executed) == push
             report = robot.last_report
             assert report.waypoint_errors_m.shape == (5,)
+            # the push's load, from the force estimate sampled with every pose (franky-sim's is 0)
+            assert report.external_force_n.shape == report.ee_positions.shape == report.trace.shape
+            felt = [robot.get_observation()[key] for key in PUSH_LOAD_KEYS]
+            assert felt[:2] == pytest.approx(robot.last_push_load[:2]) and felt[0] >= 0 and math.isnan(felt[2])
             assert np.all(report.waypoint_errors_m < WAYPOINT_TOLERANCE_M), report.waypoint_errors_m
             assert np.all(robot.calibration.envelope.contains(report.trace, tol=WAYPOINT_TOLERANCE_M))
             times.append(report.duration_s)
@@ -504,6 +533,7 @@ def test_killing_the_arm_under_lerobot_record_keeps_the_finished_episodes(tmp_pa
         "--robot.camera.type=ppg_replay",
         f"--robot.camera.path={recording}",
         "--robot.realtime=false",
+        "--robot.record_push_load=true",
         *(f"--robot.{k}={v}" for k, v in FAST.items()),
         "--teleop.type=ppg_random_push",
         "--teleop.plant=dracaena",
@@ -533,6 +563,12 @@ def test_killing_the_arm_under_lerobot_record_keeps_the_finished_episodes(tmp_pa
     frame = dataset[0]
     assert frame["observation.images.map_depth"].shape[-2:] == (386, 400)
     assert set(dataset.meta.features) >= {"action", "observation.state", "observation.images.camera_rgb"}
+    # each push's load as the arm felt it: force and work from its estimate, the bend unknown (NaN)
+    names = dataset.meta.features["observation.state"]["names"]
+    states = np.stack([dataset[i]["observation.state"].numpy() for i in range(dataset.num_frames)])
+    load = states[:, [names.index(key) for key in PUSH_LOAD_KEYS]]
+    pushed = states[:, names.index("push_index.pos")] > 0
+    assert pushed.any() and np.isnan(load[pushed, 2]).all() and np.isfinite(load[:, :2]).all()
 
 
 @pytest.mark.slow
