@@ -38,7 +38,8 @@ def push_load_from_motion(
     offset = external_force_n[first : first + OFFSET_WINDOW].mean(axis=0)
     force = external_force_n[first : last + 1] - offset
     peak = float(np.linalg.norm(force, axis=1).max())
-    # the force on the arm is the plant's push back: the arm's work on the plant is its negative
+    # A plant at rest before the push takes in net work >= 0 (it stores or dissipates it). The estimate's
+    # sign is reported both ways (the force on the arm, or the arm's on the world), so its magnitude.
     steps = np.diff(ee_positions[first : last + 1], axis=0)
-    work_j = -float(np.sum(force[:-1] * steps))
+    work_j = abs(float(np.sum(force[:-1] * steps)))
     return peak, work_j * 1000.0, math.nan

@@ -141,6 +141,8 @@ def test_a_push_load_counts_only_the_push_and_the_force_beyond_the_estimates_off
     assert peak == pytest.approx(12.0)
     assert work_mj == pytest.approx(12.0 * 0.1 * 1000, rel=0.01)  # 12 N over 10 cm
     assert math.isnan(bend)  # a real arm cannot see the bend
+    # the estimate's sign convention is reported both ways: either gives the same load
+    assert push_load_from_motion(trace, ee, -force, waypoints)[:2] == pytest.approx((peak, work_mj))
     assert push_load_from_motion(trace[:1], ee[:1], force[:1], waypoints)[:2] == (0.0, 0.0)
 
 
