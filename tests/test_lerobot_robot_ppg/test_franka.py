@@ -362,10 +362,12 @@ def test_a_fault_mid_push_recovers_checks_tracking_and_pushes_again(tmp_path, fr
         assert np.all(errors < WAYPOINT_TOLERANCE_M), errors
         print(f"after recovery: push {again}, waypoint errors (mm) {np.round(errors * 1000, 3).tolist()}")
     assert robot.push_index == 2
-    # a motion that runs past its deadline (as one that never converges would) is stopped and recovered
+    # a motion that runs past its deadline (as one that never converges would) is stopped and recovered;
+    # only the push's own deadline is cut, so that the recovery's motions keep theirs on a slow machine
+    deadlines = iter([0.5])
+    real_deadline = franka_arm.motion_deadline_s
     with monkeypatch.context() as patched:
-        patched.setattr(franka_arm, "MOTION_S_PER_M", 0.0)
-        patched.setattr(franka_arm, "MOTION_MARGIN_S", 0.5)
+        patched.setattr(franka_arm, "motion_deadline_s", lambda points: next(deadlines, real_deadline(points)))
         with pytest.raises(PushFailed, match=r"did not finish within 0 s and was stopped.*recovered"):
             robot.send_action(push.to_action())
     assert Push.from_action(robot.send_action(push.to_action())) == push and robot.push_index == 3
