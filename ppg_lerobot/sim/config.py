@@ -57,6 +57,8 @@ class SimConfig:
     integrator: str | None = None
 
     def __post_init__(self):
+        if self.integrator is not None:  # one spelling from here on (the cache key, MuJoCo's code)
+            self.integrator = self.integrator.lower()
         check_sim_config(self)
 
 
@@ -68,7 +70,7 @@ def check_sim_config(config: SimConfig) -> None:
         raise ValueError("Camera images must be at least 16 x 16 pixels")
     if config.size is not None and config.size < 1:
         raise ValueError(f"size must be at least 1, got {config.size}")
-    if config.integrator is not None and config.integrator.lower() not in INTEGRATORS:
+    if config.integrator is not None and config.integrator not in INTEGRATORS:
         raise ValueError(
             f"Unknown integrator {config.integrator!r}; choose one of {list(INTEGRATORS)} or leave it unset"
         )

@@ -53,7 +53,7 @@ def source_digest() -> str:
 def scene_key(config: SimConfig, seed: int) -> str:
     scene = {"plant": config.plant, "variant": config.variant, "size": config.size, "seed": seed, "sleep": config.sleep}
     if config.integrator is not None:  # keys of scenes under the default integrator stay as they were
-        scene["integrator"] = config.integrator.lower()
+        scene["integrator"] = config.integrator
     return hashlib.sha256((json.dumps(scene, sort_keys=True) + source_digest()).encode()).hexdigest()[:32]
 
 
