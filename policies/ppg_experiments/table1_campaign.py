@@ -116,9 +116,14 @@ def dataset_of(rule: str) -> str:
     return next(p.labelled_name(PLAN, rule) for p in PLANS[PLAN] if rule in p.rules)
 
 
+def cell_run_dir(cell: Cell, cfg: CampaignConfig) -> Path:
+    """Where a cell's run goes; its log, with the training's progress bar, is beside it."""
+    return Path(cfg.work_dir) / cell.name
+
+
 def train_cell(cell: Cell, cfg: CampaignConfig, data_root: Path, results_dir: Path, bin_dir: Path) -> dict:
     """One ppg-srpnet-ablation run of one variant; its results.json, with the wall time, into results_dir."""
-    out = Path(cfg.work_dir) / cell.name
+    out = cell_run_dir(cell, cfg)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").unlink(missing_ok=True)  # a killed run's leftovers are not this run's
     dataset = dataset_of(cell.rule)
@@ -202,7 +207,8 @@ def run_campaign(cfg: CampaignConfig) -> list[Cell]:
             out_of_time = cfg.stop_after_min and time.monotonic() - start > 60 * cfg.stop_after_min
             while queue and len(running) < jobs and not out_of_time:
                 cell = queue.pop(0)
-                print(f"[{finished + len(running) + 1}/{len(missing)}] {cell.name}: training", flush=True)
+                progress = cell_run_dir(cell, cfg).with_suffix(".log")
+                print(f"[{finished + len(running) + 1}/{len(missing)}] {cell.name}: training ({progress})", flush=True)
                 running[pool.submit(train_cell, cell, cfg, data_root, results_dir, bin_dir)] = cell
             if not running:
                 break
