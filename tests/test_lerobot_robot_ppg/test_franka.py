@@ -465,7 +465,8 @@ class RecordingArm:
             self.pose = waypoint.target.pose.end_effector_pose
             self.targets.append(np.asarray(self.pose.matrix))
             for callback in RecordingMotion.callbacks:
-                callback(type("State", (), {"O_T_EE": self.pose})(), None, None, None, None)
+                state = type("State", (), {"O_T_EE": self.pose, "O_F_ext_hat_K": np.zeros(6)})()
+                callback(state, None, None, None, None)
         RecordingMotion.callbacks.clear()
 
     def join_motion(self, timeout=None):
