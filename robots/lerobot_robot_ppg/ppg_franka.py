@@ -139,9 +139,8 @@ class PPGFrankaRobot(NothingToCalibrate, Robot):
         log_clipping(push, executed)
         logger.info("Pushing %s", executed)
         waypoints = self.calibration.primitive(executed, self.setup)
-        self.last_report = self._run(executed, lambda: self.execute(waypoints))
+        report = self.last_report = self._run(executed, lambda: self.execute(waypoints))
         self.push_index += 1
-        report = self.last_report
         self.last_push_load = push_load_from_motion(
             report.trace, report.ee_positions, report.external_force_n, waypoints
         )

@@ -270,7 +270,8 @@ def test_pushes_reach_their_waypoints_on_franky_sim(tmp_path, franky_sim, plant,
             assert report.waypoint_errors_m.shape == (5,)
             # the push's load, from the force estimate sampled with every pose (franky-sim's is 0)
             assert report.external_force_n.shape == report.ee_positions.shape == report.trace.shape
-            felt = [robot.get_observation()[key] for key in PUSH_LOAD_KEYS]
+            after = robot.get_observation()
+            felt = [after[key] for key in PUSH_LOAD_KEYS]
             assert felt[:2] == pytest.approx(robot.last_push_load[:2]) and felt[0] >= 0 and math.isnan(felt[2])
             assert np.all(report.waypoint_errors_m < WAYPOINT_TOLERANCE_M), report.waypoint_errors_m
             assert np.all(robot.calibration.envelope.contains(report.trace, tol=WAYPOINT_TOLERANCE_M))
