@@ -16,6 +16,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
 import pytest
 import warm_processes
 from filelock import FileLock
+from ppg_datasets.recording_driver import record_trials
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.sim import PlantSim, SimConfig
@@ -162,12 +163,20 @@ def made_once_per_run(tmp_path_factory, name: str, make: Callable[[Path], None])
     return root
 
 
-def record_checked(root: Path, clean_log: bool = False, **options) -> None:
-    """``lerobot_record`` to its end; with ``clean_log``, also without a traceback in its log (LeRobot
-    logs some errors and goes on)."""
-    result = lerobot_record(root, **options)
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert not clean_log or "Traceback" not in result.stderr, result.stderr[-3000:]
+def record_checked(
+    root: Path, clean_log: bool = False, plant: str = "vines", pushes: int = 2, episodes: int = 1
+) -> None:
+    """``episodes`` trials of ``pushes`` with the stock lerobot-record, one episode each however loaded the
+    CPU: the regeneration's driver ends each episode after its trial, the episode time only a ceiling (an
+    episode ended by time cuts trials on a busy machine). With ``clean_log``, also without a traceback in
+    its log (LeRobot logs some errors and goes on)."""
+    ceiling = f"--dataset.episode_time_s={30 * (pushes + 1)}"
+    command = lerobot_record_command(
+        root, f"--teleop.trials={episodes}", ceiling, plant=plant, pushes=pushes, episodes=episodes
+    )
+    log = root.with_name(f"{root.name}.log")
+    assert record_trials(command, episodes, log) == episodes, log.read_text()[-3000:]
+    assert not clean_log or "Traceback" not in log.read_text(), log.read_text()[-3000:]
 
 
 @pytest.fixture(scope="session")
