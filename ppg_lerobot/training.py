@@ -4,10 +4,13 @@ protocol: Adam, validate every few hundred steps, keep the best validation AP)."
 from __future__ import annotations
 
 import copy
+import dataclasses
 import logging
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -45,6 +48,9 @@ class TrainResult:
     history: list[dict] = field(default_factory=list)
     steps_run: int = 0
     stopped_early: bool = False
+    wall_seconds: float = 0.0  # the training loop's, over every session of a resumed run
+    sessions: int = 1  # processes the run took: 1, and one more each time it was resumed
+    earlier_sessions_seconds: float = 0.0  # the loop's wall time before this process resumed it
 
     @property
     def plateaued(self) -> bool:
@@ -97,47 +103,114 @@ def train(
     settings: TrainSettings,
     expand: Callable[[Crops], Crops],
     desc: str = "training",
+    state_path: Path | None = None,
 ) -> TrainResult:
-    """Train ``policy`` (``loss_on_crops`` / ``predict_revealed``) and leave it at its best validation AP."""
+    """Train ``policy`` (``loss_on_crops`` / ``predict_revealed``) and leave it at its best validation AP.
+    With ``state_path``, the whole training state is written there at every validation, and a run that
+    finds one made with the same settings goes on from it, as if never stopped."""
     torch.manual_seed(settings.seed)
     generator = torch.Generator().manual_seed(settings.seed)
     optimizer = torch.optim.Adam(policy.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     n = len(train_crops.actions)
-    best = TrainResult(-1.0, 0, 0.0, 0.0)
-    best_state = None
-    order = torch.randperm(n, generator=generator)
-    cursor, seen, train_time, since_best = 0, 0, 0.0, 0
-    progress = tqdm(range(1, settings.steps + 1), desc=desc, unit="step")
-    for step in progress:
+    run = _RunState(best=TrainResult(-1.0, 0, 0.0, 0.0), order=torch.randperm(n, generator=generator))
+    if state_path is not None and (saved := _load_state(state_path, settings)) is not None:
+        run = saved.restore(policy, optimizer, generator)
+        logger.info("%s: resumed at step %d from %s", desc, run.step, state_path)
+    progress = tqdm(
+        range(run.step + 1, settings.steps + 1), desc=desc, unit="step", initial=run.step, total=settings.steps
+    )
+    loop_start = time.perf_counter() - run.best.wall_seconds
+    for step in [] if run.finished else progress:
         start = time.perf_counter()
-        if cursor + settings.batch_size > n:
-            order, cursor = torch.randperm(n, generator=generator), 0
-        index = order[cursor : cursor + settings.batch_size]
-        cursor += settings.batch_size
+        if run.cursor + settings.batch_size > n:
+            run.order, run.cursor = torch.randperm(n, generator=generator), 0
+        index = run.order[run.cursor : run.cursor + settings.batch_size]
+        run.cursor += settings.batch_size
         policy.train()
         loss, parts = policy.loss_on_crops(expand(train_crops.select(index)), generator)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-        train_time += time.perf_counter() - start
-        seen += len(index)
+        run.best.train_seconds += time.perf_counter() - start
+        run.seen += len(index)
+        run.step = step
         if step % settings.eval_every == 0 or step == settings.steps:
             policy.eval()
             val_ap = split_average_precision(predict_split(policy.predict_revealed, val_crops, expand), val_crops)
-            best.history.append({"step": step, "loss": loss.item(), "val_ap": val_ap, **parts})
+            run.best.history.append({"step": step, "loss": loss.item(), "val_ap": val_ap, **parts})
             progress.set_postfix(loss=f"{loss.item():.3f}", val_ap=f"{val_ap:.3f}")
-            since_best += 1
-            if val_ap > best.best_val_ap:
-                best.best_val_ap, best.best_step, since_best = val_ap, step, 0
-                best_state = copy.deepcopy(policy.state_dict())
-            if settings.patience and since_best >= settings.patience and step < settings.steps:
-                logger.info("%s: no better val AP in %d validations, stopped at step %d", desc, since_best, step)
-                best.stopped_early = True
+            run.since_best += 1
+            if val_ap > run.best.best_val_ap:
+                run.best.best_val_ap, run.best.best_step, run.since_best = val_ap, step, 0
+                run.best_state = copy.deepcopy(policy.state_dict())
+            if settings.patience and run.since_best >= settings.patience and step < settings.steps:
+                logger.info("%s: no better val AP in %d validations, stopped at step %d", desc, run.since_best, step)
+                run.best.stopped_early = run.finished = True
+            run.finished = run.finished or step == settings.steps
+            run.best.wall_seconds = time.perf_counter() - loop_start
+            if state_path is not None:
+                _save_state(state_path, settings, run, policy, optimizer, generator)
+            if run.finished:
                 break
-    best.steps_run = step
     progress.close()
-    policy.load_state_dict(best_state)
+    best = run.best
+    best.steps_run = run.step
+    policy.load_state_dict(run.best_state)
     policy.eval()
-    best.train_seconds = train_time
-    best.samples_per_second = seen / max(train_time, 1e-9)
+    best.samples_per_second = run.seen / max(best.train_seconds, 1e-9)
     return best
+
+
+@dataclass
+class _RunState:
+    """What a run needs to go on where it stopped, besides the weights, optimizer and generator."""
+
+    best: TrainResult
+    order: torch.Tensor
+    step: int = 0
+    cursor: int = 0
+    seen: int = 0
+    since_best: int = 0
+    finished: bool = False
+    best_state: dict | None = None
+    weights: dict | None = None
+    optimizer: dict | None = None
+    generator: torch.Tensor | None = None
+    global_rng: torch.Tensor | None = None
+
+    def restore(self, policy: nn.Module, optimizer: torch.optim.Optimizer, generator: torch.Generator) -> _RunState:
+        policy.load_state_dict(self.weights)
+        optimizer.load_state_dict(self.optimizer)
+        generator.set_state(self.generator)
+        torch.set_rng_state(self.global_rng)
+        self.weights = self.optimizer = self.generator = self.global_rng = None
+        if not self.finished:
+            self.best.sessions += 1
+            self.best.earlier_sessions_seconds = self.best.wall_seconds
+        return self
+
+
+def _save_state(path: Path, settings: TrainSettings, run: _RunState, policy, optimizer, generator) -> None:
+    """The run's state at ``path``, written whole beside it and renamed into place (a kill leaves the last)."""
+    state = dataclasses.replace(
+        run,
+        weights=policy.state_dict(),
+        optimizer=optimizer.state_dict(),
+        generator=generator.get_state(),
+        global_rng=torch.get_rng_state(),
+    )
+    partial = path.with_name(f".{path.name}.partial")
+    torch.save({"settings": dataclasses.asdict(settings), "run": dataclasses.asdict(state, dict_factory=dict)}, partial)
+    os.replace(partial, path)
+
+
+def _load_state(path: Path, settings: TrainSettings) -> _RunState | None:
+    """The run saved at ``path`` if it was trained with ``settings``; None when there is none or it was not."""
+    if not path.is_file():
+        return None
+    saved = torch.load(path, weights_only=False)
+    if saved["settings"] != dataclasses.asdict(settings):
+        logger.warning("%s was trained with other settings (%s): starting afresh", path, saved["settings"])
+        return None
+    fields = saved["run"]
+    return _RunState(**{**fields, "best": TrainResult(**fields["best"])})

@@ -67,6 +67,9 @@ class AblationConfig:
     train: TrainSettings = field(default_factory=TrainSettings)
     figure_pushes: int = 4  # test pushes shown in the Fig. S4-like PNG
     threads: int | None = None  # torch CPU threads; None keeps torch's default
+    # keep each variant's training state in output_dir at every validation, and go on from one found there
+    # (trained with the same settings): a killed run resumes at its last validation
+    resume: bool = False
 
 
 def run_ablation(cfg: AblationConfig) -> dict:
@@ -90,7 +93,8 @@ def run_ablation(cfg: AblationConfig) -> dict:
         label, overrides = ABLATIONS[name]
         config = data.policy_config(**cfg.model.overrides(), **overrides)
         policy = SRPNetPolicy(config)
-        fit = train(policy, crops["train"], crops["val"], cfg.train, expand, desc=name)
+        state = out / f"{name}.training_state.pt" if cfg.resume else None
+        fit = train(policy, crops["train"], crops["val"], cfg.train, expand, desc=name, state_path=state)
         probabilities = predict_split(policy.predict_revealed, crops["test"], expand)
         test_ap = split_average_precision(probabilities, crops["test"])
         test_probabilities[name] = probabilities
@@ -123,6 +127,8 @@ def run_ablation(cfg: AblationConfig) -> dict:
             "val_at_paper_threshold": at_paper_threshold,
             "dtype": precision_name(policy.config.compute_dtype),
             "train_seconds": fit.train_seconds,
+            "sessions": fit.sessions,
+            "earlier_sessions_seconds": fit.earlier_sessions_seconds,
             "samples_per_second": fit.samples_per_second,
             "history": fit.history,
         }

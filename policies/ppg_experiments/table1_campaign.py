@@ -6,9 +6,11 @@ writes each cell's result into ``pretrained/table1/campaign/`` the moment it fin
     ppg-table1-campaign                                    # every missing cell, a cell per core
     ppg-table1-campaign --rules='[dracaena]' --dry_run=true   # which cells are there and which are missing
     ppg-table1-campaign --stop_after_min=120               # start no new cell after two hours
+    ppg-table1-campaign --end_within_min=170               # start only cells expected to end within 170 min
 
-A killed campaign leaves no result file half-written (each is written whole, then renamed into place); the
-cell it cut is trained again next time.
+A killed campaign leaves no result file half-written (each is written whole, then renamed into place); a
+cell it cut goes on next time from its last validation (its training state is kept in ``--work_dir``), or
+is trained afresh where that is gone. A vines cell can take longer than a session.
 """
 
 import json
@@ -55,10 +57,15 @@ class CampaignConfig:
     model: ModelArgs = field(default_factory=ModelArgs)  # overrides on top of the rule's preset (tests: tiny)
     jobs: int = 0  # cells trained at a time, one thread each; 0: one per core
     stop_after_min: float = 0.0  # start no new cell after this many minutes; 0: no limit
+    # start a cell only if it is expected to end within this many minutes of the campaign's start, by the
+    # longest committed cell of its rule and network (a cell with none is started while time is left); 0: no limit
+    end_within_min: float = 0.0
     verify_datasets: bool = True  # run ppg-regenerate-datasets first (verifies, or makes what is missing)
     data_root: str | None = None  # default: $HF_LEROBOT_HOME/ppg_lerobot, where ppg-regenerate-datasets puts them
     results_dir: str | None = None  # default: policies/lerobot_policy_srpnet/pretrained/table1/campaign
-    work_dir: str = "outputs/table1"  # each cell's run (checkpoint, log)
+    # each cell's run (checkpoint, log, training state); default: $HF_LEROBOT_HOME/ppg_lerobot/table1_runs,
+    # beside the datasets, so that a cell a session cut goes on next session if the machine is kept
+    work_dir: str | None = None
     bin_dir: str | None = None  # where ppg-srpnet-ablation is; default: beside this Python
     dry_run: bool = False  # only list the cells, done and missing
 
@@ -68,6 +75,8 @@ class CampaignConfig:
             raise ValueError(f"Unknown rules {unknown}: give some of {known}")
         if missing := sorted(set(self.rules) - set(self.presets)):
             raise ValueError(f"No network size for {missing}: add --presets='{{{missing[0]}: cpu}}'")
+        if self.stop_after_min < 0 or self.end_within_min < 0:
+            raise ValueError("Give --stop_after_min and --end_within_min >= 0 (0: no limit)")
         if self.seeds < 1 or self.other_seeds < 0 or self.train.patience < 1:
             raise ValueError("Give --seeds >= 1, --other_seeds >= 0 and --train.patience >= 1 (a plateau to stop at)")
 
@@ -118,7 +127,7 @@ def dataset_of(rule: str) -> str:
 
 def cell_run_dir(cell: Cell, cfg: CampaignConfig) -> Path:
     """Where a cell's run goes; its log, with the training's progress bar, is beside it."""
-    return Path(cfg.work_dir) / cell.name
+    return (Path(cfg.work_dir) if cfg.work_dir else default_root() / "table1_runs") / cell.name
 
 
 def train_cell(cell: Cell, cfg: CampaignConfig, data_root: Path, results_dir: Path, bin_dir: Path) -> dict:
@@ -137,6 +146,7 @@ def train_cell(cell: Cell, cfg: CampaignConfig, data_root: Path, results_dir: Pa
         f"--variants=[{cell.variant}]",
         *flags,
         "--threads=1",
+        "--resume=true",  # a cell cut by the end of a session goes on from its last validation
         "--figure_pushes=0",
     ]
     start = time.perf_counter()
@@ -145,9 +155,35 @@ def train_cell(cell: Cell, cfg: CampaignConfig, data_root: Path, results_dir: Pa
     if done.returncode != 0:
         raise RuntimeError(f"{cell.name}: ppg-srpnet-ablation exited {done.returncode}; see {out.with_suffix('.log')}")
     summary = json.loads((out / "results.json").read_text())
-    summary["campaign"] = {"cell": asdict(cell), "wall_seconds": time.perf_counter() - start}
+    result = summary["results"][cell.variant]
+    summary["campaign"] = {
+        "cell": asdict(cell),
+        # this session's, and the training of the sessions before that it resumed from
+        "wall_seconds": time.perf_counter() - start + result["earlier_sessions_seconds"],
+        "sessions": result["sessions"],
+    }
     write_whole(results_dir / f"{cell.name}.json", json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def expected_minutes(cell: Cell, results_dir: Path) -> float | None:
+    """The longest wall time of the committed cells of ``cell``'s rule and network; None when there are none."""
+    walls = []
+    for path in results_dir.glob("*.json"):
+        campaign = json.loads(path.read_text()).get("campaign", {})
+        if (campaign.get("cell", {}).get("rule"), campaign.get("cell", {}).get("preset")) == (cell.rule, cell.preset):
+            walls.append(campaign["wall_seconds"] / 60)
+    return max(walls, default=None)
+
+
+def may_start(cell: Cell, elapsed_min: float, cfg: CampaignConfig, results_dir: Path) -> bool:
+    """Whether the session's budget lets ``cell`` start ``elapsed_min`` into the campaign."""
+    if cfg.stop_after_min and elapsed_min > cfg.stop_after_min:
+        return False
+    if not cfg.end_within_min:
+        return True
+    expected = expected_minutes(cell, results_dir) or 0.0
+    return elapsed_min + expected <= cfg.end_within_min
 
 
 def cell_line(cell: Cell, summary: dict) -> str:
@@ -165,8 +201,8 @@ def campaign_block(summaries: list[dict]) -> str:
         return "No cell of the campaign is committed yet: run `ppg-table1-campaign`."
     lines = [ablation_table(by_column(summaries), with_paper=True), "Each cell's run:", ""]
     lines += [
-        "| cell | steps | best step | val AP | test AP | plateaued | wall (min) |",
-        "|---|---|---|---|---|---|---|",
+        "| cell | steps | best step | val AP | test AP | plateaued | wall (min) | sessions |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for summary in summaries:
         cell = Cell(**summary["campaign"]["cell"])
@@ -174,7 +210,7 @@ def campaign_block(summaries: list[dict]) -> str:
         lines.append(
             f"| {cell.name} | {result['steps_run']} | {result['best_step']} | {100 * result['val_ap']:.1f} | "
             f"{100 * result['test_ap']:.1f} | {'yes' if result['plateaued'] else 'no'} | "
-            f"{summary['campaign']['wall_seconds'] / 60:.1f} |"
+            f"{summary['campaign']['wall_seconds'] / 60:.1f} | {summary['campaign'].get('sessions', 1)} |"
         )
     return "\n".join(lines)
 
@@ -204,11 +240,20 @@ def run_campaign(cfg: CampaignConfig) -> list[Cell]:
     queue, running, finished = list(missing), {}, 0
     with ThreadPoolExecutor(jobs) as pool:
         while queue or running:
-            out_of_time = cfg.stop_after_min and time.monotonic() - start > 60 * cfg.stop_after_min
-            while queue and len(running) < jobs and not out_of_time:
-                cell = queue.pop(0)
+            elapsed_min = (time.monotonic() - start) / 60
+            while len(running) < jobs:
+                startable = [c for c in queue if may_start(c, elapsed_min, cfg, results_dir)]
+                if not startable:
+                    break
+                cell = startable[0]
+                queue.remove(cell)
                 progress = cell_run_dir(cell, cfg).with_suffix(".log")
-                print(f"[{finished + len(running) + 1}/{len(missing)}] {cell.name}: training ({progress})", flush=True)
+                expected = expected_minutes(cell, results_dir)
+                about = f"; its committed twins took up to {expected:.0f} min" if expected else ""
+                print(
+                    f"[{finished + len(running) + 1}/{len(missing)}] {cell.name}: training ({progress}{about})",
+                    flush=True,
+                )
                 running[pool.submit(train_cell, cell, cfg, data_root, results_dir, bin_dir)] = cell
             if not running:
                 break
@@ -218,7 +263,8 @@ def run_campaign(cfg: CampaignConfig) -> list[Cell]:
                 print(f"[{finished}/{len(missing)}] {cell_line(cell, future.result())}", flush=True)
     left = [c for c in missing if not is_done(c, results_dir, cfg)]
     if left:
-        print(f"{len(left)} cells left for the next run (--stop_after_min={cfg.stop_after_min:g})")
+        budget = f"--stop_after_min={cfg.stop_after_min:g}, --end_within_min={cfg.end_within_min:g}"
+        print(f"{len(left)} cells left for the next run ({budget})")
     return left
 
 

@@ -2,12 +2,15 @@
 cells whose result file is missing (on a tiny labelled vines dataset, as the paper-size one is laid out)."""
 
 import json
+from dataclasses import replace
 
 import pytest
+import torch
 from conftest import PROJECT, TINY_SRPNET, dataset_config, run_command
 from lerobot_policy_srpnet import SRPNetPolicy
 from lerobot_policy_srpnet.labelled_crops import expand, load_crops
 from ppg_experiments.experiment import DatasetArgs, LabelledDataset
+from ppg_experiments.table1_campaign import CampaignConfig, Cell, expected_minutes, may_start
 
 from ppg_lerobot.training import TrainSettings, plateaued, train
 
@@ -19,10 +22,35 @@ def test_a_run_plateaued_when_its_best_came_before_the_last_quarter_of_its_valid
     assert not plateaued(history, 300)  # not one of its validations
 
 
-def test_early_stopping_ends_a_run_after_patience_validations_without_a_better_val_ap(labelled_vines):
+def test_a_session_budget_starts_only_the_cells_expected_to_end_within_it(tmp_path):
+    def commit(name, rule, preset, minutes):
+        cell = {"rule": rule, "variant": "full", "seed": 0, "preset": preset}
+        (tmp_path / f"{name}.json").write_text(json.dumps({"campaign": {"cell": cell, "wall_seconds": 60 * minutes}}))
+
+    commit("a", "vines_all", "cpu_200px", 40.0)
+    commit("b", "vines_all", "cpu_200px", 50.0)
+    commit("c", "vines_all", "cpu", 10.0)  # another network: not a twin
+    vines, dracaena = Cell("vines_all", "no_image", 1, "cpu_200px"), Cell("dracaena", "full", 0, "cpu")
+    assert expected_minutes(vines, tmp_path) == 50.0 and expected_minutes(dracaena, tmp_path) is None
+    budget = CampaignConfig(rules=["vines_all", "dracaena"], end_within_min=120)
+    assert may_start(vines, 70.0, budget, tmp_path) and not may_start(vines, 70.1, budget, tmp_path)
+    assert may_start(dracaena, 119.0, budget, tmp_path)  # no committed twin: started while time is left
+    assert not may_start(dracaena, 121.0, budget, tmp_path)
+    stop = CampaignConfig(rules=["vines_all"], stop_after_min=60)
+    assert may_start(vines, 59.0, stop, tmp_path) and not may_start(vines, 61.0, stop, tmp_path)
+    with pytest.raises(ValueError, match="end_within_min >= 0"):
+        CampaignConfig(rules=["vines_all"], end_within_min=-1)
+
+
+def vines_crops(labelled_vines):
     config = dataset_config(labelled_vines)
     episodes = LabelledDataset.open(DatasetArgs("x", str(labelled_vines))).episodes
     crops = {s: load_crops("local/vines_all", labelled_vines, config, e, num_workers=0) for s, e in episodes.items()}
+    return config, crops
+
+
+def test_early_stopping_ends_a_run_after_patience_validations_without_a_better_val_ap(labelled_vines):
+    config, crops = vines_crops(labelled_vines)
     settings = TrainSettings(steps=40, batch_size=2, eval_every=2, patience=2)
     result = train(SRPNetPolicy(config), crops["train"], crops["val"], settings, expand)
     aps = [h["val_ap"] for h in result.history]
@@ -35,6 +63,45 @@ def test_early_stopping_ends_a_run_after_patience_validations_without_a_better_v
     best_so_far = [max(aps[: i + 1]) for i in range(len(aps))]
     stalls = [i for i in range(2, len(aps)) if best_so_far[i] == best_so_far[i - 2]]
     assert stalls == [len(aps) - 1] if result.stopped_early else set(stalls) <= {len(aps) - 1}  # the cap
+
+
+def test_a_run_stopped_mid_way_goes_on_from_its_last_validation_as_if_never_stopped(labelled_vines, tmp_path):
+    config, crops = vines_crops(labelled_vines)
+    settings = TrainSettings(steps=6, batch_size=2, eval_every=2, seed=3)
+
+    def policy(init_seed: int = 0):
+        torch.manual_seed(init_seed)
+        return SRPNetPolicy(config)
+
+    straight_policy = policy()
+    straight = train(straight_policy, crops["train"], crops["val"], settings, expand)
+    state = tmp_path / "state.pt"
+    killed, steps = policy(), []
+    real_loss = killed.loss_on_crops
+
+    def loss_until_killed_in_step_5(*args):
+        steps.append(len(steps) + 1)
+        if len(steps) == 5:
+            raise KeyboardInterrupt  # as a kill: after step 4's validation wrote the state
+        return real_loss(*args)
+
+    killed.loss_on_crops = loss_until_killed_in_step_5
+    with pytest.raises(KeyboardInterrupt):
+        train(killed, crops["train"], crops["val"], settings, expand, state_path=state)
+    resumed_policy = policy(init_seed=99)  # other weights: the saved ones must replace them
+    resumed = train(resumed_policy, crops["train"], crops["val"], settings, expand, state_path=state)
+    assert resumed.history == straight.history and len(resumed.history) == 3
+    assert (resumed.best_step, resumed.best_val_ap, resumed.steps_run) == (
+        straight.best_step,
+        straight.best_val_ap,
+        straight.steps_run,
+    )
+    weights = straight_policy.state_dict()
+    assert all(torch.equal(v, weights[k]) for k, v in resumed_policy.state_dict().items())
+    again = train(policy(), crops["train"], crops["val"], settings, expand, state_path=state)  # finished: no steps
+    assert again.history == straight.history and again.wall_seconds == resumed.wall_seconds
+    other = train(policy(), crops["train"], crops["val"], replace(settings, steps=2), expand, state_path=state)
+    assert len(other.history) == 1  # other settings: started afresh
 
 
 def campaign(tmp_path, *flags):
@@ -74,8 +141,17 @@ def test_the_campaign_trains_each_missing_cell_once_and_writes_its_result_whole(
         assert summary["settings"]["train"]["patience"] == 1 and summary["settings"]["model"]["preset"] == "cpu_200px"
         assert result["steps_run"] in (2, 4) and result["stopped_early"] == (result["steps_run"] == 2)
         assert isinstance(result["plateaued"], bool) and summary["campaign"]["wall_seconds"] > 0
+        assert (
+            summary["campaign"]["sessions"] == 1
+            and (tmp_path / "work" / name / f"{variant}.training_state.pt").is_file()
+        )
         assert f"{name}: val AP" in out
     assert "3 of 3 cells done; 0 to train" in campaign(tmp_path)  # nothing trained again
+    # a budget shorter than the committed cells took starts none, and says so
+    (tmp_path / "results" / "vines_all_cpu_200px_full_seed0.json").rename(tmp_path / "full_seed0.json")
+    out = campaign(tmp_path, "--end_within_min=0.0001")
+    assert "training" not in out and "1 cells left for the next run" in out
+    (tmp_path / "full_seed0.json").rename(tmp_path / "results" / "vines_all_cpu_200px_full_seed0.json")
     # a cell whose file went missing, one left half-written by a kill, and one trained otherwise: redone
     (tmp_path / "results" / "vines_all_cpu_200px_full_seed0.json").rename(tmp_path / "results" / ".x.partial")
     other = tmp_path / "results" / "vines_all_cpu_200px_no_image_seed0.json"
