@@ -163,20 +163,23 @@ def made_once_per_run(tmp_path_factory, name: str, make: Callable[[Path], None])
     return root
 
 
-def record_checked(
-    root: Path, clean_log: bool = False, plant: str = "vines", pushes: int = 2, episodes: int = 1
-) -> None:
+def record_by_trials(root: Path, *options: str, plant: str = "vines", pushes: int = 2, episodes: int = 1) -> str:
     """``episodes`` trials of ``pushes`` with the stock lerobot-record, one episode each however loaded the
     CPU: the regeneration's driver ends each episode after its trial, the episode time only a ceiling (an
-    episode ended by time cuts trials on a busy machine). With ``clean_log``, also without a traceback in
-    its log (LeRobot logs some errors and goes on)."""
+    episode ended by time cuts trials on a busy machine). Returns its log."""
     ceiling = f"--dataset.episode_time_s={30 * (pushes + 1)}"
-    command = lerobot_record_command(
-        root, f"--teleop.trials={episodes}", ceiling, plant=plant, pushes=pushes, episodes=episodes
-    )
+    trials = f"--teleop.trials={episodes}"
+    command = lerobot_record_command(root, trials, ceiling, *options, plant=plant, pushes=pushes, episodes=episodes)
     log = root.with_name(f"{root.name}.log")
     assert record_trials(command, episodes, log) == episodes, log.read_text()[-3000:]
-    assert not clean_log or "Traceback" not in log.read_text(), log.read_text()[-3000:]
+    return log.read_text()
+
+
+def record_checked(root: Path, clean_log: bool = False, **options) -> None:
+    """``record_by_trials``; with ``clean_log``, also without a traceback in its log (LeRobot logs some
+    errors and goes on)."""
+    log = record_by_trials(root, **options)
+    assert not clean_log or "Traceback" not in log, log[-3000:]
 
 
 @pytest.fixture(scope="session")

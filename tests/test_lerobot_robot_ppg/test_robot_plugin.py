@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import warm_processes
-from conftest import lerobot_record, lerobot_record_command, run_command
+from conftest import lerobot_record, lerobot_record_command, record_by_trials, run_command
 from lerobot.datasets import LeRobotDataset
 from lerobot.robots.utils import make_robot_from_config
 from lerobot.teleoperators.utils import make_teleoperator_from_config
@@ -168,8 +168,7 @@ def test_lerobot_record_resumes_a_recording(recorded_vines, tmp_path):
     root = tmp_path / "dataset"
     shutil.copytree(recorded_vines, root)
     before = json.loads((root / "meta" / "info.json").read_text())["total_episodes"]
-    resumed = lerobot_record(root, "--resume=true", "--robot.sim.seed=100", episodes=1)
-    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    record_by_trials(root, "--resume=true", "--robot.sim.seed=100", episodes=1)
     info = json.loads((root / "meta" / "info.json").read_text())
     assert info["total_episodes"] == before + 1  # one appended
     state = np.asarray(LeRobotDataset("local/x", root=root).hf_dataset.with_format("numpy")["observation.state"])
