@@ -200,7 +200,7 @@ def complete_pushes(root: Path) -> int:
 
 def stop_recording_in_its_third_episode(root, stop: signal.Signals) -> None:
     """A recording of trials of 3 pushes in 3 s episodes (trials straddle episodes, so stopping cuts
-    one), stopped with ``stop`` 1.5 s into its third episode."""
+    one), stopped with ``stop`` in its third episode, once a frame of it is on disk."""
     options = ["--teleop.trials=4", "--dataset.episode_time_s=3"]
     if stop == signal.SIGTERM:
         options.append("--robot.stop_on_sigterm=true")
@@ -210,24 +210,17 @@ def stop_recording_in_its_third_episode(root, stop: signal.Signals) -> None:
     while saved_episodes(root) < 2:
         assert recording.poll() is None and time.monotonic() < deadline, "the recording never saved 2 episodes"
         time.sleep(0.2)
-    time.sleep(1.5)
+    while not any(root.glob("images/*/episode-000002/frame-*")):  # a loaded CPU may take seconds a push
+        assert recording.poll() is None and time.monotonic() < deadline, "the third episode never wrote a frame"
+        time.sleep(0.1)
+    time.sleep(0.5)
     recording.send_signal(stop)
     recording.wait(timeout=120)
 
 
 def resume_with_one_trial(root) -> None:
     """--resume=true with seeds past the plants recorded before (see the README)."""
-    resumed = lerobot_record(
-        root,
-        "--resume=true",
-        "--robot.sim.seed=100",
-        "--teleop.seed=100",
-        "--teleop.trials=1",
-        "--dataset.episode_time_s=5",
-        pushes=3,
-        episodes=1,
-    )
-    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    record_by_trials(root, "--resume=true", "--robot.sim.seed=100", "--teleop.seed=100", pushes=3, episodes=1)
 
 
 @pytest.mark.slow
