@@ -113,7 +113,7 @@ def train(
     optimizer = torch.optim.Adam(policy.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     n = len(train_crops.actions)
     run = _RunState(best=TrainResult(-1.0, 0, 0.0, 0.0), order=torch.randperm(n, generator=generator))
-    if state_path is not None and (saved := _load_state(state_path, settings)) is not None:
+    if state_path is not None and (saved := _load_state(state_path, settings, policy)) is not None:
         run = saved.restore(policy, optimizer, generator)
         logger.info("%s: resumed at step %d from %s", desc, run.step, state_path)
     progress = tqdm(
@@ -200,17 +200,24 @@ def _save_state(path: Path, settings: TrainSettings, run: _RunState, policy, opt
         global_rng=torch.get_rng_state(),
     )
     partial = path.with_name(f".{path.name}.partial")
-    torch.save({"settings": dataclasses.asdict(settings), "run": dataclasses.asdict(state, dict_factory=dict)}, partial)
+    made_by = {"settings": dataclasses.asdict(settings), "model": _model_identity(policy)}
+    torch.save({**made_by, "run": dataclasses.asdict(state)}, partial)
     os.replace(partial, path)
 
 
-def _load_state(path: Path, settings: TrainSettings) -> _RunState | None:
-    """The run saved at ``path`` if it was trained with ``settings``; None when there is none or it was not."""
+def _model_identity(policy: nn.Module) -> str:
+    """What the network is (its config, where it has one): a state is only taken up by the same network."""
+    return repr(getattr(policy, "config", type(policy).__name__))
+
+
+def _load_state(path: Path, settings: TrainSettings, policy: nn.Module) -> _RunState | None:
+    """The run saved at ``path`` if it was trained with ``settings`` on the same network; None when there
+    is none or it was not."""
     if not path.is_file():
         return None
-    saved = torch.load(path, weights_only=False)
-    if saved["settings"] != dataclasses.asdict(settings):
-        logger.warning("%s was trained with other settings (%s): starting afresh", path, saved["settings"])
+    saved = torch.load(path, weights_only=True)  # tensors, numbers and strings only
+    if saved["settings"] != dataclasses.asdict(settings) or saved["model"] != _model_identity(policy):
+        logger.warning("%s was made by another run (settings %s): starting afresh", path, saved["settings"])
         return None
     fields = saved["run"]
     return _RunState(**{**fields, "best": TrainResult(**fields["best"])})

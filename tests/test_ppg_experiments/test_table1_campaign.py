@@ -102,6 +102,11 @@ def test_a_run_stopped_mid_way_goes_on_from_its_last_validation_as_if_never_stop
     assert again.history == straight.history and again.wall_seconds == resumed.wall_seconds
     other = train(policy(), crops["train"], crops["val"], replace(settings, steps=2), expand, state_path=state)
     assert len(other.history) == 1  # other settings: started afresh
+    train(policy(), crops["train"], crops["val"], settings, expand, state_path=state)  # finished, as straight
+    torch.manual_seed(0)
+    no_flips = SRPNetPolicy(replace(config, flip_augmentation=False))
+    assert len(train(no_flips, crops["train"], crops["val"], settings, expand, state_path=state).history) == 3
+    assert not torch.equal(next(iter(no_flips.state_dict().values())), next(iter(weights.values())))  # afresh
 
 
 def campaign(tmp_path, *flags):
