@@ -2,15 +2,27 @@
 column, in a PNG's pixels) would otherwise train or score silently wrong. ``ppg-label`` writes them
 (SHA-256 and size per file); the preflight ``ppg-check-dataset``, ``ppg-srpnet-ap`` and
 ``ppg-srpnet-ablation`` check every byte, and SRPNet under ``lerobot-train`` checks that every file is
-there at its size (``full=False``: no file is read, so building the policy stays instant)."""
+there at its size (``full=False``: no file is read, so building the policy stays instant). And files
+written whole: a kill leaves the one before or the one after, never half of one."""
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
+from collections.abc import Iterator
 from pathlib import Path
 
 CHECKSUMS_FILE = "meta/ppg_checksums.json"
+
+
+@contextlib.contextmanager
+def written_whole(path: Path) -> Iterator[Path]:
+    """The caller writes the yielded file beside ``path``; once it has, the file is renamed into place."""
+    partial = path.with_name(f".{path.name}.partial")
+    yield partial
+    os.replace(partial, path)
 
 
 class DamagedDatasetError(ValueError):

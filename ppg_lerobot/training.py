@@ -6,7 +6,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import logging
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -18,6 +17,7 @@ from torch import nn
 from tqdm import tqdm
 
 from .evaluation import average_precision, best_f1_threshold, scores_at_threshold
+from .integrity import written_whole
 from .model import Crops
 
 logger = logging.getLogger(__name__)
@@ -199,10 +199,9 @@ def _save_state(path: Path, settings: TrainSettings, run: _RunState, policy, opt
         generator=generator.get_state(),
         global_rng=torch.get_rng_state(),
     )
-    partial = path.with_name(f".{path.name}.partial")
     made_by = {"settings": dataclasses.asdict(settings), "model": _model_identity(policy)}
-    torch.save({**made_by, "run": dataclasses.asdict(state)}, partial)
-    os.replace(partial, path)
+    with written_whole(path) as partial:
+        torch.save({**made_by, "run": dataclasses.asdict(state)}, partial)
 
 
 def _model_identity(policy: nn.Module) -> str:

@@ -29,6 +29,7 @@ from ppg_datasets.dataset_plans import PLANS
 from ppg_datasets.regenerate import default_root
 
 from ppg_lerobot.cli import user_errors_exit_cleanly
+from ppg_lerobot.integrity import written_whole
 from ppg_lerobot.training import TrainSettings
 
 from .ablation import ABLATIONS, ablation_table, by_column
@@ -114,13 +115,6 @@ def is_done(cell: Cell, results_dir: Path, cfg: CampaignConfig) -> bool:
     return path.is_file() and json.loads(path.read_text())["settings"] == cfg.cell_settings(cell)
 
 
-def write_whole(path: Path, text: str) -> None:
-    """``text`` at ``path``, or nothing there: written beside it, then renamed into place."""
-    partial = path.with_name(f".{path.name}.partial")
-    partial.write_text(text)
-    os.replace(partial, path)
-
-
 def dataset_of(rule: str) -> str:
     return next(p.labelled_name(PLAN, rule) for p in PLANS[PLAN] if rule in p.rules)
 
@@ -162,7 +156,8 @@ def train_cell(cell: Cell, cfg: CampaignConfig, data_root: Path, results_dir: Pa
         "wall_seconds": time.perf_counter() - start + result["earlier_sessions_seconds"],
         "sessions": result["sessions"],
     }
-    write_whole(results_dir / f"{cell.name}.json", json.dumps(summary, indent=2) + "\n")
+    with written_whole(results_dir / f"{cell.name}.json") as partial:
+        partial.write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
 
