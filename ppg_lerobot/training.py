@@ -199,14 +199,14 @@ def _save_state(path: Path, settings: TrainSettings, run: _RunState, policy, opt
         generator=generator.get_state(),
         global_rng=torch.get_rng_state(),
     )
-    made_by = {"settings": dataclasses.asdict(settings), "model": _model_identity(policy)}
     with written_whole(path) as partial:
-        torch.save({**made_by, "run": dataclasses.asdict(state)}, partial)
+        torch.save({**_made_by(settings, policy), "run": dataclasses.asdict(state)}, partial)
 
 
-def _model_identity(policy: nn.Module) -> str:
-    """What the network is (its config, where it has one): a state is only taken up by the same network."""
-    return repr(getattr(policy, "config", type(policy).__name__))
+def _made_by(settings: TrainSettings, policy: nn.Module) -> dict:
+    """What made a state: the training settings and the network (its config, where it has one). A state is
+    only taken up by the same."""
+    return {"settings": dataclasses.asdict(settings), "model": repr(getattr(policy, "config", type(policy).__name__))}
 
 
 def _load_state(path: Path, settings: TrainSettings, policy: nn.Module) -> _RunState | None:
@@ -215,7 +215,8 @@ def _load_state(path: Path, settings: TrainSettings, policy: nn.Module) -> _RunS
     if not path.is_file():
         return None
     saved = torch.load(path, weights_only=True)  # tensors, numbers and strings only
-    if saved["settings"] != dataclasses.asdict(settings) or saved["model"] != _model_identity(policy):
+    made_by = _made_by(settings, policy)
+    if {key: saved[key] for key in made_by} != made_by:
         logger.warning("%s was made by another run (settings %s): starting afresh", path, saved["settings"])
         return None
     fields = saved["run"]
