@@ -209,6 +209,23 @@ def _made_by(settings: TrainSettings, policy: nn.Module) -> dict:
     return {"settings": dataclasses.asdict(settings), "model": repr(getattr(policy, "config", type(policy).__name__))}
 
 
+def saved_progress(path: Path) -> dict | None:
+    """How far the run whose state is at ``path`` got: its step, best val AP and step, sessions and loop
+    wall time; None when there is no state."""
+    if not path.is_file():
+        return None
+    run = torch.load(path, weights_only=True)["run"]
+    best = run["best"]
+    return {
+        "step": run["step"],
+        "finished": run["finished"],
+        "best_val_ap": best["best_val_ap"],
+        "best_step": best["best_step"],
+        "sessions": best["sessions"],
+        "wall_seconds": best["wall_seconds"],
+    }
+
+
 def _load_state(path: Path, settings: TrainSettings, policy: nn.Module) -> _RunState | None:
     """The run saved at ``path`` if it was trained with ``settings`` on the same network; None when there
     is none or it was not."""

@@ -23,14 +23,14 @@ class DatasetArgs:
 @dataclass
 class ModelArgs:
     """Overrides of SRPNetConfig's model: its size (e.g. a narrow network for a CPU) and how it runs
-    (``dtype``: bfloat16 | float32 | auto; ``compile_model``); None keeps the default."""
+    (``precision``: bfloat16 | float32 | auto; ``compile_model``); None keeps the default."""
 
     preset: str | None = None  # paper | cpu | cpu_200px, as --policy.preset
     crop_size: int | None = None
     network_size: int | None = None
     widths: list[int] | None = None
     action_channels: int | None = None
-    dtype: str | None = None
+    precision: str | None = None
     compile_model: bool | None = None
 
     def overrides(self) -> dict:

@@ -7,12 +7,16 @@ writes each cell's result into ``pretrained/table1/campaign/`` the moment it fin
     ppg-table1-campaign --rules='[dracaena]' --dry_run=true   # which cells are there and which are missing
     ppg-table1-campaign --stop_after_min=120               # start no new cell after two hours
     ppg-table1-campaign --end_within_min=170               # start only cells expected to end within 170 min
+    ppg-table1-campaign --rules='[vines_5cm]' &            # a second campaign beside the first: it leaves
+                                                           # every cell the first is training to it
 
 A killed campaign leaves no result file half-written (each is written whole, then renamed into place); a
 cell it cut goes on next time from its last validation (its training state is kept in ``--work_dir``), or
-is trained afresh where that is gone. A vines cell can take longer than a session.
+is trained afresh where that is gone. A vines cell can take longer than a session. Every cell trains in
+float32 (``--precision``), whatever the CPU, so that a column never mixes precisions.
 """
 
+import fcntl
 import json
 import logging
 import os
@@ -30,7 +34,8 @@ from ppg_datasets.regenerate import default_root
 
 from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.integrity import written_whole
-from ppg_lerobot.training import TrainSettings
+from ppg_lerobot.precision import AUTO, PRECISIONS, resolve_precision
+from ppg_lerobot.training import TrainSettings, saved_progress
 
 from .ablation import ABLATIONS, ablation_table, by_column
 from .experiment import ModelArgs
@@ -56,6 +61,9 @@ class CampaignConfig:
     # at most `steps`; the seed is the cell's
     train: TrainSettings = field(default_factory=lambda: TrainSettings(steps=6000, eval_every=200, patience=5))
     model: ModelArgs = field(default_factory=ModelArgs)  # overrides on top of the rule's preset (tests: tiny)
+    # every cell in one precision, so that seeds and sessions compare (auto would train bfloat16 on an AMX
+    # machine, float32 on others, and mix the two in a column)
+    precision: str = "float32"
     jobs: int = 0  # cells trained at a time, one thread each; 0: one per core
     stop_after_min: float = 0.0  # start no new cell after this many minutes; 0: no limit
     # start a cell only if it is expected to end within this many minutes of the campaign's start, by the
@@ -78,6 +86,10 @@ class CampaignConfig:
             raise ValueError(f"No network size for {missing}: add --presets='{{{missing[0]}: cpu}}'")
         if self.stop_after_min < 0 or self.end_within_min < 0:
             raise ValueError("Give --stop_after_min and --end_within_min >= 0 (0: no limit)")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"Give --precision one of {list(PRECISIONS)}: every cell is trained in it")
+        if self.model.precision is not None:
+            raise ValueError(f"Give the cells' precision as --precision={self.model.precision}, not --model.precision")
         if self.seeds < 1 or self.other_seeds < 0 or self.train.patience < 1:
             raise ValueError("Give --seeds >= 1, --other_seeds >= 0 and --train.patience >= 1 (a plateau to stop at)")
 
@@ -110,9 +122,24 @@ def planned_cells(cfg: CampaignConfig) -> list[Cell]:
 
 
 def is_done(cell: Cell, results_dir: Path, cfg: CampaignConfig) -> bool:
-    """The cell's committed result exists and was trained as this campaign trains."""
+    """The cell's committed result exists and was trained as this campaign trains, in its precision."""
     path = results_dir / f"{cell.name}.json"
-    return path.is_file() and json.loads(path.read_text())["settings"] == cfg.cell_settings(cell)
+    if not path.is_file():
+        return False
+    summary = json.loads(path.read_text())
+    settings = summary["settings"]
+    model = {k: v for k, v in settings["model"].items() if k != "precision"}  # checked as trained, below
+    trained_in = summary["results"][cell.variant]["dtype"]
+    return {**settings, "model": model} == cfg.cell_settings(cell) and trained_in == cfg.precision
+
+
+def precision_flags(cfg: CampaignConfig) -> list[str]:
+    """The cells' precision as a flag, only where this machine's auto would pick another: the flag is part
+    of the network config a training state is made by, so always passing it would orphan the states that
+    the campaign saved before it had the flag."""
+    if resolve_precision(AUTO, "cpu") == PRECISIONS[cfg.precision]:
+        return []
+    return [f"--model.precision={cfg.precision}"]
 
 
 def dataset_of(rule: str) -> str:
@@ -139,6 +166,7 @@ def train_cell(cell: Cell, cfg: CampaignConfig, data_root: Path, results_dir: Pa
         f"--output_dir={out}",
         f"--variants=[{cell.variant}]",
         *flags,
+        *precision_flags(cfg),
         "--threads=1",
         "--resume=true",  # a cell cut by the end of a session goes on from its last validation
         "--figure_pushes=0",
@@ -159,6 +187,31 @@ def train_cell(cell: Cell, cfg: CampaignConfig, data_root: Path, results_dir: Pa
     with written_whole(results_dir / f"{cell.name}.json") as partial:
         partial.write_text(json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def claim(cell: Cell, cfg: CampaignConfig):
+    """A lock on the cell for as long as the returned file is open; None when another campaign holds it."""
+    lock_path = cell_run_dir(cell, cfg).with_suffix(".lock")
+    lock_path.parent.mkdir(parents=True, exist_ok=True)
+    lock = open(lock_path, "w")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)  # released by the kernel when a killed campaign dies
+    except BlockingIOError:
+        lock.close()
+        return None
+    return lock
+
+
+def progress_line(cell: Cell, cfg: CampaignConfig) -> str:
+    """Where a missing cell stands: how far its saved training state got, if it has one."""
+    progress = saved_progress(cell_run_dir(cell, cfg) / f"{cell.variant}.training_state.pt")
+    if progress is None:
+        return "missing"
+    return (
+        f"missing; its training state is at step {progress['step']}, best val AP "
+        f"{100 * progress['best_val_ap']:.1f} at step {progress['best_step']}, "
+        f"{progress['wall_seconds'] / 60:.0f} min over {progress['sessions']} session(s)"
+    )
 
 
 def expected_minutes(cell: Cell, results_dir: Path) -> float | None:
@@ -220,7 +273,7 @@ def run_campaign(cfg: CampaignConfig) -> list[Cell]:
     print(f"Table 1: {len(cells) - len(missing)} of {len(cells)} cells done; {len(missing)} to train")
     if cfg.dry_run:
         for cell in cells:
-            print(f"  {cell.name}: {'missing' if cell in missing else 'done'}")
+            print(f"  {cell.name}: {progress_line(cell, cfg) if cell in missing else 'done'}")
         return missing
     if not missing:
         return []
@@ -232,7 +285,7 @@ def run_campaign(cfg: CampaignConfig) -> list[Cell]:
         subprocess.run(regenerate, check=True)
     results_dir.mkdir(parents=True, exist_ok=True)
     start, jobs = time.monotonic(), cfg.jobs or os.cpu_count() or 1
-    queue, running, finished = list(missing), {}, 0
+    queue, running, locks, finished = list(missing), {}, {}, 0
     with ThreadPoolExecutor(jobs) as pool:
         while queue or running:
             elapsed_min = (time.monotonic() - start) / 60
@@ -242,6 +295,10 @@ def run_campaign(cfg: CampaignConfig) -> list[Cell]:
                     break
                 cell = startable[0]
                 queue.remove(cell)
+                if (lock := claim(cell, cfg)) is None:
+                    print(f"{cell.name}: another campaign is training it; left to that one", flush=True)
+                    continue
+                locks[cell] = lock
                 progress = cell_run_dir(cell, cfg).with_suffix(".log")
                 expected = expected_minutes(cell, results_dir)
                 about = f"; its committed twins took up to {expected:.0f} min" if expected else ""
@@ -255,6 +312,7 @@ def run_campaign(cfg: CampaignConfig) -> list[Cell]:
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in done:
                 cell, finished = running.pop(future), finished + 1
+                locks.pop(cell).close()
                 print(f"[{finished}/{len(missing)}] {cell_line(cell, future.result())}", flush=True)
     left = [c for c in missing if not is_done(c, results_dir, cfg)]
     if left:

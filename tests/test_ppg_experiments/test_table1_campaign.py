@@ -10,8 +10,19 @@ from conftest import PROJECT, TINY_SRPNET, dataset_config, run_command
 from lerobot_policy_srpnet import SRPNetPolicy
 from lerobot_policy_srpnet.labelled_crops import expand, load_crops
 from ppg_experiments.experiment import DatasetArgs, LabelledDataset
-from ppg_experiments.table1_campaign import CampaignConfig, Cell, expected_minutes, may_start
+from ppg_experiments.table1_campaign import (
+    CampaignConfig,
+    Cell,
+    claim,
+    expected_minutes,
+    is_done,
+    may_start,
+    planned_cells,
+    precision_flags,
+    run_campaign,
+)
 
+from ppg_lerobot.precision import AUTO, PRECISIONS, resolve_precision
 from ppg_lerobot.training import TrainSettings, plateaued, train
 
 
@@ -40,6 +51,46 @@ def test_a_session_budget_starts_only_the_cells_expected_to_end_within_it(tmp_pa
     assert may_start(vines, 59.0, stop, tmp_path) and not may_start(vines, 61.0, stop, tmp_path)
     with pytest.raises(ValueError, match="end_within_min >= 0"):
         CampaignConfig(rules=["vines_all"], end_within_min=-1)
+
+
+def test_a_cell_trained_in_another_precision_is_not_done(tmp_path):
+    cfg = CampaignConfig(rules=["dracaena"])
+    cell = Cell("dracaena", "full", 0, "cpu")
+
+    def commit(model: dict, dtype: str) -> bool:
+        summary = {"settings": {**cfg.cell_settings(cell), "model": model}, "results": {"full": {"dtype": dtype}}}
+        (tmp_path / f"{cell.name}.json").write_text(json.dumps(summary))
+        return is_done(cell, tmp_path, cfg)
+
+    assert commit({"preset": "cpu"}, "float32")  # as the committed cells were recorded
+    assert not is_done(cell, tmp_path, CampaignConfig(rules=["dracaena"], precision="bfloat16"))
+    assert commit({"preset": "cpu", "precision": "float32"}, "float32")  # trained with the flag
+    assert not commit({"preset": "cpu"}, "bfloat16")  # auto on an AMX machine: a column would mix them
+    assert not commit({"preset": "cpu_200px"}, "float32")
+    for name, dtype in PRECISIONS.items():  # the flag only where this machine's auto picks otherwise
+        flags = precision_flags(CampaignConfig(rules=["dracaena"], precision=name))
+        assert flags == ([] if resolve_precision(AUTO, "cpu") == dtype else [f"--model.precision={name}"])
+    with pytest.raises(ValueError, match="--precision one of"):
+        CampaignConfig(rules=["dracaena"], precision="auto")
+
+
+def test_a_cell_another_campaign_is_training_is_left_to_it(tmp_path, capsys):
+    cfg = CampaignConfig(
+        rules=["vines_all"],
+        seeds=1,
+        other_seeds=0,
+        verify_datasets=False,
+        results_dir=str(tmp_path / "results"),
+        work_dir=str(tmp_path / "work"),
+    )
+    held = [claim(cell, cfg) for cell in planned_cells(cfg)]  # as a campaign in another process holds them
+    assert all(held) and claim(planned_cells(cfg)[0], cfg) is None
+    assert run_campaign(cfg) == planned_cells(cfg)  # none trained, none lost
+    assert capsys.readouterr().out.count("another campaign is training it; left to that one") == 3
+    held[0].close()  # that campaign ended (or died: the kernel drops its locks)
+    lock = claim(planned_cells(cfg)[0], cfg)
+    assert lock is not None
+    lock.close()
 
 
 def vines_crops(labelled_vines):
@@ -156,6 +207,8 @@ def test_the_campaign_trains_each_missing_cell_once_and_writes_its_result_whole(
     (tmp_path / "results" / "vines_all_cpu_200px_full_seed0.json").rename(tmp_path / "full_seed0.json")
     out = campaign(tmp_path, "--end_within_min=0.0001")
     assert "training" not in out and "1 cells left for the next run" in out
+    out = campaign(tmp_path, "--dry_run=true")  # where the missing cell stands: its state from the first run
+    assert "vines_all_cpu_200px_full_seed0: missing; its training state is at step" in out
     (tmp_path / "full_seed0.json").rename(tmp_path / "results" / "vines_all_cpu_200px_full_seed0.json")
     # a cell whose file went missing, one left half-written by a kill, and one trained otherwise: redone
     (tmp_path / "results" / "vines_all_cpu_200px_full_seed0.json").rename(tmp_path / "results" / ".x.partial")
