@@ -20,6 +20,7 @@ import fcntl
 import json
 import logging
 import os
+import shlex
 import subprocess
 import sys
 import time
@@ -172,7 +173,9 @@ def train_cell(cell: Cell, cfg: CampaignConfig, data_root: Path, results_dir: Pa
         "--figure_pushes=0",
     ]
     start = time.perf_counter()
-    with open(out.with_suffix(".log"), "w") as log:
+    with open(out.with_suffix(".log"), "a") as log:  # appended: a resumed cell keeps its earlier sessions' log
+        log.write(f"\n=== {time.strftime('%Y-%m-%d %H:%M:%S')}: {shlex.join(command)}\n")
+        log.flush()
         done = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, check=False)
     if done.returncode != 0:
         raise RuntimeError(f"{cell.name}: ppg-srpnet-ablation exited {done.returncode}; see {out.with_suffix('.log')}")

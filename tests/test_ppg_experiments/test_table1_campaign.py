@@ -220,6 +220,8 @@ def test_the_campaign_trains_each_missing_cell_once_and_writes_its_result_whole(
     assert "1 of 3 cells done; 2 to train" in out
     assert "vines_all_cpu_200px_full_seed0: val AP" in out and "vines_all_cpu_200px_no_image_seed0: val AP" in out
     assert json.loads(other.read_text())["settings"]["train"]["steps"] == 4
+    log = (tmp_path / "work" / "vines_all_cpu_200px_full_seed0.log").read_text()
+    assert log.count("\n=== ") == 2  # both runs' logs kept, one after the other
     # Table 1 from those cells, into a page's generated block, and checked against them
     page = tmp_path / "training.md"
     page.write_text("# T\n\n<!-- table1-campaign: begin -->\nold\n<!-- table1-campaign: end -->\n")
