@@ -17,6 +17,7 @@ from lerobot_policy_srpnet.configuration_srpnet import PAPER_REVEAL_THRESHOLD
 from lerobot_policy_srpnet.labelled_crops import expand, load_crops
 from lerobot_policy_srpnet.modeling_srpnet import SRPNetPolicy
 
+from ppg_lerobot.allocator import keep_freed_memory
 from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.precision import precision_name
 from ppg_lerobot.training import (
@@ -259,6 +260,7 @@ def ablation_table(summaries: dict[str, dict | list[dict]], with_paper: bool = F
 @draccus.wrap()
 def main(cfg: AblationConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # LeRobot configures logging on import
+    keep_freed_memory()  # half a 200 px training step's CPU went to page faults (ppg_lerobot.allocator)
     summary = run_ablation(cfg)
     print(ablation_table({summary["rule"]: summary}))
 
