@@ -2,7 +2,8 @@
 by default) back to the kernel when it is freed, so each training step of 200 px crops mapped its large
 activations afresh and faulted them in page by page: on a 2-core AMD EPYC the kernel took as much CPU as
 the training (2.9 s of system time against 3.3 s of user time a step, 750,000 page faults;
-docs/training.md). A process that trains raises the threshold and the trim threshold once, at its start."""
+docs/training.md); a vines planning step spent a third of its CPU so (docs/planning.md). A process that
+trains or plans raises the threshold and the trim threshold once, at its start."""
 
 import ctypes
 import logging

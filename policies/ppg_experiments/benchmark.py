@@ -24,6 +24,7 @@ import torch
 from lerobot_policy_srpnet import PRETRAINED_DIR
 from tqdm import tqdm
 
+from ppg_lerobot.allocator import keep_freed_memory
 from ppg_lerobot.baselines import baseline_chooser, baseline_names
 from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.planner import PushChooser, RevisitDiscount
@@ -280,6 +281,7 @@ _worker: tuple[MethodBook, TrialRunner] | None = None
 def _init_worker(cfg: BenchmarkConfig) -> None:
     global _worker
     torch.set_num_threads(1)
+    keep_freed_memory()  # a vines CEM step spent a third of its CPU in page faults (ppg_lerobot.allocator)
     logging.getLogger().setLevel(logging.WARNING)
     _worker = (MethodBook(cfg), TrialRunner())
 
