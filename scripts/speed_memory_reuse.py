@@ -15,8 +15,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lerobot.configs.policies import PreTrainedConfig
-from lerobot_policy_srpnet import SRPNetPolicy
 
 from ppg_lerobot.allocator import keep_freed_memory
 from ppg_lerobot.model import Crops
@@ -40,10 +38,10 @@ def random_crops(size: int, batch: int, generator: torch.Generator) -> Crops:
 
 
 def training_step(checkpoint: Path, batch_size: int):
-    config = PreTrainedConfig.from_pretrained(checkpoint)
-    config.precision = "float32"
-    torch.manual_seed(0)
-    policy = SRPNetPolicy(config).train()  # the checkpoint's network, freshly initialised
+    from speed_planning import load  # scripts/ beside this one: the checkpoint in float32
+
+    policy = load(checkpoint).train()  # trained on further: a step's time does not depend on the weights
+    config = policy.config
     optimizer = torch.optim.Adam(policy.parameters(), lr=1e-3)
     generator = torch.Generator().manual_seed(0)
     crops = random_crops(config.crop_size, batch_size, generator)
