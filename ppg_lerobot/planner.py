@@ -2,7 +2,7 @@
 candidates with a ``PushScorer`` and searches the grid (``search``); a ``RevisitDiscount`` lowers the
 scores of pushes that start where the trial pushed before, by a fixed factor or by what those pushes
 revealed against what the model predicted (``TrialPushes``); a ``ForceBudget`` keeps out pushes predicted
-to press the plant too hard. ``PushChooser`` is what the baselines implement too.
+to press the plant too hard; a ``TrialLearner`` fine-tunes the network on the trial's pushes as it goes. ``PushChooser`` is what the baselines implement too.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import numpy as np
 from .actions import Push
 from .force_model import ForceModel
 from .geometry import MapImages
+from .online_learning import TrialLearner
 from .plants import PlantSetup
 from .scorers import MapState, PushScorer, RevealScorer
 from .search import PLANNERS, CEMSettings, PlanResult, cem, exhaustive
@@ -121,7 +122,8 @@ class PPG(PushChooser):
     ``predicted_scale`` calibrates the model's predictions (what its chosen pushes revealed per predicted
     pixel on validation seeds): it changes no choice by itself, but the predictions it reports and those a
     discount learned from the trial is measured against are the calibrated ones. ``force_budget`` keeps out
-    pushes predicted to press the plant too hard."""
+    pushes predicted to press the plant too hard. ``learner`` fine-tunes ``model``'s network on each push
+    once the next observation labels it, before the next push is planned."""
 
     def __init__(
         self,
@@ -134,6 +136,7 @@ class PPG(PushChooser):
         revisit: RevisitDiscount | None = None,
         predicted_scale: float = 1.0,
         force_budget: ForceBudget | None = None,
+        learner: TrialLearner | None = None,
     ):
         if planner not in PLANNERS:
             raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}")
@@ -144,15 +147,19 @@ class PPG(PushChooser):
         if predicted_scale <= 0:
             raise ValueError(f"The predicted-area scale must be positive (1: the model's own), got {predicted_scale}")
         self.predicted_scale = predicted_scale
-        self.force_budget = force_budget
+        self.force_budget, self.learner = force_budget, learner
         self.trial = TrialPushes()
         self._revealed_before: np.ndarray | None = None
 
     def reset(self, rng: np.random.Generator) -> None:
         super().reset(rng)
         self.trial, self._revealed_before = TrialPushes(), None
+        if self.learner is not None:
+            self.learner.reset()
 
     def choose(self, maps: MapImages, revealed: np.ndarray) -> Push:
+        if self.learner is not None:
+            self.learner.observe(maps)  # the last push, labelled by this observation, learned from
         state = MapState.from_maps(maps, self.median_blur)
         revealed = np.asarray(revealed, dtype=bool)
         if self._revealed_before is not None:  # what the last push revealed, counted as its score counts
@@ -176,4 +183,6 @@ class PPG(PushChooser):
         plan.score = own * self.predicted_scale
         self.last_plan = plan
         self.trial.add(plan.push, plan.score)
+        if self.learner is not None:
+            self.learner.pushed(maps, plan.push)
         return Push.from_array(plan.push)

@@ -277,6 +277,23 @@ def dataset_config(root: Path, **overrides):
     return LabelledDataset.open(DatasetArgs(root.name, str(root))).policy_config(**{**TINY_SRPNET, **overrides})
 
 
+def tiny_policy(setup, **overrides):
+    """A small SRPNet for ``setup``'s maps, with random weights (torch seed 0), in eval mode."""
+    import torch
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot_policy_srpnet import SRPNetConfig, SRPNetPolicy
+
+    rows, cols = setup.workspace_map.shape
+    config = SRPNetConfig(**{**TINY_SRPNET, "device": "cpu", **overrides})
+    config.input_features = {
+        "observation.images.map_rgb": PolicyFeature(FeatureType.VISUAL, (3, rows, cols)),
+        "observation.images.map_depth": PolicyFeature(FeatureType.VISUAL, (1, rows, cols)),
+    }
+    config.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
+    torch.manual_seed(0)
+    return SRPNetPolicy(config).eval()
+
+
 def preprocessed_frames(config, dataset, indices) -> list[dict]:
     """Dataset frames, each a batch of one, as SRPNet's preprocessor hands them to the policy."""
     from lerobot_policy_srpnet import make_srpnet_pre_post_processors

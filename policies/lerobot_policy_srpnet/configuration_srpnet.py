@@ -16,6 +16,7 @@ from ppg_lerobot.features import LABEL_KEYS, MAP_DEPTH_KEY, MAP_RGB_KEY, PUSH_LO
 from ppg_lerobot.force_model import ForceModel, default_force_model_path
 from ppg_lerobot.labels import check_rule, get_rule
 from ppg_lerobot.model import ModelInputs, check_crop_fits
+from ppg_lerobot.online_learning import LossSettings, OnlineLearning
 from ppg_lerobot.planner import ForceBudget, RevisitDiscount
 from ppg_lerobot.plants import PlantSetup, get_plant, known_plants
 from ppg_lerobot.precision import AUTO, check_precision, resolve_precision
@@ -119,6 +120,11 @@ class SRPNetConfig(PreTrainedConfig):
     # predicted pixel on validation seeds (1: uncalibrated). It changes no choice alone; the discount
     # learned from the trial compares what pushes revealed with these calibrated predictions
     predicted_area_scale: float = 1.0
+    # Learning during the trial: after each push, online_steps Adam steps at online_lr on the trial's pushes
+    # so far, each labelled by the observation after it as ppg-label labels a recording (0: off, the
+    # paper's planner); reset() restores the checkpoint's weights for the next trial
+    online_steps: int = 0
+    online_lr: float = 1e-4
     # Gentle pushing: pushes the plant's force model (ppg_lerobot.force_model, fitted on simulated pushes
     # by scripts/fit_force_model.py) predicts to press harder than force_budget_n newtons are not chosen
     # while any other is left (None: no budget, the paper's planner); force_model_path: another model
@@ -179,6 +185,7 @@ class SRPNetConfig(PreTrainedConfig):
             raise ValueError(f"reveal_threshold must lie in (0, 1), got {self.reveal_threshold}")
         check_scoring(self.scoring)
         _ = self.revisit  # a bad discount or radius fails here
+        _ = self.online_learning  # so do bad online learning settings
         if self.predicted_area_scale <= 0:
             raise ValueError(
                 f"predicted_area_scale must be positive (1: the network's own predictions), got {self.predicted_area_scale}"
@@ -264,6 +271,14 @@ class SRPNetConfig(PreTrainedConfig):
     @property
     def revisit(self) -> RevisitDiscount:
         return RevisitDiscount(self.revisit_discount, self.revisit_radius_m, self.revisit_from_trial)
+
+    @property
+    def online_learning(self) -> OnlineLearning:
+        return OnlineLearning(self.online_steps, self.online_lr)
+
+    @property
+    def loss_settings(self) -> LossSettings:
+        return LossSettings(self.huber_delta, self.height_loss_weight)
 
     @property
     def observation_delta_indices(self) -> None:

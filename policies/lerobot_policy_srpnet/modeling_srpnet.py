@@ -19,6 +19,7 @@ from ppg_lerobot.geometry import MapImages
 from ppg_lerobot.integrity import verify_checksums
 from ppg_lerobot.label_storage import has_labels
 from ppg_lerobot.model import Crops, RevealPredictor, crop_origin
+from ppg_lerobot.online_learning import TrialLearner
 from ppg_lerobot.planner import PPG, PushChooser
 from ppg_lerobot.revealed_space import RevealedSpace
 from ppg_lerobot.scorers import MapState, NetworkScorer, RevealScorer, crops_of_planes
@@ -161,9 +162,21 @@ class SRPNetPolicy(PreTrainedPolicy):
         blur = config.model_inputs.height_scaling.median_blur
         model = reveal_model or self.reveal_model()
         label += f", force budget {config.force_budget_n:g} N" if config.force_budget_n is not None else ""
-        gentle = config.force_budget
+        learning = config.online_learning
+        learner = None
+        if learning.enabled:
+            steps = f"{learning.steps} step" + ("s" if learning.steps > 1 else "")
+            label += f", learning online ({steps} a push at lr {learning.lr:g})"
+            learner = TrialLearner(self.model, setup, config.rule, learning, blur, config.loss_settings)
         return PPG(
-            label, setup, model, blur, **planner, predicted_scale=config.predicted_area_scale, force_budget=gentle
+            label,
+            setup,
+            model,
+            blur,
+            **planner,
+            predicted_scale=config.predicted_area_scale,
+            force_budget=config.force_budget,
+            learner=learner,
         )
 
     def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:

@@ -27,6 +27,7 @@ from tqdm import tqdm
 from ppg_lerobot.allocator import keep_freed_memory
 from ppg_lerobot.baselines import baseline_chooser, baseline_names
 from ppg_lerobot.cli import user_errors_exit_cleanly
+from ppg_lerobot.online_learning import OnlineLearning
 from ppg_lerobot.planner import PushChooser, RevisitDiscount
 from ppg_lerobot.plants import get_plant, plant_setup
 from ppg_lerobot.scorers import BlendedScorer, EnsembleScorer
@@ -47,6 +48,7 @@ from .benchmark_methods import (
     SRPNET_EXPECTED,
     SRPNET_FEEDBACK,
     SRPNET_GENTLE,
+    SRPNET_ONLINE,
     SRPNET_PRIOR,
     SRPNET_VARIANTS,
     TARGETED_METHODS,
@@ -104,6 +106,9 @@ class BenchmarkConfig:
     # SRPNet as one ensemble scored by the members' mean less ensemble_pessimism standard deviations
     ensemble_checkpoints: list[str] = field(default_factory=list)
     ensemble_pessimism: float = 1.0
+    # srpnet_online: Adam steps at online_lr on the trial's pushes after each push (SRPNetConfig.online_steps)
+    online_steps: int = 3
+    online_lr: float = 1e-4
     seed: int = 90000  # first scene seed; trial i uses seed + i on every method (training used < 10000)
     workers: int = 2  # processes; each runs torch on one thread
     # What every scene shares (--sim.size for smaller scenes, camera, timeline, the sensor model); the
@@ -165,6 +170,9 @@ def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
         raise ValueError(
             f"prior_weight is the image-blind model's share of the score: give it in [0, 1], not {cfg.prior_weight}"
         )
+    OnlineLearning(cfg.online_steps, cfg.online_lr)  # bad settings fail here too
+    if SRPNET_ONLINE in cfg.methods and cfg.online_steps == 0:
+        raise ValueError("srpnet_online with --online_steps=0 would be srpnet: give it 1 or more steps")
     unknown = [m for m in cfg.methods if m not in BENCHMARK_METHODS]
     if unknown:
         raise ValueError(f"Unknown methods {unknown}; choose from {list(BENCHMARK_METHODS)}")
@@ -272,6 +280,8 @@ class MethodBook:
             policy.config.predicted_area_scale = 1.0
         if method == SRPNET_GENTLE:
             policy.config.force_budget_n = cfg.force_budget_n
+        if method == SRPNET_ONLINE:
+            policy.config.online_steps, policy.config.online_lr = cfg.online_steps, cfg.online_lr
         return policy
 
 

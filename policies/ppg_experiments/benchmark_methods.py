@@ -9,6 +9,7 @@ SRPNET_PRIOR = "srpnet_prior"  # its scores blended with the image-blind SRPNet'
 SRPNET_FEEDBACK = "srpnet_feedback"  # its revisit discount learned from the trial (revisit_from_trial)
 SRPNET_GENTLE = "srpnet_gentle"  # no push predicted to press the plant harder than force_budget_n
 SRPNET_ENSEMBLE = "srpnet_ensemble"  # its scores' lower bound over it and ensemble_checkpoints (pessimism)
+SRPNET_ONLINE = "srpnet_online"  # fine-tuned on the trial's own pushes as it goes (online_steps)
 # srpnet and srpnet_no_image score a push by the paper's thresholded count; srpnet_expected by the sum
 # of the predicted probabilities (SRPNetConfig.scoring)
 SCORING_OF = {
@@ -19,13 +20,15 @@ SCORING_OF = {
     SRPNET_FEEDBACK: "count",
     SRPNET_GENTLE: "count",
     SRPNET_ENSEMBLE: "count",
+    SRPNET_ONLINE: "count",
 }
 # the full SRPNet's checkpoint, planned otherwise
-SRPNET_VARIANTS = (SRPNET_EXPECTED, SRPNET_PRIOR, SRPNET_FEEDBACK, SRPNET_GENTLE, SRPNET_ENSEMBLE)
+SRPNET_VARIANTS = (SRPNET_EXPECTED, SRPNET_PRIOR, SRPNET_FEEDBACK, SRPNET_GENTLE, SRPNET_ENSEMBLE, SRPNET_ONLINE)
 BENCHMARK_METHODS = (SRPNET, *SRPNET_VARIANTS, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)
-CANDIDATES = (SRPNET_FEEDBACK, SRPNET_GENTLE, SRPNET_ENSEMBLE)  # run on request
+CANDIDATES = (SRPNET_FEEDBACK, SRPNET_GENTLE, SRPNET_ENSEMBLE, SRPNET_ONLINE)  # run on request
 DEFAULT_METHODS = tuple(m for m in BENCHMARK_METHODS if m not in CANDIDATES)
-# a first push has no trial to learn from: feedback is srpnet there; a force budget binds from the first
+# a first push has no trial to learn from: feedback and online learning are srpnet there; a force budget
+# binds from the first
 SINGLE_STEP_METHODS = (*DEFAULT_METHODS, SRPNET_GENTLE, SRPNET_ENSEMBLE)
 EXPLORATION_METHODS = (TILING, SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, *SRPNET_VARIANTS)  # Fig. 5
 TARGETED_METHODS = (SPAGHETTI, SRPNET_NO_IMAGE, SRPNET, *SRPNET_VARIANTS)  # Fig. 6: no tiling
@@ -37,4 +40,5 @@ COMPARED_WITH = {
     SRPNET_FEEDBACK: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
     SRPNET_GENTLE: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
     SRPNET_ENSEMBLE: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
+    SRPNET_ONLINE: (SRPNET, SRPNET_NO_IMAGE, SPAGHETTI, TILING),
 }

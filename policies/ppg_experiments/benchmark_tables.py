@@ -19,6 +19,7 @@ from .benchmark_methods import (
     SRPNET_EXPECTED,
     SRPNET_FEEDBACK,
     SRPNET_GENTLE,
+    SRPNET_ONLINE,
     SRPNET_PRIOR,
     TILING,
 )
@@ -44,6 +45,7 @@ COLUMNS = {
     SRPNET_FEEDBACK: "PPG w/ SRPNet, revisits learned from the trial",
     SRPNET_GENTLE: "PPG w/ SRPNet, force budget",
     SRPNET_ENSEMBLE: "PPG w/ SRPNet, ensemble lower bound",
+    SRPNET_ONLINE: "PPG w/ SRPNet, learning online",
     SRPNET_NO_IMAGE: "PPG w/ SRPNet, no image",
     SPAGHETTI: "PPG w/ spaghetti",
     TILING: "Tiling",

@@ -11,8 +11,17 @@ from ppg_lerobot.sim import SimConfig
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("method", "chooser"), [("srpnet", "PPG w/ SRPNet"), ("tiling", "Tiling")])
-def test_lerobot_eval_runs_trials_and_sums_the_revealed_area(tmp_path, method, chooser):
+@pytest.mark.parametrize(
+    ("method", "flags", "chooser"),
+    [
+        ("srpnet", [], "PPG w/ SRPNet"),
+        # learning from the trial's pushes under lerobot-eval's inference mode
+        ("srpnet", ["--policy.online_steps=1"], "PPG w/ SRPNet, learning online (1 step a push at lr 0.0001)"),
+        ("tiling", [], "Tiling"),
+    ],
+    ids=["srpnet", "srpnet_online", "tiling"],
+)
+def test_lerobot_eval_runs_trials_and_sums_the_revealed_area(tmp_path, method, flags, chooser):
     result = run_command(
         "lerobot-eval",
         "--env.type=ppg_sim",
@@ -22,6 +31,7 @@ def test_lerobot_eval_runs_trials_and_sums_the_revealed_area(tmp_path, method, c
         "--policy.cem_samples=30",
         "--policy.depth_unit=m",  # the env gives metres, as the robots do
         f"--policy.method={method}",
+        *flags,
         "--policy.device=cpu",
         "--eval.n_episodes=2",
         "--eval.batch_size=1",

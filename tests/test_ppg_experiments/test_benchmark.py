@@ -169,6 +169,24 @@ def test_the_feedback_method_learns_its_revisit_discount_and_only_it_does():
     )
 
 
+def test_the_online_method_learns_during_its_trials_and_only_it_does():
+    from ppg_experiments import benchmark
+    from ppg_experiments.benchmark import BenchmarkConfig, MethodBook
+
+    book = MethodBook(BenchmarkConfig(online_steps=2, online_lr=3e-4))
+    online, paper = book.get("dracaena", "srpnet_online"), book.get("dracaena", "srpnet")
+    assert online.learner is not None and online.learner.settings.steps == 2 and online.learner.settings.lr == 3e-4
+    assert paper.learner is None and "learning online (2 steps a push at lr 0.0003)" in online.name
+    # its own copy of the network, which it changes
+    assert book.policy("dracaena", "srpnet_online").model is not book.policy("dracaena", "srpnet").model
+    jobs = benchmark.jobs_of(BenchmarkConfig(methods=["srpnet_online"], trials=1, targeted_trials=1))
+    assert {j.experiment for j in jobs} == {"exploration", "targeted"}  # a first push has nothing to learn from
+    with pytest.raises(ValueError, match="--online_steps=0 would be srpnet"):
+        benchmark.jobs_of(BenchmarkConfig(methods=["srpnet_online"], online_steps=0))
+    with pytest.raises(ValueError, match="learning rate must be positive"):
+        benchmark.jobs_of(BenchmarkConfig(online_lr=0.0))
+
+
 def test_two_runs_pair_on_their_common_seeds(tmp_path):
     from ppg_experiments.run_comparison import paired_across_runs
 

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 import torch
-from conftest import PROJECT
+from conftest import PROJECT, tiny_policy
 
 from ppg_lerobot.actions import Push
 from ppg_lerobot.baselines import SpaghettiPredictor, tiling_sequence
@@ -400,20 +400,8 @@ def test_the_radial_model_fills_a_sector_and_ppg_uses_it_like_srpnet():
 
 def random_policy_and_state(setup, dtype: str, **overrides):
     """A small SRPNet with random weights (in ``dtype``) and a random observation of ``setup``'s map."""
-    from lerobot.configs.types import FeatureType, PolicyFeature
-    from lerobot_policy_srpnet import SRPNetConfig, SRPNetPolicy
-
+    policy = tiny_policy(setup, precision=dtype, **overrides)
     rows, cols = setup.workspace_map.shape
-    config = SRPNetConfig(
-        widths=[8, 8, 16, 16, 32], network_size=50, action_channels=16, device="cpu", dtype=dtype, **overrides
-    )
-    config.input_features = {
-        "observation.images.map_rgb": PolicyFeature(FeatureType.VISUAL, (3, rows, cols)),
-        "observation.images.map_depth": PolicyFeature(FeatureType.VISUAL, (1, rows, cols)),
-    }
-    config.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
-    torch.manual_seed(0)
-    policy = SRPNetPolicy(config).eval()
     generator = torch.Generator().manual_seed(1)
     state = MapState(
         torch.rand(3, rows, cols, generator=generator),
