@@ -5,7 +5,8 @@
 # by side on one torch thread each (2000 steps of 32, validated every 200, kept at the best val AP, the
 # planner's threshold F1-best on val), then installs each as pretrained/<plant>_fast with the planner
 # settings chosen on validation seeds for the plant's standard checkpoint (the Dracaena's revisit discount),
-# then those chosen on validation seeds for the fast one itself (section 8: the calibration of its predictions).
+# then those chosen on validation seeds for the fast one itself (sections 8 and 13: the calibration of its
+# predictions, the Dracaena's scoring).
 # A plant whose run finished before (its results.json) is only installed again.
 # Usage: scripts/train_fast_checkpoints.sh [vines|dracaena ...]   (default both; DATA_ROOT and OUT_ROOT as in
 #   train_paper_models.sh)
@@ -49,9 +50,9 @@ declare -A preset=([vines]=cpu_200px [dracaena]=cpu)  # the standard checkpoint'
 # pushes per decoder pass, the fastest in float32 on a 2-core AVX2 EPYC (scores identical at any batch):
 # the Dracaena's 100 px passes are small enough that 128 beats 32 by about 8 %, the vines' 200 px ones not
 declare -A planner_batch=([vines]=32 [dracaena]=128)
-# chosen for the fast checkpoints on validation seeds 80000-80029 (pretrained/README.md, section 8): the
-# calibration of their predictions
-declare -A chosen=([vines]='{"predicted_area_scale": 0.79}' [dracaena]='{"predicted_area_scale": 0.35}')
+# chosen for the fast checkpoints on validation seeds 80000-80039 (pretrained/README.md, sections 8 and 13):
+# the calibration of their predictions, and the Dracaena's scoring by expected new area
+declare -A chosen=([vines]='{"predicted_area_scale": 0.79}' [dracaena]='{"scoring": "expected", "predicted_area_scale": 0.94}')
 plants=("$@")
 [[ ${#plants[@]} -gt 0 ]] || plants=(vines dracaena)
 pids=()

@@ -232,7 +232,7 @@ class MethodBook:
             chooser.name += f", {cfg.prior_weight:g} image-blind"
             return chooser
         if method == SRPNET_ENSEMBLE:
-            members = [policy, *self.ensemble_members(plant)]
+            members = [policy, *self.ensemble_members(plant, policy.config.scoring)]
             ensemble = EnsembleScorer([m.reveal_model() for m in members], cfg.ensemble_pessimism)
             chooser = policy.push_chooser(SRPNET, ensemble)
             chooser.name += f", ensemble of {len(members)} less {cfg.ensemble_pessimism:g} sd"
@@ -242,13 +242,13 @@ class MethodBook:
             chooser.name += ", expected area"
         return chooser
 
-    def ensemble_members(self, plant: str) -> list:
+    def ensemble_members(self, plant: str, scoring: str) -> list:
         """The ensemble's other SRPNets of ``plant``, planned as its SRPNet is."""
         members = []
         for path in self.cfg.ensemble_checkpoints:
             member = load_policy(Path(path))
             if member.config.plant == plant:
-                member.config.planner, member.config.scoring = self.cfg.planner, SCORING_OF[SRPNET_ENSEMBLE]
+                member.config.planner, member.config.scoring = self.cfg.planner, scoring
                 members.append(member)
         if not members:
             raise ValueError(
@@ -268,16 +268,13 @@ class MethodBook:
         policy = load_policy(path)
         if policy.config.plant != plant:
             raise ValueError(f"{path} is an SRPNet for {policy.config.plant}, not {plant}")
-        policy.config.planner, policy.config.scoring = cfg.planner, SCORING_OF[method]
+        own_scoring = policy.config.scoring
+        policy.config.planner, policy.config.scoring = cfg.planner, SCORING_OF.get(method, own_scoring)
         revisit = revisit_of(cfg, policy.config.revisit)
         policy.config.revisit_discount, policy.config.revisit_radius_m = revisit.factor, revisit.radius_m
         policy.config.revisit_from_trial = revisit.from_trial or method == SRPNET_FEEDBACK
-        if method in (
-            SRPNET_EXPECTED,
-            SRPNET_PRIOR,
-            SRPNET_ENSEMBLE,
-        ):  # the scale was fitted to the checkpoint's own count scores
-            policy.config.predicted_area_scale = 1.0
+        if policy.config.scoring != own_scoring or method in (SRPNET_PRIOR, SRPNET_ENSEMBLE):
+            policy.config.predicted_area_scale = 1.0  # the scale was fitted to the checkpoint's own scores
         if method == SRPNET_GENTLE:
             policy.config.force_budget_n = cfg.force_budget_n
         if method == SRPNET_ONLINE:

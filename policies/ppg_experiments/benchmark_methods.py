@@ -10,18 +10,10 @@ SRPNET_FEEDBACK = "srpnet_feedback"  # its revisit discount learned from the tri
 SRPNET_GENTLE = "srpnet_gentle"  # no push predicted to press the plant harder than force_budget_n
 SRPNET_ENSEMBLE = "srpnet_ensemble"  # its scores' lower bound over it and ensemble_checkpoints (pessimism)
 SRPNET_ONLINE = "srpnet_online"  # fine-tuned on the trial's own pushes as it goes (online_steps)
-# srpnet and srpnet_no_image score a push by the paper's thresholded count; srpnet_expected by the sum
-# of the predicted probabilities (SRPNetConfig.scoring)
-SCORING_OF = {
-    SRPNET: "count",
-    SRPNET_NO_IMAGE: "count",
-    SRPNET_EXPECTED: "expected",
-    SRPNET_PRIOR: "count",
-    SRPNET_FEEDBACK: "count",
-    SRPNET_GENTLE: "count",
-    SRPNET_ENSEMBLE: "count",
-    SRPNET_ONLINE: "count",
-}
+# How a method scores a push where it overrides its checkpoint (SRPNetConfig.scoring, chosen on validation
+# seeds for each checkpoint): srpnet_expected by the sum of the predicted probabilities; every other
+# SRPNet method as its checkpoint does
+SCORING_OF = {SRPNET_EXPECTED: "expected"}
 # the full SRPNet's checkpoint, planned otherwise
 SRPNET_VARIANTS = (SRPNET_EXPECTED, SRPNET_PRIOR, SRPNET_FEEDBACK, SRPNET_GENTLE, SRPNET_ENSEMBLE, SRPNET_ONLINE)
 BENCHMARK_METHODS = (SRPNET, *SRPNET_VARIANTS, SRPNET_NO_IMAGE, SPAGHETTI, TILING, RANDOM)

@@ -167,6 +167,15 @@ def test_the_feedback_method_learns_its_revisit_discount_and_only_it_does():
     assert (
         book.get("vines", "srpnet_expected").predicted_scale == 1.0 == book.get("vines", "srpnet_prior").predicted_scale
     )
+    # each SRPNet scores as its checkpoint does, chosen on validation seeds: the fast Dracaena one by
+    # expected area, with its calibration for those scores
+    fast = MethodBook(BenchmarkConfig(networks="fast"))
+    for plant in ("vines", "dracaena"):
+        own = load_policy(fast.checkpoint(plant, "srpnet")).config
+        planned = fast.policy(plant, "srpnet").config
+        assert (planned.scoring, planned.predicted_area_scale) == (own.scoring, own.predicted_area_scale)
+    assert fast.policy("dracaena", "srpnet").config.scoring == "expected"
+    assert fast.get("dracaena", "srpnet_expected").predicted_scale == own.predicted_area_scale != 1.0
 
 
 def test_the_online_method_learns_during_its_trials_and_only_it_does():
