@@ -54,6 +54,21 @@ class Crops:
     def to(self, device) -> Crops:
         return Crops(**{k: None if v is None else v.to(device) for k, v in self.__dict__.items()})
 
+    @staticmethod
+    def concatenate(parts: list[Crops]) -> Crops:
+        """One batch of several, in order."""
+        fields = parts[0].__dict__.keys()
+        return Crops(
+            **{k: None if getattr(parts[0], k) is None else torch.cat([getattr(p, k) for p in parts]) for k in fields}
+        )
+
+    def labelled(self, revealed: torch.Tensor, valid: torch.Tensor, height_drop: torch.Tensor | None) -> Crops:
+        """These crops with their labels, cut at the same pushes: a pixel counts in the loss only where both
+        the label and the crop's depth are valid."""
+        return Crops(
+            self.rgb, self.height, self.depth_valid, self.actions, revealed, valid & self.depth_valid, height_drop
+        )
+
 
 def crop_origin(wmap: WorkspaceMap, x, y, size: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Top-left (row, col) of the size x size crops centred at workspace points (x, y)."""

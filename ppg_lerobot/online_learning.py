@@ -92,7 +92,7 @@ class TrialLearner:
         # planners run under inference mode (lerobot-eval's), whose tensors autograd cannot save
         with torch.inference_mode(False), torch.enable_grad():
             self.samples.append(self.labelled_crop(before, after, push))
-            self.train()
+            self._train()
 
     def labelled_crop(self, before: MapImages, after: MapImages, push: np.ndarray) -> Crops:
         """The push's crop with its label, as training crops it (``batch_inputs.crops_from_batch``)."""
@@ -104,32 +104,19 @@ class TrialLearner:
         if self.predictor.height_head:
             planes.append(label.height_drop)
         cut = crops_of_one_map(wmap, torch.from_numpy(np.stack(planes).astype(np.float32)), actions, size)
-        crops.revealed, crops.valid = cut[:, 0] > 0.5, (cut[:, 1] > 0.5) & crops.depth_valid
-        crops.height_drop = cut[:, 2] if self.predictor.height_head else None
-        return crops
+        return crops.labelled(cut[:, 0] > 0.5, cut[:, 1] > 0.5, cut[:, 2] if self.predictor.height_head else None)
 
-    def train(self) -> None:
+    def _train(self) -> None:
         if self._initial is None:
             self._initial = copy.deepcopy(self.predictor.state_dict())
-        batch = join(self.samples)
+        batch = Crops.concatenate(self.samples)
         was_training = self.predictor.training
         self.predictor.eval()  # batch norm's trained statistics; gradients flow all the same
         self.last_losses = []
-        with torch.enable_grad():
-            for _ in range(self.settings.steps):
-                self.optimizer.zero_grad(set_to_none=True)
-                losses = self.predictor.loss(
-                    self.predictor(batch), batch, self.loss.huber_delta, self.loss.height_weight
-                )
-                losses["loss"].backward()
-                self.optimizer.step()
-                self.last_losses.append(losses["loss"].item())
+        for _ in range(self.settings.steps):
+            self.optimizer.zero_grad(set_to_none=True)
+            losses = self.predictor.loss(self.predictor(batch), batch, self.loss.huber_delta, self.loss.height_weight)
+            losses["loss"].backward()
+            self.optimizer.step()
+            self.last_losses.append(losses["loss"].item())
         self.predictor.train(was_training)
-
-
-def join(samples: list[Crops]) -> Crops:
-    """One batch of single-push crops."""
-    fields = samples[0].__dict__.keys()
-    return Crops(
-        **{k: None if getattr(samples[0], k) is None else torch.cat([getattr(s, k) for s in samples]) for k in fields}
-    )

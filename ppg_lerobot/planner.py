@@ -2,7 +2,8 @@
 candidates with a ``PushScorer`` and searches the grid (``search``); a ``RevisitDiscount`` lowers the
 scores of pushes that start where the trial pushed before, by a fixed factor or by what those pushes
 revealed against what the model predicted (``TrialPushes``); a ``ForceBudget`` keeps out pushes predicted
-to press the plant too hard; a ``TrialLearner`` fine-tunes the network on the trial's pushes as it goes. ``PushChooser`` is what the baselines implement too.
+to press the plant too hard; a ``TrialLearner`` fine-tunes the network on the trial's pushes as it goes.
+``PushChooser`` is what the baselines implement too.
 """
 
 from __future__ import annotations

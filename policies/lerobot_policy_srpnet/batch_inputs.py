@@ -94,10 +94,11 @@ def crops_from_batch(batch: dict[str, torch.Tensor], config: SRPNetConfig) -> Cr
         height, depth_valid = map_height(crop(depth), wmap.depth_plane)
     rgb = float_rgb(crop(batch[MAP_RGB_KEY]))
     crops = Crops(rgb=rgb, height=height, depth_valid=depth_valid, actions=actions)
-    if has_labels(batch):
-        labels = batch_labels(batch)  # the height decrease in metres, as preprocessed
-        crops.revealed = crop(labels.revealed[:, None])[:, 0]
-        crops.valid = crop(labels.valid[:, None])[:, 0] & depth_valid
-        if labels.height_drop is not None:
-            crops.height_drop = crop(labels.height_drop[:, None])[:, 0]
-    return crops
+    if not has_labels(batch):
+        return crops
+    labels = batch_labels(batch)  # the height decrease in metres, as preprocessed
+
+    def crop_plane(plane: torch.Tensor | None) -> torch.Tensor | None:
+        return None if plane is None else crop(plane[:, None])[:, 0]
+
+    return crops.labelled(crop_plane(labels.revealed), crop_plane(labels.valid), crop_plane(labels.height_drop))

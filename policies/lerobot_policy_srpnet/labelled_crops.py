@@ -64,13 +64,6 @@ def expand(crops: Crops) -> Crops:
     )
 
 
-def concatenate(parts: list[Crops]) -> Crops:
-    fields = parts[0].__dict__.keys()
-    return Crops(
-        **{k: None if getattr(parts[0], k) is None else torch.cat([getattr(p, k) for p in parts]) for k in fields}
-    )
-
-
 def load_crops(
     repo_id: str, root: Path, config: SRPNetConfig, episodes: list[int], desc: str = "decoding", num_workers: int = 2
 ) -> Crops:
@@ -87,7 +80,7 @@ def load_crops(
     parts = []
     for batch in tqdm(loader, desc=desc, unit="batch"):
         parts.append(compact(crops_from_batch({k: batch[k] for k in keys}, config)))
-    return concatenate(parts)
+    return Crops.concatenate(parts)
 
 
 class ValidationAP:
