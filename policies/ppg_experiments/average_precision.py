@@ -18,6 +18,7 @@ from pathlib import Path
 import draccus
 import torch
 from draccus.utils import DecodingError
+from lerobot.configs.policies import PreTrainedConfig
 from lerobot_policy_srpnet.configuration_srpnet import PAPER_REVEAL_THRESHOLD
 from lerobot_policy_srpnet.labelled_crops import expand, load_crops
 from lerobot_policy_srpnet.modeling_srpnet import SRPNetPolicy
@@ -55,9 +56,13 @@ def checkpoint_dirs(path: Path) -> list[Path]:
     return found
 
 
-def load_policy(path: Path) -> SRPNetPolicy:
+def load_policy(path: Path, precision: str | None = None) -> SRPNetPolicy:
+    """The checkpoint at ``path``, in eval mode; planning in ``precision`` where given, else its own."""
     try:
-        policy = SRPNetPolicy.from_pretrained(path)
+        config = PreTrainedConfig.from_pretrained(path)
+        if precision is not None:
+            config.precision = precision
+        policy = SRPNetPolicy.from_pretrained(path, config=config)
     except (DecodingError, OSError, TypeError, ValueError, KeyError) as err:
         raise ValueError(f"Cannot load an SRPNet policy from {path}: {err}") from err
     return policy.eval()

@@ -30,6 +30,7 @@ from ppg_lerobot.cli import user_errors_exit_cleanly
 from ppg_lerobot.online_learning import OnlineLearning
 from ppg_lerobot.planner import PushChooser, RevisitDiscount
 from ppg_lerobot.plants import get_plant, plant_setup
+from ppg_lerobot.precision import check_precision
 from ppg_lerobot.scorers import BlendedScorer, EnsembleScorer
 from ppg_lerobot.sim import SimConfig
 from ppg_lerobot.trials import Setting, TrialRunner, TrialStep
@@ -61,7 +62,7 @@ from .benchmark_stats import (
     paired_differences,
     plant_loads,
 )
-from .checkpoints import SRPNET, SRPNET_NO_IMAGE, checkpoint_paths, fast_networks
+from .checkpoints import SRPNET, SRPNET_NO_IMAGE, checkpoint_paths, fast_networks, planning_precision
 from .results_markdown import results_table
 
 logger = logging.getLogger(__name__)
@@ -76,6 +77,9 @@ class BenchmarkConfig:
     # The plants' default SRPNets: standard (the vines' 200 px network), fast (narrower ones that plan
     # about 3x faster in float32), or auto: fast where the CPU computes bfloat16 slowly (no AVX-512 BF16 / AMX)
     networks: str = "auto"
+    # Every SRPNet's planning precision (auto | float32 | bfloat16); None: each checkpoint's own (auto:
+    # bfloat16 where the CPU runs it natively). A run goes on only in the precision it began in
+    precision: str | None = None
     methods: list[str] = field(default_factory=lambda: list(DEFAULT_METHODS))
     settings: list[str] = field(
         default_factory=lambda: ["vines/base", "vines/sparse", "vines/separated", "dracaena/base"]
@@ -166,6 +170,8 @@ def revisit_of(cfg: BenchmarkConfig, default: RevisitDiscount = PAPER_PLANNER) -
 def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
     revisit_of(cfg)  # a bad discount or radius fails before any trial runs
     fast_networks(cfg.networks)
+    if cfg.precision is not None:
+        check_precision(cfg.precision)
     if not 0.0 <= cfg.prior_weight <= 1.0:
         raise ValueError(
             f"prior_weight is the image-blind model's share of the score: give it in [0, 1], not {cfg.prior_weight}"
@@ -246,7 +252,7 @@ class MethodBook:
         """The ensemble's other SRPNets of ``plant``, planned as its SRPNet is."""
         members = []
         for path in self.cfg.ensemble_checkpoints:
-            member = load_policy(Path(path))
+            member = load_policy(Path(path), self.cfg.precision)
             if member.config.plant == plant:
                 member.config.planner, member.config.scoring = self.cfg.planner, scoring
                 members.append(member)
@@ -265,7 +271,7 @@ class MethodBook:
 
     def _load_policy(self, plant: str, method: str):
         cfg, path = self.cfg, self.checkpoint(plant, method)
-        policy = load_policy(path)
+        policy = load_policy(path, cfg.precision)
         if policy.config.plant != plant:
             raise ValueError(f"{path} is an SRPNet for {policy.config.plant}, not {plant}")
         own_scoring = policy.config.scoring
@@ -280,6 +286,18 @@ class MethodBook:
         if method == SRPNET_ONLINE:
             policy.config.online_steps, policy.config.online_lr = cfg.online_steps, cfg.online_lr
         return policy
+
+
+def srpnet_checkpoints(cfg: BenchmarkConfig, jobs: list[Job]) -> set[Path]:
+    """Every SRPNet checkpoint the jobs plan with."""
+    book = MethodBook(cfg)
+    paths = {Path(p) for p in cfg.ensemble_checkpoints} if SRPNET_ENSEMBLE in cfg.methods else set()
+    for job in jobs:
+        if job.method not in baseline_names():
+            paths.add(book.checkpoint(job.setting.plant, job.method))
+        if job.method == SRPNET_PRIOR:
+            paths.add(book.checkpoint(job.setting.plant, SRPNET_NO_IMAGE))
+    return paths
 
 
 _worker: tuple[MethodBook, TrialRunner] | None = None
@@ -337,7 +355,8 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     trials: dict[str, list[dict]] = {"single_step": [], "exploration": [], "targeted": []}
     done = set()
-    for record in finished_trials(out, cfg):
+    precision = planning_precision(srpnet_checkpoints(cfg, jobs), cfg.precision)
+    for record in finished_trials(out, cfg, precision):
         experiment = record.pop("experiment")
         trials[experiment].append(record)
         done.add(job_key(experiment, record["setting"], record["key"], record["seed"], len(record["revealed_cm2"]) - 1))
@@ -365,6 +384,7 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
     summary = {
         "config": asdict(cfg),
         "fast_networks": fast_networks(cfg.networks),
+        "planning_precision": precision,
         "paired_differences": paired_differences(trials, COMPARED_WITH),
         "calibration": calibration(trials),
         "fruitless_pushes": fruitless_pushes(trials),

@@ -11,8 +11,9 @@ from .checkpoints import fast_networks
 logger = logging.getLogger(__name__)
 
 TRIALS_FILE, CONFIG_FILE = "trials.jsonl", "benchmark_config.json"
-# What may change between a run and its resumption without changing any trial
-RESUMABLE_FIELDS = ("output_dir", "workers", "trial_strip", "overwrite")
+# What may change between a run and its resumption without changing any trial; networks and precision are
+# compared by what they resolve to on the machine (a run resumed on another CPU kind names them outright)
+RESUMABLE_FIELDS = ("output_dir", "workers", "trial_strip", "overwrite", "networks", "precision")
 
 
 def job_key(experiment: str, setting: str, method: str, seed: int, steps: int) -> tuple:
@@ -34,18 +35,19 @@ def read_trials_log(log: Path) -> list[dict]:
     return records
 
 
-def finished_trials(out: Path, cfg) -> list[dict]:
+def finished_trials(out: Path, cfg, planning_precision: str) -> list[dict]:
     """The trials an earlier run into ``out`` finished, checked to come from the same configuration; a
     line cut short by a kill is dropped (its trial runs again) and the log rewritten without it."""
     log, saved = out / TRIALS_FILE, out / CONFIG_FILE
     config = {k: v for k, v in asdict(cfg).items() if k not in RESUMABLE_FIELDS}
     config["fast_networks"] = fast_networks(cfg.networks)  # what auto chose: the CPU of a resumed run may differ
+    config["planning_precision"] = planning_precision
     if cfg.overwrite or not log.is_file():
         saved.write_text(json.dumps(config, indent=1))
         log.write_text("")
         return []
     if saved.is_file():
-        earlier = json.loads(saved.read_text())
+        earlier = {k: v for k, v in json.loads(saved.read_text()).items() if k not in RESUMABLE_FIELDS}
         differs = sorted(k for k in set(config) | set(earlier) if config.get(k) != earlier.get(k))
         if differs:
             raise ValueError(

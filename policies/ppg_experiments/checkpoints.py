@@ -8,7 +8,7 @@ from pathlib import Path
 
 from lerobot_policy_srpnet.configuration_srpnet import SRPNET
 
-from ppg_lerobot.precision import bf16_is_fast
+from ppg_lerobot.precision import AUTO, bf16_is_fast, precision_name, resolve_precision
 
 SRPNET_NO_IMAGE = "srpnet_no_image"  # the benchmark's name for the plant's image-blind SRPNet
 
@@ -33,3 +33,13 @@ def checkpoint_paths(directories: list[str]) -> dict[tuple[str, str], Path]:
         image_blind = not config.get("use_rgb", True) and not config.get("use_height", True)
         paths[(config["plant"], SRPNET_NO_IMAGE if image_blind else SRPNET)] = Path(directory)
     return paths
+
+
+def planning_precision(checkpoints: set[Path], precision: str | None) -> str:
+    """What the SRPNets at ``checkpoints`` plan in on this CPU: ``precision`` where given, else each one's
+    own, resolved here (auto: bfloat16 where the CPU runs it natively); "mixed" where they differ."""
+    names = set()
+    for checkpoint in checkpoints:
+        own = json.loads((checkpoint / "config.json").read_text()).get("precision", AUTO)
+        names.add(precision_name(resolve_precision(precision or own, "cpu")))
+    return names.pop() if len(names) == 1 else ("mixed" if names else "none")

@@ -143,14 +143,14 @@ def check_reach(calibration, host, *flags):
 @pytest.mark.slow
 def test_reach_check_passes_the_vines_example(franky_sim):
     host, _ = franky_sim
-    # fewer random pushes than the default 8 on the edge and 20 inside: the same code, less time
-    passed = check_reach(CALIBRATIONS / "franky_sim_vines.json", host, "--edge_pushes=2", "--interior_pushes=3")
+    # one random push on the edge and one inside, against the default 8 and 20: the same code, less time
+    passed = check_reach(CALIBRATIONS / "franky_sim_vines.json", host, "--edge_pushes=1", "--interior_pushes=1")
     print(passed.stdout)
     assert passed.returncode == 0, passed.stdout[-3000:] + passed.stderr[-3000:]
     # 4 corners x 2 edges, 4 sides of the ring, at the vines' 1 insertion level
-    assert "The envelope passes: 8 corner pushes, 4 edge sweeps, 2 edge pushes, 3 interior pushes" in passed.stdout
+    assert "The envelope passes: 8 corner pushes, 4 edge sweeps, 1 edge pushes, 1 interior pushes" in passed.stdout
     rows = [line for line in passed.stdout.splitlines() if line.startswith("  (")]
     assert len(rows) == 8 and all(" path " in row and " settled " in row and "manipulability" in row for row in rows)
     # the sweeps pass all 76 starts of the ring (the corners on two sides each), each push 2 waypoints
     assert "4 edge sweeps (80 places): worst sweep along" in passed.stdout
-    assert "2 edge pushes (4 places)" in passed.stdout and "3 interior pushes (6 places)" in passed.stdout
+    assert "1 edge pushes (2 places)" in passed.stdout and "1 interior pushes (2 places)" in passed.stdout

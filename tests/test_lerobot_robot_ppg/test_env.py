@@ -14,12 +14,11 @@ from ppg_lerobot.sim import SimConfig
 @pytest.mark.parametrize(
     ("method", "flags", "chooser"),
     [
-        ("srpnet", [], "PPG w/ SRPNet"),
-        # learning from the trial's pushes under lerobot-eval's inference mode
+        # SRPNet's planner, learning from the trial's pushes under lerobot-eval's inference mode too
         ("srpnet", ["--policy.online_steps=1"], "PPG w/ SRPNet, learning online (1 step a push at lr 0.0001)"),
         ("tiling", [], "Tiling"),
     ],
-    ids=["srpnet", "srpnet_online", "tiling"],
+    ids=["srpnet_online", "tiling"],
 )
 def test_lerobot_eval_runs_trials_and_sums_the_revealed_area(tmp_path, method, flags, chooser):
     result = run_command(

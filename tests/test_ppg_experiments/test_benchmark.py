@@ -479,3 +479,46 @@ def test_trials_running_at_once_are_on_different_plants_and_none_is_dropped():
     assert all(a != b for a, b in zip(seeds[::2], seeds[1::2], strict=True))  # two plants at a time
     for seed in set(seeds):  # each plant's methods in their order
         assert [j.method for j in ordered if j.seed == seed] == [j.method for j in jobs if j.seed == seed]
+
+
+def test_a_run_goes_on_under_other_names_for_its_networks_and_precision_but_never_in_another_precision(tmp_path):
+    """A benchmark spanning sessions may resume on the other CPU kind, where auto resolves otherwise: it
+    then names the networks and precision it began with, and a resolution that differs is refused."""
+    from dataclasses import replace
+
+    from ppg_experiments.benchmark import BenchmarkConfig
+    from ppg_experiments.benchmark_log import TRIALS_FILE, finished_trials
+
+    began = BenchmarkConfig(output_dir=str(tmp_path), networks="auto")
+    assert finished_trials(tmp_path, began, "float32") == []
+    with (tmp_path / TRIALS_FILE).open("a") as log:
+        log.write(json.dumps({"experiment": "single_step", "seed": 1}) + "\n")
+    named = replace(began, networks="fast" if fast_networks_here() else "standard", precision="float32")
+    assert finished_trials(tmp_path, named, "float32") == [{"experiment": "single_step", "seed": 1}]
+    with pytest.raises(ValueError, match=r"differs in \['planning_precision'\]"):
+        finished_trials(tmp_path, named, "bfloat16")
+    other = replace(named, networks="standard" if fast_networks_here() else "fast")
+    with pytest.raises(ValueError, match=r"differs in \['fast_networks'\]"):
+        finished_trials(tmp_path, other, "float32")
+
+
+def fast_networks_here() -> bool:
+    from ppg_experiments.checkpoints import fast_networks
+
+    return fast_networks("auto")
+
+
+def test_the_planning_precision_is_each_checkpoints_own_or_the_one_asked_for(tmp_path):
+    from ppg_experiments.checkpoints import planning_precision
+
+    pinned = []
+    for name in ("float32", "bfloat16"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "config.json").write_text(json.dumps({"precision": name}))
+        pinned.append(tmp_path / name)
+    assert planning_precision({pinned[0]}, None) == "float32"
+    assert planning_precision(set(pinned), None) == "mixed"
+    assert planning_precision(set(pinned), "float32") == "float32"
+    assert planning_precision(set(), None) == "none"
+    auto = planning_precision({project_checkpoint("vines")}, None)
+    assert auto == ("float32" if fast_networks_here() else "bfloat16")  # auto, resolved on this CPU
