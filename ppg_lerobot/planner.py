@@ -50,7 +50,8 @@ class RevisitDiscount:
     """Scores of pushes starting within ``radius_m`` of an earlier push start of the trial, times
     ``factor``. A push where the trial pushed before reveals about half what one elsewhere does (foliage
     swings back into place), while every model, seeing one frame, predicts it as much (the committed test
-    benchmark, pretrained/benchmark_results.json, all plants and models). 1 is the paper's planner.
+    benchmark of the standard networks, pretrained/benchmark_standard_amx.json, all plants and models). 1 is
+    the paper's planner.
 
     ``from_trial``: the factor is learned instead, per candidate, from the trial's own earlier pushes
     within the radius: what they revealed over what the model predicted for them, at most 1. Where the

@@ -1,11 +1,13 @@
 #!/usr/bin/env python
 """Write the benchmark tables of the docs from ppg-benchmark results.json files: areas per setting and
 method, and the paired differences on the same seeds. By default every block from its committed run
-(policies/lerobot_policy_srpnet/pretrained/) into its page: the main block and "dracaena-revisit" in
+(policies/lerobot_policy_srpnet/pretrained/) into its page: the main block, "standard-amx" and "dracaena-revisit" in
 docs/benchmark.md, "headline" (the areas alone) in README.md; --results, --block and --page write one.
---check only compares, and fails when a page is out of date.
+--check only compares, and fails when a page is out of date. --figures=<dir> also draws the run's curves
+and calibration there (the committed main run's, or --results').
 
     python scripts/benchmark_tables.py [--results=<results.json> [--block=<name>] --page=<page>] [--check]
+    python scripts/benchmark_tables.py --figures=policies/lerobot_policy_srpnet/pretrained/benchmark_figures
 """
 
 import argparse
@@ -14,6 +16,7 @@ import sys
 from pathlib import Path
 
 from lerobot_policy_srpnet import PRETRAINED_DIR
+from ppg_experiments.benchmark_figures import write_figures
 from ppg_experiments.benchmark_tables import BLOCKS, update_readme
 
 
@@ -23,6 +26,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--block", default="", help="with --results: the block it fills (default: the main one)")
     parser.add_argument("--page", type=Path, help="with --results: the page it is in")
     parser.add_argument("--check", action="store_true", help="compare only; exit 1 when a page differs")
+    parser.add_argument(
+        "--figures", type=Path, help="draw the run's exploration, targeted and calibration figures here"
+    )
     args = parser.parse_args(argv)
     if args.results and not args.page:
         parser.exit(2, "error: --results needs --page, the page whose block it writes\n")
@@ -31,6 +37,14 @@ def main(argv: list[str] | None = None) -> int:
         runs = {args.block: (args.results, args.page)}
     else:
         runs = {block: (PRETRAINED_DIR / run, root / page) for block, (run, page, _) in BLOCKS.items()}
+    if args.figures:
+        results = args.results or PRETRAINED_DIR / BLOCKS[""][0]
+        if not results.is_file():
+            parser.exit(2, f"error: {results} does not exist\n")
+        args.figures.mkdir(parents=True, exist_ok=True)
+        for figure in write_figures(args.figures, json.loads(results.read_text())["trials"]):
+            print(f"{figure}: drawn from {results}")
+        return 0
     stale = []
     for block, (results, page) in runs.items():
         for path in (results, page):

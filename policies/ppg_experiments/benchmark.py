@@ -34,9 +34,10 @@ from ppg_lerobot.precision import check_precision
 from ppg_lerobot.scorers import BlendedScorer, EnsembleScorer
 from ppg_lerobot.sim import SimConfig
 from ppg_lerobot.trials import Setting, TrialRunner, TrialStep
-from ppg_lerobot.visualize import plot_calibration, plot_revealed_curves, save_trial_rerun, save_trial_strip
+from ppg_lerobot.visualize import save_trial_rerun, save_trial_strip
 
 from .average_precision import load_policy
+from .benchmark_figures import write_figures
 from .benchmark_log import TRIALS_FILE, finished_trials, job_key
 from .benchmark_methods import (
     BENCHMARK_METHODS,
@@ -54,14 +55,7 @@ from .benchmark_methods import (
     SRPNET_VARIANTS,
     TARGETED_METHODS,
 )
-from .benchmark_stats import (
-    calibration,
-    calibration_points,
-    curves,
-    fruitless_pushes,
-    paired_differences,
-    plant_loads,
-)
+from .benchmark_stats import calibration, fruitless_pushes, paired_differences, plant_loads
 from .checkpoints import SRPNET, SRPNET_NO_IMAGE, checkpoint_paths, fast_networks, planning_precision
 from .results_markdown import results_table
 
@@ -393,12 +387,7 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
     }
     (out / "results.json").write_text(json.dumps(summary, indent=1))
     (out / "results.md").write_text(results_table(trials, COMPARED_WITH))
-    for experiment, title in (("exploration", "Exploration"), ("targeted", "Targeted revealing")):
-        if trials[experiment]:
-            plot_revealed_curves(out / f"{experiment}.png", curves(trials[experiment]), title)
-    points = calibration_points(trials["exploration"])
-    if points:
-        plot_calibration(out / "calibration.png", points)
+    write_figures(out, trials)
     picture_job = next((job for job in jobs if job.pictures), None)
     if picture_job is not None:
         write_trial_pictures(out, picture_job, pictures or rerun_for_pictures(cfg, picture_job))

@@ -32,6 +32,7 @@ from .results_markdown import differences_table
 # page it sits in (from the repository root), and whether it gives the paired differences too
 BLOCKS: dict[str, tuple[str, str, bool]] = {
     "": ("benchmark_results.json", "docs/benchmark.md", True),
+    "standard-amx": ("benchmark_standard_amx.json", "docs/benchmark.md", True),
     "dracaena-revisit": ("benchmark_dracaena_revisit.json", "docs/benchmark.md", True),
     "headline": ("benchmark_results.json", "README.md", False),  # the areas alone
 }
@@ -88,6 +89,10 @@ def run_description(summary: dict) -> str:
         if config["revisit_discount"] is None
         else f", revisit discount {config['revisit_discount']:g}"
     )
+    if "fast_networks" in summary:  # runs that record them: which SRPNets, and the precision they planned in
+        planner += f", {'fast' if summary['fast_networks'] else 'standard'} SRPNets"
+    if "planning_precision" in summary:
+        planner += f" in {summary['planning_precision']}"
     return (
         f"cm^2 after the last push, mean [95% bootstrap CI]; {counts['exploration']} trials of "
         f"{'/'.join(map(str, sorted(steps))) or '-'} pushes per setting, {counts['single_step']} single pushes "

@@ -31,6 +31,14 @@ def test_the_docs_benchmark_tables_are_the_committed_runs():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
+def test_the_committed_runs_figures_are_drawn_again_from_its_trials(tmp_path):
+    result = run_command("python", str(PROJECT / "scripts" / "benchmark_tables.py"), f"--figures={tmp_path}")
+    assert result.returncode == 0, result.stdout + result.stderr
+    for name in ("exploration", "targeted", "calibration"):
+        image = cv2.imread(str(tmp_path / f"{name}.png"))
+        assert image is not None and image.shape[0] > 200 and image.std() > 10, name  # a drawn picture
+
+
 def docs_command(start: str) -> list[str]:
     """docs/benchmark.md's fenced shell command that starts with ``start``, as argv (continuation lines joined)."""
     text = (PROJECT / "docs" / "benchmark.md").read_text()
@@ -43,19 +51,35 @@ def docs_command(start: str) -> list[str]:
     return shlex.split(" ".join(lines))
 
 
-def test_the_docs_benchmark_command_reproduces_the_committed_run():
+# docs/benchmark.md's commands and the committed runs they made: (command start, run, the settings a run
+# predates, as it planned without them)
+DOCS_RUNS = {
+    "fast networks": ("ppg-benchmark --output_dir=outputs/benchmark_fast", "benchmark_results.json", {}, {}),
+    "standard networks, AMX": (
+        "ppg-benchmark --output_dir=outputs/benchmark_paper",
+        "benchmark_standard_amx.json",
+        {"revisit_discount": 1.0, "networks": "standard"},  # every method planned with 1, on the standard ones
+        {"tool_force_limit_n": None, "integrator": None},  # the tool had no contact limit; the scenes' integrator
+    ),
+}
+
+
+@pytest.mark.parametrize("run", sorted(DOCS_RUNS))
+def test_the_docs_benchmark_commands_reproduce_the_committed_runs(run):
     import draccus
     from lerobot_policy_srpnet import PRETRAINED_DIR
     from ppg_experiments.benchmark import BenchmarkConfig
 
-    argv = docs_command("ppg-benchmark --output_dir=outputs/benchmark_paper")
+    start, results, predates, sim_predates = DOCS_RUNS[run]
+    argv = docs_command(start)
     config = draccus.encode(draccus.parse(BenchmarkConfig, args=argv[1:]))
-    committed = json.loads((PRETRAINED_DIR / "benchmark_results.json").read_text())["config"]
-    committed.setdefault("revisit_discount", 1.0)  # the run predates the discount: every method planned with 1
-    committed.setdefault("networks", "standard")  # and the fast networks: it planned with the standard ones
-    committed["sim"].setdefault("tool_force_limit_n", None)  # and the arm's contact limit: the tool had none
-    committed["sim"].setdefault("integrator", None)  # and the integrator option: the scenes' own
-    differing = {k: (config.get(k), v) for k, v in committed.items() if config.get(k) != v}
+    committed = json.loads((PRETRAINED_DIR / results).read_text())["config"]
+    for key, value in predates.items():
+        committed.setdefault(key, value)
+    for key, value in sim_predates.items():
+        committed["sim"].setdefault(key, value)
+    # where a run's files went is no part of what it measured
+    differing = {k: (config.get(k), v) for k, v in committed.items() if config.get(k) != v and k != "output_dir"}
     assert differing == {}, differing
     defaults = draccus.encode(BenchmarkConfig())
     unrecorded = {k for k in set(config) - set(committed) if config[k] != defaults[k]}
