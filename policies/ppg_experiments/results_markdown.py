@@ -93,7 +93,12 @@ def results_table(trials: dict[str, list[dict]], compared_with: dict[str, tuple[
     ):
         if not trials[experiment]:
             continue
-        lines += [f"### {title}", "", "| setting | method | trials | area | planning s/push |", "|---|---|---|---|---|"]
+        lines += [
+            f"### {title}",
+            "",
+            "| setting | method | trials | area | planning s/push (median) |",
+            "|---|---|---|---|---|",
+        ]
         for setting, methods in curves(trials[experiment]).items():
             for method, values in sorted(methods.items(), key=lambda kv: -kv[1][:, -1].mean()):
                 planning = [
@@ -104,7 +109,7 @@ def results_table(trials: dict[str, list[dict]], compared_with: dict[str, tuple[
                 ]
                 ci = mean_ci(values[:, -1])
                 lines.append(
-                    f"| {setting} | {method} | {ci.n} | {ci.mean:.1f} [{ci.low:.1f}, {ci.high:.1f}] | {np.mean(planning):.2f} |"
+                    f"| {setting} | {method} | {ci.n} | {ci.mean:.1f} [{ci.low:.1f}, {ci.high:.1f}] | {np.median(planning):.2f} |"
                 )
         lines.append("")
     differences = paired_differences(trials, compared_with)
