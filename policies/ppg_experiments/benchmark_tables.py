@@ -33,6 +33,7 @@ from .results_markdown import differences_table
 BLOCKS: dict[str, tuple[str, str, bool]] = {
     "": ("benchmark_results.json", "docs/benchmark.md", True),
     "standard-amx": ("benchmark_standard_amx.json", "docs/benchmark.md", True),
+    "second-seeds": ("benchmark_seeds500000.json", "docs/benchmark.md", True),
     "dracaena-revisit": ("benchmark_dracaena_revisit.json", "docs/benchmark.md", True),
     "headline": ("benchmark_results.json", "README.md", False),  # the areas alone
 }
