@@ -1,8 +1,8 @@
 #!/usr/bin/env python
 """Write the benchmark tables of the docs from ppg-benchmark results.json files: areas per setting and
 method, and the paired differences on the same seeds. By default every block from its committed run
-(policies/lerobot_policy_srpnet/pretrained/) into its page: the main block, "standard-amx" and "dracaena-revisit" in
-docs/benchmark.md, "headline" (the areas alone) in README.md; --results, --block and --page write one.
+(policies/lerobot_policy_srpnet/pretrained/) into its page: the main block, "second-seeds", "standard-amx" and "dracaena-revisit"
+in docs/benchmark.md, "headline" (the areas alone) in README.md; --results, --block and --page write one.
 --check only compares, and fails when a page is out of date. --figures=<dir> also draws the run's curves
 and calibration there (the committed main run's, or --results').
 
@@ -30,13 +30,6 @@ def main(argv: list[str] | None = None) -> int:
         "--figures", type=Path, help="draw the run's exploration, targeted and calibration figures here"
     )
     args = parser.parse_args(argv)
-    if args.results and not args.page:
-        parser.exit(2, "error: --results needs --page, the page whose block it writes\n")
-    root = Path(__file__).resolve().parents[1]
-    if args.results:
-        runs = {args.block: (args.results, args.page)}
-    else:
-        runs = {block: (PRETRAINED_DIR / run, root / page) for block, (run, page, _) in BLOCKS.items()}
     if args.figures:
         results = args.results or PRETRAINED_DIR / BLOCKS[""][0]
         if not results.is_file():
@@ -45,6 +38,13 @@ def main(argv: list[str] | None = None) -> int:
         for figure in write_figures(args.figures, json.loads(results.read_text())["trials"]):
             print(f"{figure}: drawn from {results}")
         return 0
+    if args.results and not args.page:
+        parser.exit(2, "error: --results needs --page, the page whose block it writes\n")
+    root = Path(__file__).resolve().parents[1]
+    if args.results:
+        runs = {args.block: (args.results, args.page)}
+    else:
+        runs = {block: (PRETRAINED_DIR / run, root / page) for block, (run, page, _) in BLOCKS.items()}
     stale = []
     for block, (results, page) in runs.items():
         for path in (results, page):

@@ -31,8 +31,12 @@ def test_the_docs_benchmark_tables_are_the_committed_runs():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-def test_the_committed_runs_figures_are_drawn_again_from_its_trials(tmp_path):
-    result = run_command("python", str(PROJECT / "scripts" / "benchmark_tables.py"), f"--figures={tmp_path}")
+@pytest.mark.parametrize("results", [None, "benchmark_seeds500000.json"])  # the main run's, or --results'
+def test_the_committed_runs_figures_are_drawn_again_from_its_trials(tmp_path, results):
+    from lerobot_policy_srpnet import PRETRAINED_DIR
+
+    named = [f"--results={PRETRAINED_DIR / results}"] if results else []
+    result = run_command("python", str(PROJECT / "scripts" / "benchmark_tables.py"), f"--figures={tmp_path}", *named)
     assert result.returncode == 0, result.stdout + result.stderr
     for name in ("exploration", "targeted", "calibration"):
         image = cv2.imread(str(tmp_path / f"{name}.png"))
