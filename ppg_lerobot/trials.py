@@ -102,7 +102,7 @@ class TrialResult:
 @dataclass
 class TrialStep:
     """One push of a trial as a picture needs it: the maps before and after, the executed push, what it
-    revealed, and C_t after it."""
+    revealed, C_t after it, and the peak contact force it took."""
 
     before: MapImages
     push: Push
@@ -110,6 +110,7 @@ class TrialStep:
     newly_revealed: np.ndarray
     revealed_so_far: np.ndarray
     revealed_cm2: float
+    peak_force_n: float | None = None
 
 
 class TrialRunner:
@@ -163,7 +164,9 @@ class TrialRunner:
             if area is not seen:
                 cm2 = area.observe(observation.exact_maps)
             if on_step is not None:
-                on_step(TrialStep(before, executed, maps, area.newly_revealed, area.revealed.copy(), cm2))
+                on_step(
+                    TrialStep(before, executed, maps, area.newly_revealed, area.revealed.copy(), cm2, load.peak_force_n)
+                )
             trial.revealed_cm2.append(area.total_cm2)
             trial.pushes.append(executed.to_array().round(4).tolist())
         return trial

@@ -53,6 +53,21 @@ def write_grid(rows: list[list[np.ndarray]], path: str | Path, gap: int = 4) -> 
     return path
 
 
+def side_by_side(images: list[np.ndarray], titles: list[str], scale: float = 1.0, gap: int = 16) -> np.ndarray:
+    """Pictures (e.g. two methods' trial strips on one scene) in a row, each under its title, scaled."""
+    if len(images) != len(titles):
+        raise ValueError(f"{len(images)} pictures but {len(titles)} titles: give one title per picture")
+    height = max(image.shape[0] for image in images)
+    columns = []
+    for image, title in zip(images, titles, strict=True):
+        column = np.full((height + 32, image.shape[1], 3), 255, np.uint8)
+        cv2.putText(column, title, (6, 23), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2, cv2.LINE_AA)
+        column[32 : 32 + image.shape[0]] = image
+        columns += [column, np.full((height + 32, gap, 3), 255, np.uint8)]
+    row = np.concatenate(columns[:-1], axis=1)
+    return row if scale == 1.0 else cv2.resize(row, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+
+
 def height_image(height: np.ndarray, valid: np.ndarray, low: float, high: float) -> np.ndarray:
     """Heights as a colour map (invalid black)."""
     scaled = ((np.clip(height, low, high) - low) / max(high - low, 1e-9) * 255).astype(np.uint8)
@@ -242,7 +257,8 @@ def save_trial_strip(
     """One trial, a row per push: the scene before with the push arrow (black where it has no depth: the
     sensor model's holes); the model's predicted reveal of new space for that push, outside C_t (yellow,
     full at ``threshold``, when given); the scene after with what the push revealed (red); and what the
-    trial's pushes revealed so far (C_t less what was in view at the start, orange). ``steps``: ``ppg_lerobot.trials.TrialStep`` s;
+    trial's pushes revealed so far (C_t less what was in view at the start, orange). Labels: the push's
+    insertion height and peak contact force where known. ``steps``: ``ppg_lerobot.trials.TrialStep`` s;
     ``wmap``: their workspace map."""
 
     def tile(image: np.ndarray, text: str) -> np.ndarray:
@@ -254,7 +270,7 @@ def save_trial_strip(
         total += step.revealed_cm2
         start, end = wmap.pixel_of(*step.push.start), wmap.pixel_of(*step.push.end)
         seen = np.where(step.before.valid[..., None], step.before.rgb, 0).astype(np.uint8)
-        row = [tile(draw_push(seen, start, end), f"push {k + 1}")]
+        row = [tile(draw_push(seen, start, end), f"push {k + 1}, z {100 * step.push.z:.1f} cm")]
         if predicted is not None:
             image = (
                 step.before.rgb
@@ -262,7 +278,10 @@ def save_trial_strip(
                 else predicted_overlay(step.before.rgb, predicted[k], threshold, revealed_before(step))
             )
             row.append(tile(draw_push(image, start, end), "predicted"))
-        row.append(tile(tinted(step.after.rgb, step.newly_revealed, REVEALED_RGB), f"+{step.revealed_cm2:.0f} cm2"))
+        force = "" if step.peak_force_n is None else f", {step.peak_force_n:.0f} N"
+        row.append(
+            tile(tinted(step.after.rgb, step.newly_revealed, REVEALED_RGB), f"+{step.revealed_cm2:.0f} cm2{force}")
+        )
         at_start = revealed_before(steps[0])
         row.append(
             tile(revealed_so_far_overlay(step.after.rgb, step.revealed_so_far, at_start), f"C_t, {total:.0f} cm2")

@@ -113,9 +113,10 @@ class BenchmarkConfig:
     # plant, variant and seed come from the settings and the trial. Methods see the sensed frames; the
     # revealed area is measured on the exact ones (--sim.sensor.enabled=false: both exact).
     sim: SimConfig = field(default_factory=SimConfig)
-    # Pictures of the first SRPNet trial of the first setting: trial_strip.png (and, with the [viz]
-    # extra, trial.rrd for rerun)
+    # Pictures of the first trial of the first setting by trial_strip_method (one of --methods; None: the
+    # SRPNet, where it runs): trial_strip.png (and, with the [viz] extra, trial.rrd for rerun)
     trial_strip: bool = True
+    trial_strip_method: str | None = None
     # Start again even if output_dir holds finished trials (by default a rerun skips them)
     overwrite: bool = False
 
@@ -189,10 +190,14 @@ def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
     if cfg.targeted_trials:
         targeted = setting_of(cfg, cfg.targeted_setting, cfg.target_rect)
         add("targeted", targeted, TARGETED_METHODS, cfg.targeted_trials, cfg.targeted_steps)
+    if cfg.trial_strip_method not in (None, *cfg.methods):
+        raise ValueError(
+            f"trial_strip_method {cfg.trial_strip_method!r} is not one of --methods {list(cfg.methods)}: add it there"
+        )
     if cfg.trial_strip:  # the strip's trial keeps its pushes as it runs, so it need not run twice
-        first = cfg.settings[0] if cfg.settings else None
+        first, method = (cfg.settings[0] if cfg.settings else None), cfg.trial_strip_method or SRPNET
         for job in jobs:
-            if (job.experiment, job.setting.name, job.method, job.seed) == ("exploration", first, SRPNET, cfg.seed):
+            if (job.experiment, job.setting.name, job.method, job.seed) == ("exploration", first, method, cfg.seed):
                 job.pictures = True
     return jobs
 
@@ -310,13 +315,14 @@ def run_trial(book: MethodBook, runner: TrialRunner, job: Job) -> tuple[dict, Tr
     method = book.get(job.setting.plant, job.method)
     rule = plant_setup(job.setting.plant).label_rule
     pictures, keep = None, None
-    if job.pictures:
-        policy = book.policy(job.setting.plant, job.method)
-        pictures = TrialPictures(method.name, threshold=policy.config.reveal_threshold)
+    if job.pictures:  # a baseline's strip has no predicted reveal
+        policy = None if job.method in baseline_names() else book.policy(job.setting.plant, job.method)
+        pictures = TrialPictures(method.name, threshold=policy.config.reveal_threshold if policy else 0.5)
 
         def keep(step: TrialStep) -> None:
             pictures.steps.append(step)
-            pictures.predicted.append(policy.predicted_reveal(step.before, step.push))
+            if policy is not None:
+                pictures.predicted.append(policy.predicted_reveal(step.before, step.push))
 
     with torch.inference_mode():
         trial = runner.run(job.setting, method, job.seed, job.steps, rule, on_step=keep)
@@ -407,7 +413,7 @@ def rerun_for_pictures(cfg: BenchmarkConfig, job: Job) -> TrialPictures:
 def write_trial_pictures(out: Path, job: Job, pictures: TrialPictures) -> Path:
     """The trial push by push: before and after each push, the push, SRPNet's predicted reveal and C_t."""
     wmap = plant_setup(job.setting.plant).workspace_map
-    kept = (pictures.steps, pictures.predicted, pictures.threshold)
+    kept = (pictures.steps, pictures.predicted or None, pictures.threshold)
     strip = save_trial_strip(out / "trial_strip.png", wmap, *kept)
     logger.info("Trial strip (%s, seed %d, %s): %s", job.setting.name, job.seed, pictures.method, strip)
     try:

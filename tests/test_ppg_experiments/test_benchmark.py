@@ -550,3 +550,47 @@ def test_the_planning_precision_is_each_checkpoints_own_or_the_one_asked_for(tmp
     assert planning_precision(set(), None) == "none"
     auto = planning_precision({project_checkpoint("vines")}, None)
     assert auto == ("float32" if fast_networks_here() else "bfloat16")  # auto, resolved on this CPU
+
+
+def test_the_trial_strip_draws_any_methods_trial_with_each_pushs_height_and_force(tmp_path):
+    from ppg_experiments import benchmark
+    from ppg_experiments.benchmark import BenchmarkConfig, MethodBook
+
+    from ppg_lerobot.sim import SimConfig
+    from ppg_lerobot.trials import TrialRunner
+
+    only_tiling = dict(methods=["tiling"], settings=["dracaena/base"], single_step_trials=0, targeted_trials=0)
+    with pytest.raises(ValueError, match=r"trial_strip_method 'srpnet_no_image' is not one of --methods \['tiling'\]"):
+        benchmark.jobs_of(BenchmarkConfig(**only_tiling, trial_strip_method="srpnet_no_image"))
+    assert not any(job.pictures for job in benchmark.jobs_of(BenchmarkConfig(**only_tiling)))  # SRPNet's, by default
+    cfg = BenchmarkConfig(**only_tiling, trials=1, steps=2, trial_strip_method="tiling", sim=SimConfig(size=6))
+    (job,) = benchmark.jobs_of(cfg)
+    assert job.pictures
+    runner = TrialRunner()
+    try:
+        record, pictures = benchmark.run_trial(MethodBook(cfg), runner, job)
+    finally:
+        runner.close()
+    assert pictures.predicted == []  # a baseline predicts no reveal
+    assert [round(s.peak_force_n, 3) for s in pictures.steps] == record["peak_force_n"]
+    strip = cv2.imread(str(benchmark.write_trial_pictures(tmp_path, job, pictures)))
+    assert strip.shape[1] == 3 * 240 + 2 * 4 and strip.shape[0] > 2 * 100  # no predicted column; a row a push
+
+
+def test_two_trial_strips_go_side_by_side_under_their_titles(tmp_path):
+    script = str(PROJECT / "scripts" / "side_by_side_strips.py")
+    left, right = tmp_path / "left.png", tmp_path / "right.png"
+    cv2.imwrite(str(left), np.full((50, 40, 3), 10, np.uint8))
+    cv2.imwrite(str(right), np.full((80, 30, 3), 200, np.uint8))
+    out = tmp_path / "pair.png"
+    args = ["python", script, "--strips", str(left), str(right), "--output", str(out)]
+    assert run_command(*args, "--titles", "a", "b", "--scale=1").returncode == 0
+    pair = cv2.imread(str(out))
+    assert pair.shape == (32 + 80, 40 + 16 + 30, 3)  # a title bar above, the taller one's height, a gap
+    assert (pair[32:82, :40] == 10).all() and (pair[32:, 56:] == 200).all() and (pair[82:, :40] == 255).all()
+    wrong = run_command(*args, "--titles", "a")
+    assert wrong.returncode == 2 and "2 strips but 1 titles" in wrong.stderr and "Traceback" not in wrong.stderr
+    missing = run_command(
+        "python", script, "--strips", str(tmp_path / "none.png"), "--titles", "a", "--output", str(out)
+    )
+    assert missing.returncode == 2 and "is not a picture OpenCV reads" in missing.stderr
