@@ -204,9 +204,19 @@ def _save_state(path: Path, settings: TrainSettings, run: _RunState, policy, opt
 
 
 def _made_by(settings: TrainSettings, policy: nn.Module) -> dict:
-    """What made a state: the training settings and the network (its config, where it has one). A state is
-    only taken up by the same."""
-    return {"settings": dataclasses.asdict(settings), "model": repr(getattr(policy, "config", type(policy).__name__))}
+    """What made a state: the training settings and the network (its config's training signature, where it
+    has one; else the config). A state is only taken up by the same."""
+    config = getattr(policy, "config", type(policy).__name__)
+    signature = getattr(config, "training_signature", None)
+    return {"settings": dataclasses.asdict(settings), "model": signature() if signature else repr(config)}
+
+
+def _made_by_the_same(saved: dict, settings: TrainSettings, policy: nn.Module) -> bool:
+    made_by = _made_by(settings, policy)
+    if saved["settings"] != made_by["settings"]:
+        return False
+    # states saved before the training signature name the whole config: the same config takes them up
+    return saved["model"] in (made_by["model"], repr(getattr(policy, "config", None)))
 
 
 def saved_progress(path: Path) -> dict | None:
@@ -232,9 +242,15 @@ def _load_state(path: Path, settings: TrainSettings, policy: nn.Module) -> _RunS
     if not path.is_file():
         return None
     saved = torch.load(path, weights_only=True)  # tensors, numbers and strings only
-    made_by = _made_by(settings, policy)
-    if {key: saved[key] for key in made_by} != made_by:
-        logger.warning("%s was made by another run (settings %s): starting afresh", path, saved["settings"])
+    if not _made_by_the_same(saved, settings, policy):
+        kept = path.with_name(f"{path.stem}.superseded-{time.strftime('%Y%m%d-%H%M%S')}{path.suffix}")
+        path.rename(kept)  # never overwritten: a run that should have resumed can still be taken up from it
+        logger.warning(
+            "%s was made by another run (settings %s, or another network): starting afresh; that state is kept as %s",
+            path,
+            saved["settings"],
+            kept,
+        )
         return None
     fields = saved["run"]
     return _RunState(**{**fields, "best": TrainResult(**fields["best"])})

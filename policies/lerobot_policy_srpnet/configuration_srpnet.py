@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass, field
 
@@ -52,6 +53,18 @@ NETWORK_PRESETS = {
     # the cpu widths at the paper's resolution (4x the FLOPs): the vines checkpoint's (pretrained/README.md)
     "cpu_200px": NetworkPreset((16, 16, 32, 64, 128), network_size=200, action_channels=128, optimizer_lr=1e-3),
 }
+# Fields that change how a trained SRPNet plans, where it runs or how it is shared, never what training
+# makes of it: a training state stays the run's whatever they are (training_signature)
+NON_TRAINING_FIELDS = frozenset(
+    {
+        "trust_remote_code", "device", "use_amp", "use_peft", "push_to_hub", "repo_id", "private", "tags", "license",
+        "pretrained_path", "pretrained_revision", "compile_model", "val_ap_freq", "reveal_threshold",
+        "method", "planner", "scoring", "revisit_discount", "revisit_radius_m", "revisit_from_trial",
+        "predicted_area_scale", "online_steps", "online_lr", "force_budget_n", "force_model_path",
+        "cem_iterations", "cem_samples", "cem_elite_fraction", "planner_seed", "planner_batch_size",
+        "label_rule", "target_rect", "target_mask",
+    }
+)  # fmt: skip
 logger = logging.getLogger(__name__)
 SRPNET = "srpnet"  # the method that plans with this network; the others are ppg_lerobot.baselines'
 
@@ -198,6 +211,12 @@ class SRPNetConfig(PreTrainedConfig):
             raise ValueError(f"val_ap_freq must be a number of training steps (0: off), got {self.val_ap_freq}")
         if not 0.0 <= self.color_jitter <= 1.0:
             raise ValueError(f"color_jitter must lie in [0, 1], got {self.color_jitter}")
+
+    def training_signature(self) -> str:
+        """What of this config shapes training (the network, its inputs, augmentation, loss, optimizer): a
+        training state is taken up by a config with the same signature (ppg_lerobot.training)."""
+        names = sorted(f.name for f in dataclasses.fields(self) if f.name not in NON_TRAINING_FIELDS)
+        return repr({name: getattr(self, name) for name in names})
 
     @property
     def setup(self) -> PlantSetup:

@@ -1,6 +1,7 @@
 """Table 1's campaign: early stopping on val AP, the plateau rule, and ppg-table1-campaign training only the
 cells whose result file is missing (on a tiny labelled vines dataset, as the paper-size one is laid out)."""
 
+import dataclasses
 import json
 from dataclasses import replace
 
@@ -240,3 +241,36 @@ def test_the_training_docs_table_1_is_the_committed_cells():
     script = PROJECT / "scripts" / "ablation_table.py"
     result = run_command("python", str(script), "--campaign", f"--page={PROJECT / 'docs' / 'training.md'}", "--check")
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_a_training_state_survives_planning_options_and_is_never_overwritten(labelled_vines, tmp_path):
+    from lerobot_policy_srpnet.configuration_srpnet import NON_TRAINING_FIELDS
+
+    # every config field is either training's or not: a new field must say which, or states stop resuming
+    training = {
+        "action_channels", "color_jitter", "crop_size", "depth_unit", "dtype", "flip_augmentation", "height_head",
+        "height_loss_weight", "huber_delta", "input_features", "n_obs_steps", "network_size",
+        "normalization_mapping", "optimizer_lr", "optimizer_weight_decay", "output_features", "plant",
+        "precision", "preset", "use_action", "use_height", "use_rgb", "widths",
+    }  # fmt: skip
+    config, crops = vines_crops(labelled_vines)
+    assert {f.name for f in dataclasses.fields(config)} - NON_TRAINING_FIELDS == training
+    settings = TrainSettings(steps=4, batch_size=2, eval_every=2, seed=3)
+    state = tmp_path / "state.pt"
+    first = train(SRPNetPolicy(config), crops["train"], crops["val"], settings, expand, state_path=state)
+    # options of planning (and a planning option that did not exist when the state was saved) leave it the run's
+    planned_otherwise = replace(config, scoring="expected", online_steps=3, revisit_discount=0.5)
+    again = train(SRPNetPolicy(planned_otherwise), crops["train"], crops["val"], settings, expand, state_path=state)
+    assert again.history == first.history and again.wall_seconds == first.wall_seconds  # taken up, not retrained
+    saved = torch.load(state, weights_only=True)
+    saved["model"] = repr(config)  # a state saved before the signature named the whole config
+    torch.save(saved, state)
+    legacy = train(SRPNetPolicy(config), crops["train"], crops["val"], settings, expand, state_path=state)
+    assert legacy.wall_seconds == first.wall_seconds
+    # another network starts afresh, and the state it did not take up is set aside, whole
+    torch.manual_seed(0)
+    no_rgb = train(
+        SRPNetPolicy(replace(config, use_rgb=False)), crops["train"], crops["val"], settings, expand, state_path=state
+    )
+    (kept,) = tmp_path.glob("state.superseded-*.pt")
+    assert torch.load(kept, weights_only=True)["run"]["step"] == first.steps_run and no_rgb.history != first.history
