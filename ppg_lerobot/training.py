@@ -236,6 +236,14 @@ def saved_progress(path: Path) -> dict | None:
     }
 
 
+def _set_aside(path: Path) -> Path:
+    """``path`` renamed to a free ``<stem>.superseded-<time>[-n]<suffix>`` beside it."""
+    stamp, n = time.strftime("%Y%m%d-%H%M%S"), 0
+    while (kept := path.with_name(f"{path.stem}.superseded-{stamp}{f'-{n}' if n else ''}{path.suffix}")).exists():
+        n += 1
+    return path.rename(kept)
+
+
 def _load_state(path: Path, settings: TrainSettings, policy: nn.Module) -> _RunState | None:
     """The run saved at ``path`` if it was trained with ``settings`` on the same network; None when there
     is none or it was not."""
@@ -243,12 +251,14 @@ def _load_state(path: Path, settings: TrainSettings, policy: nn.Module) -> _RunS
         return None
     saved = torch.load(path, weights_only=True)  # tensors, numbers and strings only
     if not _made_by_the_same(saved, settings, policy):
-        kept = path.with_name(f"{path.stem}.superseded-{time.strftime('%Y%m%d-%H%M%S')}{path.suffix}")
-        path.rename(kept)  # never overwritten: a run that should have resumed can still be taken up from it
+        kept = _set_aside(path)  # never overwritten: a run that should have resumed can still take it up
+        ours = dataclasses.asdict(settings)
+        differ = {k: (v, ours.get(k)) for k, v in saved["settings"].items() if ours.get(k) != v}
         logger.warning(
-            "%s was made by another run (settings %s, or another network): starting afresh; that state is kept as %s",
+            "%s was made by another run (%s): starting afresh. That state is kept as %s; to go on from it, "
+            "train as it was trained and rename it back",
             path,
-            saved["settings"],
+            f"settings it had / these: {differ}" if differ else "another network: its config's training fields differ",
             kept,
         )
         return None

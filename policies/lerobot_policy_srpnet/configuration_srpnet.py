@@ -62,7 +62,7 @@ NON_TRAINING_FIELDS = frozenset(
         "method", "planner", "scoring", "revisit_discount", "revisit_radius_m", "revisit_from_trial",
         "predicted_area_scale", "online_steps", "online_lr", "force_budget_n", "force_model_path",
         "cem_iterations", "cem_samples", "cem_elite_fraction", "planner_seed", "planner_batch_size",
-        "label_rule", "target_rect", "target_mask",
+        "target_rect", "target_mask",
     }
 )  # fmt: skip
 logger = logging.getLogger(__name__)

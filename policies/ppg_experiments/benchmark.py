@@ -190,9 +190,11 @@ def jobs_of(cfg: BenchmarkConfig) -> list[Job]:
     if cfg.targeted_trials:
         targeted = setting_of(cfg, cfg.targeted_setting, cfg.target_rect)
         add("targeted", targeted, TARGETED_METHODS, cfg.targeted_trials, cfg.targeted_steps)
-    if cfg.trial_strip_method not in (None, *cfg.methods):
+    exploring = [m for m in cfg.methods if m in EXPLORATION_METHODS]  # the strip's trial is an exploration one
+    if cfg.trial_strip_method not in (None, *exploring):
         raise ValueError(
-            f"trial_strip_method {cfg.trial_strip_method!r} is not one of --methods {list(cfg.methods)}: add it there"
+            f"trial_strip_method {cfg.trial_strip_method!r} is not one of the exploring --methods {exploring}: "
+            "add it to --methods, or name one of them"
         )
     if cfg.trial_strip:  # the strip's trial keeps its pushes as it runs, so it need not run twice
         first, method = (cfg.settings[0] if cfg.settings else None), cfg.trial_strip_method or SRPNET

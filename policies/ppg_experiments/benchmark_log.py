@@ -13,7 +13,7 @@ logger = logging.getLogger(__name__)
 TRIALS_FILE, CONFIG_FILE = "trials.jsonl", "benchmark_config.json"
 # What may change between a run and its resumption without changing any trial; networks and precision are
 # compared by what they resolve to on the machine (a run resumed on another CPU kind names them outright)
-RESUMABLE_FIELDS = ("output_dir", "workers", "trial_strip", "overwrite", "networks", "precision")
+RESUMABLE_FIELDS = ("output_dir", "workers", "trial_strip", "trial_strip_method", "overwrite", "networks", "precision")
 
 
 def job_key(experiment: str, setting: str, method: str, seed: int, steps: int) -> tuple:

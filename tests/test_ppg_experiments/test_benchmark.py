@@ -560,8 +560,12 @@ def test_the_trial_strip_draws_any_methods_trial_with_each_pushs_height_and_forc
     from ppg_lerobot.trials import TrialRunner
 
     only_tiling = dict(methods=["tiling"], settings=["dracaena/base"], single_step_trials=0, targeted_trials=0)
-    with pytest.raises(ValueError, match=r"trial_strip_method 'srpnet_no_image' is not one of --methods \['tiling'\]"):
+    with pytest.raises(ValueError, match=r"'srpnet_no_image' is not one of the exploring --methods \['tiling'\]"):
         benchmark.jobs_of(BenchmarkConfig(**only_tiling, trial_strip_method="srpnet_no_image"))
+    with pytest.raises(ValueError, match=r"'random' is not one of the exploring --methods \['tiling'\]"):
+        benchmark.jobs_of(
+            BenchmarkConfig(**{**only_tiling, "methods": ["tiling", "random"]}, trial_strip_method="random")
+        )
     assert not any(job.pictures for job in benchmark.jobs_of(BenchmarkConfig(**only_tiling)))  # SRPNet's, by default
     cfg = BenchmarkConfig(**only_tiling, trials=1, steps=2, trial_strip_method="tiling", sim=SimConfig(size=6))
     (job,) = benchmark.jobs_of(cfg)

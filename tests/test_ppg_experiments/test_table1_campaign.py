@@ -249,12 +249,13 @@ def test_a_training_state_survives_planning_options_and_is_never_overwritten(lab
     # every config field is either training's or not: a new field must say which, or states stop resuming
     training = {
         "action_channels", "color_jitter", "crop_size", "depth_unit", "dtype", "flip_augmentation", "height_head",
-        "height_loss_weight", "huber_delta", "input_features", "n_obs_steps", "network_size",
+        "height_loss_weight", "huber_delta", "input_features", "label_rule", "n_obs_steps", "network_size",
         "normalization_mapping", "optimizer_lr", "optimizer_weight_decay", "output_features", "plant",
         "precision", "preset", "use_action", "use_height", "use_rgb", "widths",
     }  # fmt: skip
     config, crops = vines_crops(labelled_vines)
-    assert {f.name for f in dataclasses.fields(config)} - NON_TRAINING_FIELDS == training
+    names = {f.name for f in dataclasses.fields(config)}
+    assert names - NON_TRAINING_FIELDS == training and NON_TRAINING_FIELDS <= names
     settings = TrainSettings(steps=4, batch_size=2, eval_every=2, seed=3)
     state = tmp_path / "state.pt"
     first = train(SRPNetPolicy(config), crops["train"], crops["val"], settings, expand, state_path=state)
@@ -274,3 +275,8 @@ def test_a_training_state_survives_planning_options_and_is_never_overwritten(lab
     )
     (kept,) = tmp_path.glob("state.superseded-*.pt")
     assert torch.load(kept, weights_only=True)["run"]["step"] == first.steps_run and no_rgb.history != first.history
+    # and other settings too, within the same second: each set-aside state keeps its own name
+    other = train(
+        SRPNetPolicy(config), crops["train"], crops["val"], replace(settings, steps=2), expand, state_path=state
+    )
+    assert len(other.history) == 1 and len(list(tmp_path.glob("state.superseded-*.pt"))) == 2
