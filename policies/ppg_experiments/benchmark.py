@@ -319,7 +319,9 @@ def run_trial(book: MethodBook, runner: TrialRunner, job: Job) -> tuple[dict, Tr
     pictures, keep = None, None
     if job.pictures:  # a baseline's strip has no predicted reveal
         policy = None if job.method in baseline_names() else book.policy(job.setting.plant, job.method)
-        pictures = TrialPictures(method.name, threshold=policy.config.reveal_threshold if policy else 0.5)
+        pictures = TrialPictures(method.name)
+        if policy is not None:
+            pictures.threshold = policy.config.reveal_threshold
 
         def keep(step: TrialStep) -> None:
             pictures.steps.append(step)
