@@ -24,6 +24,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 from importlib.metadata import entry_points
 from pathlib import Path
 
@@ -39,6 +40,7 @@ PRELOAD = [
 VOLATILE = ("PYTEST_CURRENT_TEST",)
 _context = multiprocessing.get_context("forkserver")
 _server_environment: dict | None = None
+_starting = threading.Lock()
 
 
 def start_server() -> None:
@@ -107,7 +109,12 @@ class WarmProcess:
         self._process = _context.Process(
             target=_child, args=(self.args, dict(os.environ), os.getcwd(), self._stdout, self._stderr, stacks_on_fault)
         )
-        self._process.start()
+        with _starting:
+            self._process.start()
+            # Only the thread that runs a command reads its exit status. Process.start() in any thread polls
+            # every child multiprocessing lists, and of two threads polling one forkserver child the one that
+            # finds the status already read records 255 over it (CPython gh-130895).
+            multiprocessing.process._children.discard(self._process)
         self.pid = self._process.pid
 
     @property
