@@ -30,10 +30,12 @@ def main(argv: list[str] | None = None) -> int:
         if image is None:
             parser.exit(2, f"error: {path} is not a picture OpenCV reads (draw it with ppg-benchmark first)\n")
         images.append(image)
-    if len(images) != len(args.titles):
-        parser.exit(2, f"error: {len(images)} strips but {len(args.titles)} titles: give one title per strip\n")
+    try:
+        row = side_by_side(images, args.titles, args.scale)
+    except ValueError as err:  # e.g. a title too few or too many
+        parser.exit(2, f"error: {err}\n")
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(args.output), side_by_side(images, args.titles, args.scale), [cv2.IMWRITE_JPEG_QUALITY, 85]):
+    if not cv2.imwrite(str(args.output), row, [cv2.IMWRITE_JPEG_QUALITY, 85]):
         parser.exit(2, f"error: could not write {args.output} (a .png or .jpg name in a writable folder)\n")
     print(f"{args.output}: {', '.join(args.titles)}")
     return 0

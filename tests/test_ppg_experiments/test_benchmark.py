@@ -593,7 +593,11 @@ def test_two_trial_strips_go_side_by_side_under_their_titles(tmp_path):
     assert pair.shape == (32 + 80, 40 + 16 + 30, 3)  # a title bar above, the taller one's height, a gap
     assert (pair[32:82, :40] == 10).all() and (pair[32:, 56:] == 200).all() and (pair[82:, :40] == 255).all()
     wrong = run_command(*args, "--titles", "a")
-    assert wrong.returncode == 2 and "2 strips but 1 titles" in wrong.stderr and "Traceback" not in wrong.stderr
+    assert (
+        wrong.returncode == 2
+        and "2 pictures but 1 titles: give one title per picture" in wrong.stderr
+        and "Traceback" not in wrong.stderr
+    )
     missing = run_command(
         "python", script, "--strips", str(tmp_path / "none.png"), "--titles", "a", "--output", str(out)
     )
