@@ -77,7 +77,8 @@ def dracaena_sim():
 
 def pytest_xdist_auto_num_workers(config):
     """``-n auto``: a worker per core, at most 4 (each holds a fork server with torch and LeRobot loaded,
-    about 1 GB; the suite's longest tests, not its number, bound it past that)."""
+    about 1 GB; the suite's longest tests, not its number, bound it past that). Not more: on the 2-core
+    AMD EPYC family 25, 3 workers ran the parallel part in 9 min 44 s against 2 workers' 8 min 54 s."""
     return min(os.cpu_count() or 1, 4)
 
 
